@@ -41,7 +41,8 @@ import numpy as np
 from so3control import _files
 from so3control import disturbances as dist
 from so3control.actuators import IdealActuator, QuadXMixer, TorqueSaturation
-from so3control.controllers import CONTROLLERS, Controller, make_controller
+from so3control.controllers import Controller, controller_class
+from so3control.controllers.base import J_REF
 from so3control.exceptions import InputError, check_keys, finite_array, positive, rotation_matrix, spd_matrix, suggest
 from so3control.references import ConstantAttitude, EulerZYXProfile, SineTerm
 from so3control.sensors import Sensors
@@ -239,9 +240,8 @@ def from_dict(raw: dict, source: str = "<dict>") -> Scenario:
     csec = _table(raw, "controller")
     ctype = csec.get("type", "continuous_smc")
     gains = _table(csec, "gains")
-    if ctype in CONTROLLERS:
-        valid = set(CONTROLLERS[ctype].GainsType.__dataclass_fields__)
-        check_keys("controller.gains.", gains, valid)
+    cls = controller_class(ctype)
+    check_keys("controller.gains.", gains, set(cls.GainsType.__dataclass_fields__))
     if "J" in csec and "J_scale" in csec:
         raise InputError("`controller` gives both J and J_scale: give only one")
     if "J_scale" in csec:
@@ -250,9 +250,12 @@ def from_dict(raw: dict, source: str = "<dict>") -> Scenario:
             raise InputError(f"`controller.J_scale` must be a positive number or 3 (per axis), got {csec['J_scale']!r}")
         D = np.diag(np.sqrt(np.broadcast_to(scale, (3,))))
         Jc = spd_matrix("controller.J", D @ J @ D)
+        # a wrong model at the gains of the true vehicle: the normalisation α is the plant's
+        J_ref = J_REF * (np.trace(Jc) / np.trace(J))
     else:
         Jc = spd_matrix("controller.J", csec["J"]) if "J" in csec else J
-    controller = make_controller(ctype, Jc, csec.get("preset"), **gains)
+        J_ref = None
+    controller = cls(Jc, csec.get("preset"), J_ref=J_ref, **gains)
 
     sim = {**SIMULATION_DEFAULTS, **_table(raw, "simulation")}
     if sim["integrator"] not in METHODS:

@@ -61,6 +61,9 @@ LOOP_METRICS = (
     "max_abs_tau",  # max over steps of max_i |tau_i| (commanded) [N·m]
     "max_rate",  # max |Omega| [rad/s]
 )
+DERIVED_METRICS = ("final_error_deg", "rms_error_deg", "settling_threshold_deg", "settling_time", "recovery_time",
+                   "diverged_at")
+METRIC_NAMES = LOOP_METRICS + DERIVED_METRICS  # the keys of SimulationResult.loop_metrics, in order
 OMEGA_LIMIT = 1e4  # |Omega| [rad/s] beyond which a run is declared diverged
 
 # -- compiled loop ----------------------------------------------------------------------------
@@ -75,7 +78,7 @@ def dexpinv_t(theta, Omega):
 
 @jit
 def _stage(t, R, Omega, x, nc, ctrl_kind, cp, torque_state, ref_kind, rp, dist, series, d_extra, J, Jinv,
-           act_kind, ap, dx, aux, tau_hold, sampled):
+           act_kind, ap, dx, aux, tau_hold, sampled, alpha):
     """Closed-loop right-hand side at one stage. x = (controller state (nc), rotor speeds); dx gets
     dx/dt (zero for the controller's part when it is sampled). Returns (tau_cmd, tau_applied, d,
     dOmega)."""
@@ -89,10 +92,21 @@ def _stage(t, R, Omega, x, nc, ctrl_kind, cp, torque_state, ref_kind, rp, dist, 
     else:
         if torque_state >= 0:  # the controller integrates its torque: tell it what the body receives
             _la.store(aux, 6, applied_torque_t(act_kind, ap, _la.vec_at(x, torque_state), x, nc))
-        tau = controller_t(ctrl_kind, t, R, Omega, R_d, W_d, dW_d, ddW_d, x, cp, dx, aux)
+        tau = _control(ctrl_kind, t, R, Omega, R_d, W_d, dW_d, ddW_d, x, cp, dx, aux, alpha)
     tau_a = applied_torque_t(act_kind, ap, tau, x, nc)
     rotor_speed_rates_t(act_kind, ap, tau, x, dx, nc)
     return tau, tau_a, d, dOmega_t(Omega, tau_a, d, J, Jinv)
+
+
+@jit
+def _control(ctrl_kind, t, R, Omega, R_d, W_d, dW_d, ddW_d, x, cp, dx, aux, alpha):
+    """The controller on the normalised body J/alpha (``Controller``): torque, d̄ and dtau/dt × alpha."""
+    for i in range(6, 9):
+        aux[i] /= alpha
+    tau = controller_t(ctrl_kind, t, R, Omega, R_d, W_d, dW_d, ddW_d, x, cp, dx, aux)
+    for i in range(6):
+        aux[i] *= alpha
+    return _la.scale(alpha, tau)
 
 
 @jit
@@ -190,11 +204,11 @@ def run_chunk(y, t0, h, n_steps, step0, method, sampled, sample_every, T_ctrl, c
             R_d, W_d, dW_d, ddW_d = reference_t(ref_kind, rp, t)
             if torque_state >= 0:
                 _la.store(aux, 6, applied_torque_t(act_kind, ap, _la.vec_at(x, torque_state), x, nc))
-            th = controller_t(ctrl_kind, t, R_m, W_m, R_d, W_d, dW_d, ddW_d, x, cp, k1, aux)
+            th = _control(ctrl_kind, t, R_m, W_m, R_d, W_d, dW_d, ddW_d, x, cp, k1, aux, mp[2])
             for i in range(nc):
                 x[i] += T_ctrl * k1[i]
         tau, tau_a, d, a1 = _stage(t, R, Omega, x, nc, ctrl_kind, cp, torque_state, ref_kind, rp, dist,
-                                   series, d_extra, J, Jinv, act_kind, ap, k1, aux, th, sampled)
+                                   series, d_extra, J, Jinv, act_kind, ap, k1, aux, th, sampled, mp[2])
         if step % log_every == 0:
             _log_row(log[log_i], t, R, Omega, tau, d, aux, ref_kind, rp)
             log_i += 1
@@ -207,7 +221,7 @@ def run_chunk(y, t0, h, n_steps, step0, method, sampled, sample_every, T_ctrl, c
             for i in range(nx):
                 xtmp[i] = x[i] + 0.5 * h * k1[i]
             _, _, _, a2 = _stage(t + 0.5 * h, R2, W2, xtmp, nc, ctrl_kind, cp, torque_state, ref_kind, rp,
-                                 dist, series, d_extra, J, Jinv, act_kind, ap, k2, aux, th, sampled)
+                                 dist, series, d_extra, J, Jinv, act_kind, ap, k2, aux, th, sampled, mp[2])
             K2 = dexpinv_t(th2, W2)
             th3 = _la.scale(0.5 * h, K2)
             R3 = _la.matmul(R, exp_t(th3))
@@ -215,7 +229,7 @@ def run_chunk(y, t0, h, n_steps, step0, method, sampled, sample_every, T_ctrl, c
             for i in range(nx):
                 xtmp[i] = x[i] + 0.5 * h * k2[i]
             _, _, _, a3 = _stage(t + 0.5 * h, R3, W3, xtmp, nc, ctrl_kind, cp, torque_state, ref_kind, rp,
-                                 dist, series, d_extra, J, Jinv, act_kind, ap, k3, aux, th, sampled)
+                                 dist, series, d_extra, J, Jinv, act_kind, ap, k3, aux, th, sampled, mp[2])
             K3 = dexpinv_t(th3, W3)
             th4 = _la.scale(h, K3)
             R4 = _la.matmul(R, exp_t(th4))
@@ -223,7 +237,7 @@ def run_chunk(y, t0, h, n_steps, step0, method, sampled, sample_every, T_ctrl, c
             for i in range(nx):
                 xtmp[i] = x[i] + h * k3[i]
             _, _, _, a4 = _stage(t + h, R4, W4, xtmp, nc, ctrl_kind, cp, torque_state, ref_kind, rp,
-                                 dist, series, d_extra, J, Jinv, act_kind, ap, k4, aux, th, sampled)
+                                 dist, series, d_extra, J, Jinv, act_kind, ap, k4, aux, th, sampled, mp[2])
             K4 = dexpinv_t(th4, W4)
             theta = _la.scale(h / 6.0, _la.add(_la.add(Omega, K4), _la.scale(2.0, _la.add(K2, K3))))
             R = _la.matmul(R, exp_t(theta))
@@ -254,9 +268,9 @@ def run_chunk(y, t0, h, n_steps, step0, method, sampled, sample_every, T_ctrl, c
             R_d, W_d, dW_d, ddW_d = reference_t(ref_kind, rp, t_end)
             if torque_state >= 0:
                 _la.store(aux, 6, applied_torque_t(act_kind, ap, _la.vec_at(x, torque_state), x, nc))
-            th = controller_t(ctrl_kind, t_end, R_m, W_m, R_d, W_d, dW_d, ddW_d, x, cp, k2, aux)
+            th = _control(ctrl_kind, t_end, R_m, W_m, R_d, W_d, dW_d, ddW_d, x, cp, k2, aux, mp[2])
         tau, _, d, _ = _stage(t_end, R, Omega, x, nc, ctrl_kind, cp, torque_state, ref_kind, rp, dist,
-                              series, d_extra, J, Jinv, act_kind, ap, k1, aux, th, sampled)
+                              series, d_extra, J, Jinv, act_kind, ap, k1, aux, th, sampled, mp[2])
         _log_row(log[log_i], t_end, R, Omega, tau, d, aux, ref_kind, rp)
         log_i += 1
     for i in range(3):
@@ -361,7 +375,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         settle_threshold_deg = 0.02 * theta0 if theta0 > 5.0 else 0.1
     onsets = [term.onset for term in dist_mod.as_terms(terms)]
     onset = min(onsets) if onsets else math.inf
-    mp = np.array([onset, positive("settle_threshold_deg", settle_threshold_deg)])
+    mp = np.array([onset, positive("settle_threshold_deg", settle_threshold_deg), controller.alpha])
     d_extra = (0.0, 0.0, 0.0)
 
     if user_d is not None:

@@ -199,6 +199,20 @@ def R_from_quat_wxyz(q) -> np.ndarray:
     return _la.as_array(R_from_quat_t(tuple(q)))
 
 
+def quat_xyzw_from_R(R) -> np.ndarray:
+    """Unit quaternion in scalar-last order (x, y, z, w), w ≥ 0, shape (4,): RotorPy's and scipy's order."""
+    q = quat_wxyz_from_R(R)
+    return np.array([q[1], q[2], q[3], q[0]])
+
+
+def R_from_quat_xyzw(q) -> np.ndarray:
+    """Rotation matrix of the scalar-last quaternion (x, y, z, w) (RotorPy's and scipy's order)."""
+    q = np.asarray(q, dtype=float)
+    if q.shape != (4,):
+        raise ValueError(f"`quat_xyzw` must have 4 entries (x, y, z, w), got shape {q.shape}")
+    return R_from_quat_wxyz(np.array([q[3], q[0], q[1], q[2]]))
+
+
 def euler_zyx_from_R(R) -> np.ndarray:
     """(yaw, pitch, roll) [rad] with R = Rz(yaw) Ry(pitch) Rx(roll); pitch in [−π/2, π/2]."""
     R = _mat3(R, "R")

@@ -17,12 +17,13 @@ Euler step per control period (sampled). ``update`` does the latter for a user's
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import ClassVar
 
 import numpy as np
 
 from so3control import _la
-from so3control.exceptions import InputError, finite_array, spd_matrix
+from so3control.exceptions import InputError, finite_array, spd_matrix, suggest
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,8 +54,21 @@ class Gains:
         return dataclasses.asdict(self)
 
 
+J_REF = np.diag([0.1, 0.1, 0.15])  # [kg·m²] the paper's body: every preset's gains are stated for it
+
+
 class Controller:
-    """Base class. Subclasses set ``name``, ``kind``, ``state_size``, ``GainsType``, ``PRESETS``."""
+    """Base class. Subclasses set ``name``, ``kind``, ``state_size``, ``GainsType``, ``PRESETS``.
+
+    Gains carry over between vehicles by an exact normalisation: the gains are those of a body of
+    inertia ``J_ref`` (default ``J_REF``, the paper's), and on a vehicle whose model inertia is J the
+    law runs on the normalised body J/α with α = tr J / tr J_ref. The torque it returns is
+    multiplied by α, the applied torque it is told is divided by α, and its d̄ and dτ/dt are
+    multiplied by α. Since J dΩ/dt = τ + d − Ω × JΩ is linear in (J, τ, d), the closed loop on
+    (J, α·τ, α·d) has exactly the trajectory (R, Ω) of the loop on (J/α, τ, d): a preset tuned on
+    the paper's body behaves on a 30 g quadrotor as it does there. On the paper's body α = 1.
+    Pass ``J_ref=J`` to use the gains as absolute values.
+    """
 
     name: ClassVar[str]
     kind: ClassVar[int]
@@ -67,21 +81,35 @@ class Controller:
     DEFAULT_PRESET: ClassVar[str] = "default"
     GAINS_SOURCE: ClassVar[str] = ""  # one line: where the default gains come from
 
-    def __init__(self, J, preset: str | None = None, **gains):
+    def __init__(self, J, preset: str | None = None, *, J_ref=None, **gains):
         """``J`` [kg·m²] is the controller's model of the inertia (it may differ from the plant's).
-        Gains start from ``preset`` (default ``DEFAULT_PRESET``) and are overridden by keywords."""
+        Gains start from ``preset`` (default ``DEFAULT_PRESET``) and are overridden by keywords;
+        they are the gains of a body of inertia ``J_ref`` (default the paper's, ``J_REF``)."""
         self.J = spd_matrix("controller.J", J)
-        preset = preset or self.DEFAULT_PRESET
-        if preset not in self.PRESETS:
+        self.J_ref = J_REF.copy() if J_ref is None else spd_matrix("J_ref", J_ref)
+        self.alpha = float(np.trace(self.J) / np.trace(self.J_ref))
+        if abs(self.alpha - 1.0) < 1e-12:
+            self.alpha = 1.0  # the trace ratio's round-off: the body is the reference one
+        self.J_law = self.J / self.alpha  # the normalised body the law runs on
+        if preset is None:
+            preset = self.DEFAULT_PRESET
+        if not isinstance(preset, str) or preset not in self.PRESETS:
             raise InputError(f"unknown preset {preset!r} for controller {self.name!r}; "
                              f"choose one of {sorted(self.PRESETS)}")
         self.preset = preset
-        self.gains = self.GainsType(**{**self.PRESETS[preset], **gains}) if gains else \
-            self.GainsType(**self.PRESETS[preset])
+        valid = [f.name for f in dataclasses.fields(self.GainsType)]
+        unknown = sorted(set(gains) - set(valid))
+        if unknown:
+            raise InputError(f"unknown gain(s) {', '.join(unknown)} for controller {self.name!r}"
+                             + suggest(unknown[0], valid) + f" (valid gains: {', '.join(valid)})")
+        self.gains = self.GainsType(**{**self.PRESETS[preset], **gains})
         self.params = self.pack()
         self.state = np.zeros(self.state_size)
         self._dc = np.zeros(max(self.state_size, 1))
         self._aux = np.full(9, np.nan)
+        self._t_last = None  # time of the last update (None: none since reset)
+        self._pending = False  # the last update left its state derivative in _dc, to apply at the next t
+        self._tau_last = np.zeros(3)
 
     def __repr__(self) -> str:
         g = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v!r}" for k, v in self.gains.as_dict().items())
@@ -100,55 +128,115 @@ class Controller:
 
     def pack(self) -> np.ndarray:
         """Parameter vector for the compiled loop: J (9), J⁻¹ (9), then the gains in field order."""
-        return np.concatenate([self.J.reshape(9), np.linalg.inv(self.J).reshape(9), self.pack_gains()])
+        return np.concatenate([self.J_law.reshape(9), np.linalg.inv(self.J_law).reshape(9), self.pack_gains()])
 
     def reset(self, t=0.0, R=None, Omega=None, reference=None, **ref) -> None:
         """Set the state for a run starting at t from (R, Omega) (default: identity, at rest), with the
         reference at t."""
         R = np.eye(3) if R is None else R
         Omega = np.zeros(3) if Omega is None else Omega
+        R = _rotation("R", R)
+        Omega = _vector("Omega", Omega)
         R_d, W, dW, ddW = _reference_at(t, reference, ref)
         self.state = np.asarray(self.initial_state(t, R, Omega, R_d, W, dW, ddW), dtype=float)
+        self._t_last, self._pending = None, False
 
-    def update(self, t, R, Omega, dt, reference=None, tau_applied=None, **ref) -> np.ndarray:
-        """One control period of a user's own loop: returns tau [N·m] (3,) to apply over the next
-        ``dt`` seconds, and advances the internal state by dt (explicit Euler), as the simulator's
-        sampled mode does. The reference is an object with ``evaluate(t)`` or the keywords
-        ``R_d, Omega_d, dOmega_d, ddOmega_d`` (missing rates are zero). Call ``reset`` first.
-        ``tau_applied``: the torque your actuators actually deliver, where you know it (the paper's
-        controller feeds it to its differentiator; default: the commanded torque)."""
+    def update(self, t, R, Omega, dt=None, reference=None, tau_applied=None, **ref) -> np.ndarray:
+        """One control period of a user's own loop: the torque tau [N·m] (3,) to apply until the
+        next call. Call ``reset`` first.
+
+        R (3, 3) maps body to inertial, Omega (3,) [rad/s] is the body rate. The reference is an
+        object with ``evaluate(t)`` or the keywords ``R_d, Omega_d, dOmega_d, ddOmega_d`` (missing
+        rates are zero: give them for a moving R_d). The internal state advances by explicit Euler,
+        as the simulator's sampled mode does: with ``dt`` [s] by dt right away; without it, by the
+        time since the previous call, at the next call. A call at the same t as the previous one
+        returns the previous torque without stepping. ``tau_applied`` (3,) [N·m]: the torque your
+        actuators actually deliver, where you know it (the paper's controller feeds it to its
+        differentiator; default: the commanded torque)."""
         from so3control.controllers._dispatch import controller_t
 
+        t = _finite_scalar("t", t)
+        if dt is not None:
+            dt = _finite_scalar("dt", dt)
+            if dt <= 0.0:
+                raise InputError(f"`dt` must be positive [s], got {dt:g}; or omit it to use the time between calls")
+        if self._t_last is not None:
+            if t == self._t_last:
+                return self._tau_last.copy()
+            if t < self._t_last:
+                raise InputError(f"`t` = {t:g} s is before the previous call's {self._t_last:g} s; "
+                                 "call reset() to start again")
+            if self._pending:
+                self.state += (t - self._t_last) * self._dc[: self.state_size]
+        R = _rotation("R", R)
+        Omega = _vector("Omega", Omega)
         R_d, W, dW, ddW = _reference_at(t, reference, ref)
+        a = self.alpha
         if self.torque_state_index >= 0:
             i = self.torque_state_index
-            self._aux[6:9] = self.state[i:i + 3] if tau_applied is None else np.asarray(tau_applied, float)
-        tau = controller_t(self.kind, float(t), _la.mat(R), _as_t(Omega), _la.mat(R_d), _as_t(W),
+            self._aux[6:9] = self.state[i:i + 3] if tau_applied is None else _vector("tau_applied", tau_applied) / a
+        tau = controller_t(self.kind, t, _la.mat(R), _as_t(Omega), _la.mat(R_d), _as_t(W),
                            _as_t(dW), _as_t(ddW), self.state, self.params, self._dc, self._aux)
-        self.state += dt * self._dc[: self.state_size]
-        return _la.as_array(tau)
+        if dt is not None:
+            self.state += dt * self._dc[: self.state_size]
+        self._pending = dt is None
+        self._t_last = t
+        self._tau_last = a * _la.as_array(tau)
+        return self._tau_last.copy()
 
     @property
     def dtau(self) -> np.ndarray:
         """dtau/dt [N·m/s] from the last ``update`` (NaN when the controller has none)."""
-        return self._aux[:3].copy()
+        return self.alpha * self._aux[:3]
 
     @property
     def dhat(self) -> np.ndarray:
         """The disturbance estimate d̄ [N·m] from the last ``update`` (NaN when none)."""
-        return self._aux[3:6].copy()
+        return self.alpha * self._aux[3:6]
 
 
 def _as_t(v) -> tuple:
     return tuple(float(x) for x in np.asarray(v, dtype=float).reshape(3))
 
 
+def _finite_scalar(name: str, v) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise InputError(f"`{name}` must be a number, got {v!r}") from None
+    if not math.isfinite(x) or isinstance(v, bool):
+        raise InputError(f"`{name}` must be a finite number, got {v!r}")
+    return x
+
+
+def _vector(name: str, v) -> np.ndarray:
+    """A finite (3,) float array (cheap: this runs at the control rate)."""
+    a = np.asarray(v, dtype=float)
+    if a.shape != (3,) or not np.isfinite(a).all():
+        raise InputError(f"`{name}` must be 3 finite numbers, got {v!r}")
+    return a
+
+
+def _rotation(name: str, R, tol: float = 1e-6) -> np.ndarray:
+    """A finite rotation matrix (|RᵀR − I| ≤ tol, det > 0), checked cheaply at the control rate."""
+    a = np.asarray(R, dtype=float)
+    if a.shape != (3, 3) or not np.isfinite(a).all():
+        raise InputError(f"`{name}` must be a finite 3x3 rotation matrix, got {R!r}")
+    err = float(np.abs(a.T @ a - np.eye(3)).max())
+    if err > tol or np.linalg.det(a) <= 0.0:
+        raise InputError(f"`{name}` is not a rotation (max |RᵀR − I| = {err:.3g}, det = {np.linalg.det(a):.4g}); "
+                         "pass a rotation matrix (so3.nearest_rotation projects one)")
+    return a
+
+
 def _reference_at(t, reference, ref: dict):
     if reference is not None:
-        return reference.evaluate(float(t))
-    unknown = set(ref) - {"R_d", "Omega_d", "dOmega_d", "ddOmega_d"}
-    if unknown:
-        raise InputError(f"unknown reference keyword(s) {sorted(unknown)}; use R_d, Omega_d, dOmega_d, ddOmega_d")
-    z = np.zeros(3)
-    return (np.asarray(ref.get("R_d", np.eye(3)), float), ref.get("Omega_d", z), ref.get("dOmega_d", z),
-            ref.get("ddOmega_d", z))
+        R_d, W, dW, ddW = reference.evaluate(float(t))
+    else:
+        unknown = set(ref) - {"R_d", "Omega_d", "dOmega_d", "ddOmega_d"}
+        if unknown:
+            raise InputError(f"unknown reference keyword(s) {sorted(unknown)}; use R_d, Omega_d, dOmega_d, ddOmega_d")
+        z = np.zeros(3)
+        R_d, W, dW, ddW = (ref.get("R_d", np.eye(3)), ref.get("Omega_d", z), ref.get("dOmega_d", z),
+                           ref.get("ddOmega_d", z))
+    return (_rotation("R_d", R_d), _vector("Omega_d", W), _vector("dOmega_d", dW), _vector("ddOmega_d", ddW))

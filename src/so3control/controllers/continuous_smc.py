@@ -181,5 +181,5 @@ class ContinuousSMC(Controller):
     def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
         c = np.zeros(12)
         c[3:6] = x1_t(_la.mat(R), tuple(map(float, Omega)), _la.mat(R_d), tuple(map(float, Omega_d)),
-                      _la.mat(self.J), self.gains.k1)
+                      _la.mat(self.J_law), self.gains.k1)
         return c

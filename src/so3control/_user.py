@@ -1,0 +1,45 @@
+"""Loading a user's own component class from ``"package.module:Class"`` or ``"path/to/file.py:Class"``.
+
+A file given by path is imported by its module name with its folder put on ``sys.path``, so that
+the compiled kernel that uses it can import it by name too (numba's disk cache finds a cached
+function again only through an importable module).
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+
+from so3control.exceptions import InputError
+
+
+def load_class(spec: str, base: type, what: str) -> type:
+    """The class named by ``spec`` ('module:Class' or 'file.py:Class'), checked to subclass ``base``."""
+    where, _, cls_name = spec.rpartition(":")
+    if not where or not cls_name:
+        raise InputError(f"`{what}.type` {spec!r} must be 'package.module:Class' or 'path/to/file.py:Class'")
+    if where.endswith(".py"):
+        path = Path(where).expanduser().resolve()
+        if not path.is_file():
+            raise InputError(f"`{what}.type`: no file {where!r}; give an existing path to a .py file")
+        folder = str(path.parent)
+        if folder not in sys.path:
+            sys.path.insert(0, folder)
+        module_name = path.stem
+        loaded = sys.modules.get(module_name)
+        if loaded is not None and Path(getattr(loaded, "__file__", "") or "").resolve() != path:
+            raise InputError(f"`{what}.type`: a module named {module_name!r} is already imported from "
+                             f"{loaded.__file__}; rename {path.name}")
+    else:
+        module_name = where
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as e:
+        raise InputError(f"`{what}.type`: cannot import {module_name!r} ({e}); check the name and sys.path") from None
+    cls = getattr(module, cls_name, None)
+    if cls is None:
+        raise InputError(f"`{what}.type`: module {module_name!r} has no {cls_name!r}")
+    if not (isinstance(cls, type) and issubclass(cls, base)):
+        raise InputError(f"`{what}.type`: {spec!r} is not a subclass of {base.__module__}.{base.__qualname__}")
+    return cls
