@@ -44,12 +44,13 @@ def nominal(paper_ref):
     return {(n, p): run(n, p, paper_ref) for n, p in BASELINES}
 
 
-def test_every_controller_is_registered_with_its_own_kind():
+def test_every_controller_module_is_registered_with_its_own_law():
     assert {n for n, _ in BASELINES} | {"open_loop"} == set(CONTROLLERS)  # open loop stabilises nothing
-    kinds = [c.kind for c in CONTROLLERS.values()]
-    assert sorted(kinds) == list(range(len(kinds)))
+    laws = [c.law for c in CONTROLLERS.values()]
+    assert len(set(laws)) == len(laws)
     for cls in CONTROLLERS.values():
         assert cls.DEFAULT_PRESET in cls.PRESETS
+        assert cls.Params._fields[:2] == ("J", "Jinv")
 
 
 @pytest.mark.parametrize("name, preset", BASELINES)
@@ -219,4 +220,4 @@ def test_user_loop_api_stabilises(name, preset):
     assert math.degrees(so3.rotation_angle(R_d.T @ R)) < 0.5
     assert ctrl.state.shape == (ctrl.state_size,)
     assert ctrl.dtau.shape == ctrl.dhat.shape == (3,)
-    assert np.all(np.isfinite(ctrl.dhat)) == ctrl.has_dhat
+    assert np.all(np.isfinite(ctrl.dhat)) == (name in {"continuous_smc", "super_twisting"})  # the estimators

@@ -1,5 +1,6 @@
-"""numba's on-disk cache: a second process reuses the compiled loop, and an edit of the equations
-in another module than the loop's (controllers/continuous_smc.py) is never served stale."""
+"""numba's on-disk cache: a second process reuses the compiled loop, an edit of the equations in
+a component's module (controllers/continuous_smc.py) is never served stale, and an edit of a module
+the run does not use (controllers/geometric_pd.py) recompiles nothing."""
 
 import json
 import os
@@ -11,14 +12,16 @@ from pathlib import Path
 import so3control
 
 SCRIPT = """
-import json, warnings
+import json, sys, time, warnings
 warnings.simplefilter("ignore")
-from so3control import scenario as sc, simulator
+from so3control import scenario as sc
 s = sc.load("paper").with_overrides({"controller.preset": "levant"})
+t0 = time.perf_counter()
 r = s.run(dt=1e-3, duration=1.0, log_interval=1.0)
-st = simulator.run_chunk.stats
+first = time.perf_counter() - t0
+st = sys.modules[r.info["kernel"]].run_chunk.stats
 print(json.dumps({"tau": r.tau[-1].tolist(), "hits": sum(st.cache_hits.values()),
-                  "misses": sum(st.cache_misses.values()), "file": so3control_file()}))
+                  "misses": sum(st.cache_misses.values()), "file": so3control_file(), "first": first}))
 """
 
 
@@ -41,6 +44,12 @@ def test_second_process_hits_the_cache_and_edits_invalidate_it(tmp_path):
     second = run(src, cache)
     assert second["hits"] >= 1 and second["misses"] == 0
     assert second["tau"] == first["tau"]
+    assert second["first"] < 3.0  # loaded, not compiled (a cold compile takes several seconds)
+    # an edit of a controller this run does not use: its kernel is loaded as it was
+    g = src / "so3control" / "controllers" / "geometric_pd.py"
+    g.write_text(g.read_text() + "\n# an edit\n")
+    unrelated = run(src, cache)
+    assert unrelated["hits"] >= 1 and unrelated["misses"] == 0
     # edit an equation in the controller's module (not the loop's): halve the torque it returns
     f = src / "so3control" / "controllers" / "continuous_smc.py"
     text = f.read_text()

@@ -9,10 +9,12 @@ import tomllib
 import numpy as np
 
 from so3control import scenario as sc
+from so3control import simulator
 from so3control.cli import main
 
-COLUMNS = ("t, eR_x, eR_y, eR_z, eOmega_x, eOmega_y, eOmega_z, tau_x, tau_y, tau_z, dtau_x, dtau_y, dtau_z, "
-           "d_x, d_y, d_z, dhat_x, dhat_y, dhat_z, psi").split(", ")
+COLUMNS = list(simulator.COLUMNS)
+DTAU = [COLUMNS.index(f"dtau_{a}") for a in "xyz"]
+DHAT = [COLUMNS.index(f"dhat_{a}") for a in "xyz"]
 
 
 def test_scenarios_lists_and_show_prints_loadable_toml(capsys):
@@ -40,7 +42,7 @@ def test_run_writes_timeseries_metrics_and_figures(tmp_path, capsys):
     assert rows[0] == COLUMNS
     data = np.array(rows[1:], dtype=float)
     assert data[-1, 0] == 11.0 and len(data) == 11001
-    assert np.all(np.isfinite(data[:, 10:13]))  # this controller has dtau and dhat
+    assert np.all(np.isfinite(data[:, DTAU + DHAT]))  # this controller has dtau and dhat
     m = json.loads((out / "metrics.json").read_text())
     assert m["status"] == "ok" and m["disturbance_onset"] == 10.0
     for fig in ("fig1_e_R.png", "fig2_tau.png", "fig3_dtau.png", "fig4_dhat.png"):
@@ -53,7 +55,7 @@ def test_controller_without_dtau_writes_nan(tmp_path):
                  .replace('preset = "paper"', 'preset = "lee2010"'))
     assert main(["run", str(p), "--out", str(tmp_path / "o"), "--duration", "1", "--no-plots"]) == 0
     data = np.genfromtxt(tmp_path / "o" / "timeseries.csv", delimiter=",", skip_header=1)
-    assert np.all(np.isnan(data[:, 10:13])) and np.all(np.isnan(data[:, 16:19]))
+    assert np.all(np.isnan(data[:, DTAU])) and np.all(np.isnan(data[:, DHAT]))
 
 
 def test_reproduce_writes_both_presets_and_a_report(tmp_path):

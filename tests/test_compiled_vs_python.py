@@ -8,6 +8,8 @@ import sys
 
 import numpy as np
 
+from so3control.simulator import COLUMNS
+
 SCRIPT = """
 import json, warnings, numpy as np
 warnings.simplefilter("ignore")
@@ -27,5 +29,5 @@ def run(disable_jit):
 
 def test_compiled_and_interpreted_paths_agree_on_the_transient():
     compiled, interpreted = run(False), run(True)
-    assert compiled.shape == interpreted.shape == (51, 20)
+    assert compiled.shape == interpreted.shape == (51, len(COLUMNS))
     assert np.allclose(compiled, interpreted, rtol=1e-9, atol=1e-12)

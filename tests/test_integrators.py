@@ -1,6 +1,8 @@
 """The integrators' measured convergence order matches the declared one; R stays on SO(3)."""
 
 import numpy as np
+
+from so3control.simulator import COLUMNS
 import pytest
 
 from so3control import ConstantAttitude, EulerZYXProfile, GeometricPD, SineTerm, Sinusoid, simulate, so3
@@ -38,7 +40,7 @@ def test_rotation_stays_on_so3_over_a_long_run():
 
 def test_log_is_decimated_and_ends_at_the_final_time():
     r = simulate(GeometricPD(J), ConstantAttitude(np.eye(3)), J=J, R0=R0, dt=1e-4, duration=1.0, log_interval=1e-2)
-    assert r.data.shape == (101, 20)
+    assert r.data.shape == (101, len(COLUMNS))
     assert np.allclose(r.t, np.arange(101) * 1e-2)
 
 

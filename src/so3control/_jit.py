@@ -1,31 +1,126 @@
-"""The one decorator that compiles the package's equations.
+"""The one decorator that compiles the package's equations, and what keys their disk cache.
 
 Every equation is a plain Python function on floats and tuples. ``jit`` compiles it with numba
 (``nopython``, cached on disk), and the same function runs uncompiled when ``NUMBA_DISABLE_JIT=1``
-is set: that is the package's "numpy path", the same source interpreted.
+is set: that is the package's "numpy path", the same source interpreted. A user's own compiled
+component (controller law, reference, disturbance term) uses the same decorator,
+``so3control.jit``.
 
-Numba's own cache checks only the source file of the function it loads, so a kernel cached in
-``simulator`` would survive an edit of the equations in ``controllers/continuous_smc.py``. The
-locator below stamps every cached function of this package with one hash of all the package's
-modules that hold compiled code, so an edit of any of them invalidates every cached kernel (and an
-edit of, say, the CLI does not).
+Numba's own cache checks only the source file of the function it loads, so a kernel cached in one
+module would survive an edit of an equation it calls in another. ``source_digest`` follows a
+module's globals to every module whose compiled functions it can reach (the imports of compiled
+modules, transitively) and hashes their sources; the package's cache locator stamps each cached
+function with the digest of its own module. An edit of ``controllers/continuous_smc.py`` therefore
+recompiles what reaches it (that controller and the kernels that use it), not the other
+controllers, and an edit of the CLI recompiles nothing.
+
+Inlining: the closed loop is written as many small functions on tuples (one per equation). LLVM's
+default inlining threshold leaves the larger ones (e.g. G and H of (12)) as calls, which costs a
+third of the time of a controller evaluation and hides common subexpressions between equations
+(R_c, Ξ, e_Omega are shared by x1, f_s, G and H). ``INLINE_THRESHOLD`` raises it for this process
+(an LLVM option: it applies to every numba function compiled here, and changes only speed and
+compile time, never results).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import sys
+import types
 from pathlib import Path
 
 import numba
 from numba.core import caching
+from numba.core.registry import CPUDispatcher
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
+INLINE_THRESHOLD = 5000
+
+
+def _raise_inline_threshold() -> None:
+    try:
+        import llvmlite.binding as llvm
+
+        llvm.set_option("so3control", f"-inline-threshold={INLINE_THRESHOLD}")
+    except Exception:  # an LLVM without the option: only slower
+        pass
+
+
+_raise_inline_threshold()
+
+
+def cache_dir() -> Path:
+    """Where compiled kernels are kept: ``$SO3CONTROL_CACHE_DIR`` or ``~/.cache/so3control``."""
+    env = os.environ.get("SO3CONTROL_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "so3control" / f"numba-{numba.__version__}"
+
+
+# -- dependency digests -------------------------------------------------------------------------
+
+_MODULE_DEPS: dict[str, frozenset[str]] = {}  # module name -> module names its compiled code can reach
+
+
+def _is_compiled(obj) -> bool:
+    return isinstance(obj, CPUDispatcher) or getattr(obj, "_so3control_jit", False)
+
+
+def _direct_deps(module: types.ModuleType) -> set[str]:
+    """Modules whose compiled functions ``module``'s globals name: itself, the modules of compiled
+    functions imported by name, and imported modules that define compiled functions."""
+    deps = {module.__name__}
+    for value in vars(module).values():
+        if _is_compiled(value):
+            deps.add(getattr(value, "__module__", None) or getattr(value.py_func, "__module__", ""))
+        elif isinstance(value, types.ModuleType) and value is not module:
+            if any(_is_compiled(v) for v in vars(value).values()):
+                deps.add(value.__name__)
+    deps.discard("")
+    return deps
+
+
+def module_closure(name: str) -> frozenset[str]:
+    """Every module whose compiled code the module ``name`` can reach, itself included."""
+    if name in _MODULE_DEPS:
+        return _MODULE_DEPS[name]
+    seen: set[str] = set()
+    todo = [name]
+    while todo:
+        n = todo.pop()
+        if n in seen or n not in sys.modules:
+            continue
+        seen.add(n)
+        todo.extend(_direct_deps(sys.modules[n]) - seen)
+    result = frozenset(seen)
+    if all(m in sys.modules for m in seen):
+        _MODULE_DEPS[name] = result
+    return result
+
+
+def _module_source(name: str) -> bytes:
+    module = sys.modules.get(name)
+    path = getattr(module, "__file__", None)
+    if path and os.path.exists(path):
+        return Path(path).read_bytes()
+    return name.encode()  # no file (e.g. an interactive session): the name only
+
+
+def source_digest(*module_names: str) -> str:
+    """Hex digest of the sources of every module the given modules' compiled code can reach."""
+    names = sorted(set().union(*(module_closure(n) for n in module_names)))
+    digest = hashlib.sha256(numba.__version__.encode())
+    for n in names:
+        digest.update(n.encode() + b"\0")
+        digest.update(_module_source(n))
+    return digest.hexdigest()
 
 
 def _package_source_hash() -> bytes:
-    """Hash of every module that holds compiled code (those that import this decorator): compiled
-    functions can call only compiled functions and read only their own modules' constants."""
+    """Hash of every package module that holds compiled code: the sweeps' record of which sources
+    computed a table (see ``sweep``)."""
     digest = hashlib.sha256()
     for path in sorted(_PACKAGE_DIR.rglob("*.py")):
         text = path.read_bytes()
@@ -38,14 +133,7 @@ def _package_source_hash() -> bytes:
 _SOURCE_HASH = _package_source_hash()
 
 
-def cache_dir() -> Path:
-    """Where compiled kernels are kept: ``$SO3CONTROL_CACHE_DIR`` or ``~/.cache/so3control``."""
-    env = os.environ.get("SO3CONTROL_CACHE_DIR")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "so3control" / f"numba-{numba.__version__}"
-
+# -- the package's cache locator ----------------------------------------------------------------
 
 # numba 0.68 made these names public; older releases have them with a leading underscore.
 _BaseLocator = getattr(caching, "UserProvidedCacheLocator", None) or caching._UserProvidedCacheLocator
@@ -53,15 +141,17 @@ _CacheImpl = getattr(caching, "CacheImpl", None) or caching._CacheImpl
 
 
 class _PackageCacheLocator(_BaseLocator):
-    """Cache locator for this package's functions, stamped with the whole package's source hash."""
+    """Cache locator for this package's functions, stamped with the digest of the sources their
+    module's compiled code can reach (computed when the cache is first read, after imports)."""
 
     def __init__(self, py_func, py_file):
         self._py_file = py_file
+        self._module = py_func.__module__
         self._lineno = py_func.__code__.co_firstlineno
         self._cache_path = str(cache_dir() / self.get_suitable_cache_subpath(py_file))
 
     def get_source_stamp(self):
-        return _SOURCE_HASH
+        return source_digest(self._module)
 
     @classmethod
     def from_function(cls, py_func, py_file):
@@ -84,5 +174,11 @@ if _PackageCacheLocator not in _CacheImpl._locator_classes:
 
 
 def jit(func):
-    """Compile ``func`` in nopython mode, cached, with numpy's error model (no zero-division checks)."""
-    return numba.njit(cache=True, error_model="numpy")(func)
+    """Compile ``func`` in nopython mode, cached, with numpy's error model (no zero-division checks).
+
+    Under ``NUMBA_DISABLE_JIT=1`` the function is returned uncompiled, marked so that the
+    dependency digests still see it."""
+    compiled = numba.njit(cache=True, error_model="numpy")(func)
+    if not isinstance(compiled, CPUDispatcher):
+        compiled._so3control_jit = True
+    return compiled

@@ -246,3 +246,24 @@ def sig(x, p):
 def sig3(v, p):
     """sig applied per component of a 3-vector."""
     return (sig(v[0], p), sig(v[1], p), sig(v[2], p))
+
+
+@jit
+def sig_pair(x, p):
+    """(sig(x, p), sig(x, 2 − p)) with one power: |x|^(2−p) = x² / |x|^p."""
+    a = abs(x)
+    if a == 0.0:
+        return 0.0, 0.0
+    r = a**p
+    if x > 0.0:
+        return r, a * a / r
+    return -r, -a * a / r
+
+
+@jit
+def sig_pair3(v, p):
+    """``sig_pair`` per component of a 3-vector: the 3-tuples sig(v, p) and sig(v, 2 − p)."""
+    a = sig_pair(v[0], p)
+    b = sig_pair(v[1], p)
+    c = sig_pair(v[2], p)
+    return (a[0], b[0], c[0]), (a[1], b[1], c[1])

@@ -16,8 +16,10 @@ Body axes of the mixer: x forward, y left, z up, thrust along +z. Rotors (PX4's 
 
     [F, tau_x, tau_y, tau_z]ᵀ = M f,   M = [[1, 1, 1, 1], [y_i], [−x_i], [s_i k_m/k_f]]
 
-Compiled evaluation: ``applied_torque_t(kind, ap, tau_cmd, x, i)`` with the rotor speeds
-x[i:i+4] (the actuator state, unused by the others) and ``rotor_speed_rates_t``.
+Each actuator is a component of the compiled loop: two compiled functions,
+``applied_law(tau_cmd, x, i, p)`` (the torque [N·m] the body receives, with the actuator's state
+x[i:i+state_size], the rotor speeds) and ``rates_law(tau_cmd, x, dx, i, p)`` (d/dt of that state
+into dx[i:...]), and ``params()``.
 """
 
 from __future__ import annotations
@@ -30,7 +32,6 @@ import numpy as np
 from so3control._jit import jit
 from so3control.exceptions import InputError, finite_array, positive
 
-IDEAL, SATURATION, QUAD_X = 0, 1, 2
 # packed parameters of QUAD_X: M (16), M⁻¹ (16), collective F, thrust_min, thrust_max, k_f, tau_m
 _MINV, _F, _TMIN, _TMAX, _KF, _TAU = 16, 32, 33, 34, 35, 36
 
@@ -59,37 +60,52 @@ def _mix_torque(ap, f0, f1, f2, f3):
 
 
 @jit
-def applied_torque_t(kind, ap, tau_cmd, x, i):
-    """Torque [N·m] the body receives for the command tau_cmd, with rotor speeds x[i:i+4] [rad/s]."""
-    if kind == SATURATION:
-        return (min(max(tau_cmd[0], -ap[0]), ap[0]), min(max(tau_cmd[1], -ap[1]), ap[1]),
-                min(max(tau_cmd[2], -ap[2]), ap[2]))
-    if kind == QUAD_X:
-        if ap[_TAU] > 0.0:  # the rotors' actual speeds, whatever the command
-            kf = ap[_KF]
-            return _mix_torque(ap, kf * x[i] * x[i], kf * x[i + 1] * x[i + 1], kf * x[i + 2] * x[i + 2],
-                               kf * x[i + 3] * x[i + 3])
-        f = _rotor_commands(ap, tau_cmd)
-        return _mix_torque(ap, f[0], f[1], f[2], f[3])
+def ideal_applied(tau_cmd, x, i, p):
     return tau_cmd
 
 
 @jit
-def rotor_speed_rates_t(kind, ap, tau_cmd, x, dx, i):
+def no_rates(tau_cmd, x, dx, i, p):
+    """An actuator without state."""
+    return
+
+
+@jit
+def saturation_applied(tau_cmd, x, i, p):
+    """Per-axis clip to ±tau_max, p = tau_max (3-tuple) [N·m]."""
+    return (min(max(tau_cmd[0], -p[0]), p[0]), min(max(tau_cmd[1], -p[1]), p[1]), min(max(tau_cmd[2], -p[2]), p[2]))
+
+
+@jit
+def quad_x_applied(tau_cmd, x, i, p):
+    """Torque [N·m] the body receives for the command tau_cmd, with rotor speeds x[i:i+4] [rad/s]."""
+    if p[_TAU] > 0.0:  # the rotors' actual speeds, whatever the command
+        kf = p[_KF]
+        return _mix_torque(p, kf * x[i] * x[i], kf * x[i + 1] * x[i + 1], kf * x[i + 2] * x[i + 2],
+                           kf * x[i + 3] * x[i + 3])
+    f = _rotor_commands(p, tau_cmd)
+    return _mix_torque(p, f[0], f[1], f[2], f[3])
+
+
+@jit
+def quad_x_rates(tau_cmd, x, dx, i, p):
     """dω/dt of the rotors x[i:i+4] (first-order lag to the commanded speeds) into dx[i:i+4]."""
-    if kind != QUAD_X or ap[_TAU] <= 0.0:
+    if p[_TAU] <= 0.0:
         return
-    f = _rotor_commands(ap, tau_cmd)
+    f = _rotor_commands(p, tau_cmd)
     for k in range(4):
-        dx[i + k] = (math.sqrt(f[k] / ap[_KF]) - x[i + k]) / ap[_TAU]
+        dx[i + k] = (math.sqrt(f[k] / p[_KF]) - x[i + k]) / p[_TAU]
 
 
 class Actuator:
-    kind = IDEAL
+    """Base class: subclasses give ``applied_law``, ``rates_law`` (compiled), ``state_size``, ``params()``."""
+
+    applied_law = ideal_applied
+    rates_law = no_rates
     state_size = 0
 
-    def pack(self) -> np.ndarray:
-        return np.zeros(1)
+    def params(self):
+        return 0.0
 
     def initial_state(self, tau0=np.zeros(3)) -> np.ndarray:
         return np.zeros(self.state_size)
@@ -97,7 +113,8 @@ class Actuator:
     def applied(self, tau_cmd, w=None) -> np.ndarray:
         """Applied torque [N·m] (3,) for a commanded torque, at rotor speeds w (default: settled)."""
         w = self.initial_state(tau_cmd) if w is None else np.asarray(w, float)
-        return np.array(applied_torque_t(self.kind, self.pack(), tuple(map(float, tau_cmd)), np.resize(w, 4), 0))
+        law = type(self).applied_law
+        return np.array(law(tuple(map(float, tau_cmd)), np.resize(w, 4).astype(float), 0, self.params()))
 
 
 class IdealActuator(Actuator):
@@ -109,7 +126,7 @@ class TorqueSaturation(Actuator):
     """Per-axis clip of the torque to ±tau_max [N·m] (3,)."""
 
     tau_max: np.ndarray
-    kind = SATURATION
+    applied_law = saturation_applied
 
     def __post_init__(self):
         a = finite_array("actuators.tau_max", self.tau_max)
@@ -118,8 +135,8 @@ class TorqueSaturation(Actuator):
             raise InputError(f"`actuators.tau_max` must be a positive number or 3 positive numbers [N·m], got {self.tau_max!r}")
         object.__setattr__(self, "tau_max", a)
 
-    def pack(self) -> np.ndarray:
-        return self.tau_max.copy()
+    def params(self):
+        return tuple(float(v) for v in self.tau_max)
 
 
 @dataclass(frozen=True)
@@ -137,7 +154,8 @@ class QuadXMixer(Actuator):
     thrust_max: float = 8.0
     motor_time_constant: float = 0.03
     collective_thrust: float = 14.7
-    kind = QUAD_X
+    applied_law = quad_x_applied
+    rates_law = quad_x_rates
 
     def __post_init__(self):
         for name in ("arm_length", "thrust_coefficient", "drag_coefficient", "thrust_max", "collective_thrust"):
@@ -168,7 +186,7 @@ class QuadXMixer(Actuator):
         kappa = self.drag_coefficient / self.thrust_coefficient
         return np.vstack([np.ones(4), y, -x, s * kappa])
 
-    def pack(self) -> np.ndarray:
+    def params(self) -> np.ndarray:
         M = self.mixer_matrix
         return np.concatenate([M.ravel(), np.linalg.inv(M).ravel(),
                                [self.collective_thrust, self.thrust_min, self.thrust_max,
@@ -178,5 +196,5 @@ class QuadXMixer(Actuator):
         """Rotor speeds [rad/s] settled at the command (F, tau0)."""
         if self.state_size == 0:
             return np.zeros(0)
-        f = np.array(_rotor_commands(self.pack(), tuple(map(float, tau0))))
+        f = np.array(_rotor_commands(self.params(), tuple(map(float, tau0))))
         return np.sqrt(f / self.thrust_coefficient)

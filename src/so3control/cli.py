@@ -67,7 +67,7 @@ def cmd_run(args) -> int:
     res = scen.run(**over)
     out.mkdir(parents=True, exist_ok=True)
     res.to_csv(out / "timeseries.csv")
-    res.write_metrics(out / "metrics.json", scen.disturbance_onset)
+    res.write_metrics(out / "metrics.json")
     written = ["timeseries.csv", "metrics.json"]
     if not args.no_plots:
         from so3control.plotting import paper_figures

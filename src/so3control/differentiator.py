@@ -28,10 +28,16 @@ def levant_axis(x1, x2, xbar1, dbar, e, kaL, kbL, kcL):
     return x2 + v0, v1, -kcL * sign(e - v1)
 
 
+def levant_constants(k_a: float, k_b: float, k_c: float, L: float) -> dict[str, float]:
+    """The gains of (15) as the law uses them: kaL = k_a L^(1/3), kbL = k_b L^(1/2), kcL = k_c L
+    (computed once per controller, not at every evaluation)."""
+    return {"kaL": k_a * L ** (1.0 / 3.0), "kbL": k_b * math.sqrt(L), "kcL": k_c * L}
+
+
 @jit
-def levant(x1, x2, xbar1, dbar, e, k_a, k_b, k_c, L):
-    """(15) on 3-vectors: returns the 3-tuples (dx̄1/dt, dd̄/dt = v1, de/dt)."""
-    kaL, kbL, kcL = k_a * L ** (1.0 / 3.0), k_b * math.sqrt(L), k_c * L
+def levant(x1, x2, xbar1, dbar, e, kaL, kbL, kcL):
+    """(15) on 3-vectors: returns the 3-tuples (dx̄1/dt, dd̄/dt = v1, de/dt); kaL, kbL, kcL from
+    ``levant_constants``."""
     a = levant_axis(x1[0], x2[0], xbar1[0], dbar[0], e[0], kaL, kbL, kcL)
     b = levant_axis(x1[1], x2[1], xbar1[1], dbar[1], e[1], kaL, kbL, kcL)
     c = levant_axis(x1[2], x2[2], xbar1[2], dbar[2], e[2], kaL, kbL, kcL)

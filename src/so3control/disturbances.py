@@ -15,9 +15,15 @@ integrator stage:
   before the run from ``numpy.random.default_rng(seed)`` on a grid of 1/(20·cutoff) s (at most
   0.01 s) and interpolated linearly, so every integrator stage sees the same continuous signal.
 
-A list or ``a + b`` of terms is their sum. A user callable ``d(t, R, Omega) -> (3,)`` is also
-accepted: the simulator calls it once per integration step and holds its value over the step's
-stages (zero-order hold), which lowers the integrator's order on that term to one.
+A list or ``a + b`` of terms is their sum. Two kinds of user disturbance are accepted too:
+
+- a compiled term: a ``Disturbance`` subclass with a compiled ``law(t, R, Omega, p) -> (3-tuple)``
+  (use ``so3control.jit``; R a row-major 9-tuple, Omega a 3-tuple) and ``params()`` returning its
+  parameters p. The simulator binds the law into the compiled loop and evaluates it at every
+  integrator stage: full speed, full order.
+- a Python callable ``d(t, R, Omega) -> (3,)``: the slow path. The simulator calls it once per
+  integration step with copies of R (3, 3) and Omega (3,), and holds its value over the step's
+  stages (zero-order hold), which lowers the integrator's order on that term to one.
 """
 
 from __future__ import annotations
@@ -31,7 +37,14 @@ from so3control._jit import jit
 from so3control.exceptions import InputError, finite_array
 
 CONSTANT, SINUSOID, RAMP, IMPULSE, GUST = 0, 1, 2, 3, 4
-ROW = 11  # kind, onset, 9 parameters
+ROW = 12  # kind, onset, 9 parameters, a flag (sinusoid: one frequency and phase on every axis)
+
+
+@jit
+def _row(table, i):
+    """Row i of the table as a tuple (no array view per call)."""
+    return (table[i, 0], table[i, 1], table[i, 2], table[i, 3], table[i, 4], table[i, 5], table[i, 6],
+            table[i, 7], table[i, 8], table[i, 9], table[i, 10], table[i, 11])
 
 
 @jit
@@ -50,14 +63,15 @@ def _gust_at(row, t, series):
 
 
 @jit
-def disturbance_t(t, R, Omega, table, series):
-    """Sum of the packed terms at time t (R, Omega unused by the built-in terms); ``series`` holds
-    the pre-drawn gust samples."""
+def table_law(t, R, Omega, p):
+    """Sum of the built-in terms packed by ``pack``, p = (table, series), at time t (R, Omega unused
+    by the built-in terms); ``series`` holds the pre-drawn gust samples."""
+    table, series = p
     dx = 0.0
     dy = 0.0
     dz = 0.0
     for i in range(table.shape[0]):
-        row = table[i]
+        row = _row(table, i)
         if t < row[1]:
             continue
         kind = int(row[0])
@@ -68,7 +82,7 @@ def disturbance_t(t, R, Omega, table, series):
         elif kind == SINUSOID:
             w = 2.0 * math.pi * t
             sx = math.sin(w * row[5] + row[8])
-            if row[6] == row[5] and row[7] == row[5] and row[9] == row[8] and row[10] == row[8]:
+            if row[11] > 0.0:
                 sy = sz = sx  # one frequency and phase on every axis (the paper's): one sine
             else:
                 sy = math.sin(w * row[6] + row[9])
@@ -94,19 +108,38 @@ def disturbance_t(t, R, Omega, table, series):
     return (dx, dy, dz)
 
 
-class Term:
-    """A built-in disturbance term; ``a + b`` gives a ``Sum``."""
+class Disturbance:
+    """A disturbance torque term; ``a + b`` gives a ``Sum``. User terms subclass it with a compiled
+    ``law(t, R, Omega, p)`` and ``params()`` (module docstring); ``onset`` [s] is when it starts
+    (for the metrics before and after it; 0 unless the subclass says otherwise)."""
 
-    def row(self) -> np.ndarray:
+    law = None
+    onset = 0.0
+
+    def params(self):
         raise NotImplementedError
 
     def __add__(self, other):
         return Sum(as_terms(self) + as_terms(other))
 
     def __call__(self, t: float, R=None, Omega=None) -> np.ndarray:
-        """d at time t [N·m], shape (3,)."""
-        table, series = pack([self], float(t) + 1.0)
-        return np.array(disturbance_t(float(t), (0.0,) * 9, (0.0,) * 3, table, series))
+        """d at time t [N·m], shape (3,), for the state R (3, 3), Omega (3,) (default: identity, rest)."""
+        R = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0) if R is None else tuple(np.asarray(R, float).reshape(9))
+        Omega = (0.0, 0.0, 0.0) if Omega is None else tuple(np.asarray(Omega, float).reshape(3))
+        return np.array(type(self).law(float(t), R, Omega, self.params()))
+
+
+class Term(Disturbance):
+    """A built-in term: one row of the table that ``table_law`` sums."""
+
+    law = table_law
+
+    def row(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def __call__(self, t: float, R=None, Omega=None) -> np.ndarray:
+        """d at time t [N·m], shape (3,) (built-in terms depend on t alone)."""
+        return np.array(table_law(float(t), (0.0,) * 9, (0.0,) * 3, pack([self], float(t) + 1.0)))
 
 
 def _vec(name, v):
@@ -130,7 +163,7 @@ class Constant(Term):
         object.__setattr__(self, "onset", float(finite_array("onset", self.onset, ())))
 
     def row(self):
-        return np.concatenate([[CONSTANT, self.onset], self.value, np.zeros(6)])
+        return np.concatenate([[CONSTANT, self.onset], self.value, np.zeros(7)])
 
 
 @dataclass(frozen=True)
@@ -148,7 +181,8 @@ class Sinusoid(Term):
         object.__setattr__(self, "onset", float(finite_array("onset", self.onset, ())))
 
     def row(self):
-        return np.concatenate([[SINUSOID, self.onset], self.amplitude, self.frequency, self.phase])
+        same = np.all(self.frequency == self.frequency[0]) and np.all(self.phase == self.phase[0])
+        return np.concatenate([[SINUSOID, self.onset], self.amplitude, self.frequency, self.phase, [float(same)]])
 
 
 def _nonneg(name, v):
@@ -172,7 +206,7 @@ class Ramp(Term):
         object.__setattr__(self, "duration", _nonneg("duration", self.duration))
 
     def row(self):
-        return np.concatenate([[RAMP, self.onset], self.slope, [self.duration], np.zeros(5)])
+        return np.concatenate([[RAMP, self.onset], self.slope, [self.duration], np.zeros(6)])
 
 
 @dataclass(frozen=True)
@@ -192,7 +226,7 @@ class Impulse(Term):
         object.__setattr__(self, "width", w)
 
     def row(self):
-        return np.concatenate([[IMPULSE, self.onset], self.impulse, [self.width], np.zeros(5)])
+        return np.concatenate([[IMPULSE, self.onset], self.impulse, [self.width], np.zeros(6)])
 
 
 @dataclass(frozen=True)
@@ -232,26 +266,26 @@ class Gust(Term):
         return x
 
     def row(self):
-        return np.array([GUST, self.onset, *self.std, self.spacing, 0.0, 0.0, self.cutoff, 0.0, 0.0])  # 6, 7: offset, n
+        return np.array([GUST, self.onset, *self.std, self.spacing, 0.0, 0.0, self.cutoff, 0.0, 0.0, 0.0])  # 6, 7: offset, n
 
 
 @dataclass(frozen=True)
-class Sum(Term):
-    """The sum of several built-in terms."""
+class Sum(Disturbance):
+    """The sum of several terms (built-in or compiled user terms)."""
 
     terms: tuple
 
-    def row(self):
-        raise TypeError("a Sum has several rows: use pack()")
+    def __call__(self, t: float, R=None, Omega=None) -> np.ndarray:
+        return sum((term(t, R, Omega) for term in self.terms), np.zeros(3))
 
 
 def as_terms(d) -> list:
-    """Flatten None, a term, a Sum or a list of them into a list of built-in terms."""
+    """Flatten None, a term, a Sum or a list of them into a list of terms."""
     if d is None:
         return []
     if isinstance(d, Sum):
         return list(d.terms)
-    if isinstance(d, Term):
+    if isinstance(d, Disturbance):
         return [d]
     if isinstance(d, (list, tuple)):
         out = []
@@ -261,11 +295,16 @@ def as_terms(d) -> list:
     raise InputError(f"`disturbance` must be built-in terms or a callable d(t, R, Omega), got {type(d).__name__}")
 
 
-def pack(terms, t_end: float) -> tuple[np.ndarray, np.ndarray]:
-    """(table (n_terms, ROW), gust samples (m, 3)) for the compiled loop over [0, t_end]."""
+def pack(terms, t_end: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(table (n_terms, ROW), gust samples (m, 3)) of the built-in terms among ``terms``, for the
+    compiled loop over [0, t_end] (gusts are drawn up to t_end: required when there is a gust)."""
     rows, series = [], [np.zeros((0, 3))]
     offset = 0
     for term in as_terms(terms):
+        if not isinstance(term, Term):
+            continue
+        if isinstance(term, Gust) and t_end is None:
+            raise ValueError("pack: a gust needs t_end, the end of the drawn signal")
         row = term.row()
         if isinstance(term, Gust):
             x = term.samples(t_end)

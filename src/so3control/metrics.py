@@ -154,3 +154,28 @@ def summarize(result, disturbance_onset=None, settle_fraction=0.02) -> dict:
             "dhat_error_rms_after_onset": estimation_error_rms(t, result.d, result.dhat, after),
         })
     return out
+
+
+def log_metrics(result, settle_fraction=0.02) -> dict:
+    """The metrics that only the log can give (the loop's own, every step, are in
+    ``result.loop_metrics``): the initial error, the chattering index and largest |dtau/dt| of the
+    logged samples, and around the disturbance onset the largest error before it, the RMS error
+    after it and the RMS error of the disturbance estimate after it."""
+    t = result.t
+    if len(t) == 0:
+        return {}
+    ang = error_angle_deg(result.psi)
+    out = {
+        "initial_error_deg": float(ang[0]),
+        "chattering_index_log": chattering_index(t, result.tau),
+        "max_abs_dtau": max_abs(t, result.dtau) if not np.all(np.isnan(result.dtau)) else float("nan"),
+    }
+    onset = result.disturbance_onset
+    if onset is not None:
+        after = (onset, None)  # every function here is NaN on an empty window
+        out.update({
+            "max_error_before_onset_deg": max_abs(t, ang, (None, onset)),
+            "rms_error_after_onset_deg": rms(t, ang, after),
+            "dhat_error_rms_after_onset": estimation_error_rms(t, result.d, result.dhat, after),
+        })
+    return out

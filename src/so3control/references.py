@@ -7,11 +7,13 @@ every reference returns the four together, in closed form:
 - ``EulerZYXProfile``: each ZYX Euler angle (yaw, pitch, roll) is
   offset + rate·t + Σ amplitude·sin(2π·frequency·t + phase); the body rate and its two
   derivatives follow from the angles' derivatives by exact Taylor-jet arithmetic.
-- any object with ``evaluate(t) -> (R_d, Omega_d, dOmega_d, ddOmega_d)`` (numpy (3, 3), (3,),
-  (3,), (3,)). The simulator samples it on the integrator's stage times, chunk by chunk, and the
-  compiled loop reads that table.
-
-Compiled evaluation: ``reference_t(kind, p, t)`` with the parameters packed by ``pack()``.
+- a user's compiled reference: a ``Reference`` subclass with a compiled ``law(t, p)`` (use
+  ``so3control.jit``) returning (R_d, Omega_d, dOmega_d, ddOmega_d) as tuples (a 9-tuple R_d,
+  row-major, and 3-tuples), and ``params()`` returning its parameters ``p`` (numbers, tuples or
+  arrays). The simulator binds the law into the compiled loop: it runs at full speed.
+- any other object with ``evaluate(t) -> (R_d, Omega_d, dOmega_d, ddOmega_d)`` (numpy (3, 3),
+  (3,), (3,), (3,)): the slow path. The simulator samples it in Python on the integrator's stage
+  times, chunk by chunk, and the compiled loop reads that table (``Tabulated``).
 """
 
 from __future__ import annotations
@@ -26,7 +28,6 @@ from so3control._jit import jit
 from so3control.exceptions import InputError, finite_array, rotation_matrix
 from so3control.so3 import R_from_euler_zyx_t
 
-CONSTANT, EULER_ZYX, TABLE = 0, 1, 2
 AXES = ("yaw", "pitch", "roll")
 
 
@@ -87,21 +88,28 @@ def _angle_derivs(p, t, axis):
 
 
 @jit
-def reference_t(kind, p, t):
-    """(R_d, Omega_d, dOmega_d, ddOmega_d) at time t for a packed reference."""
-    if kind == CONSTANT:
-        z = (0.0, 0.0, 0.0)
-        return _la.mat_at(p, 0), z, z, z
-    if kind == EULER_ZYX:
-        y = _angle_derivs(p, t, 0)
-        th = _angle_derivs(p, t, 1)
-        ph = _angle_derivs(p, t, 2)
-        ang = ((y[0], y[1], y[2]), (th[0], th[1], th[2]), (ph[0], ph[1], ph[2]))
-        dang = ((y[1], y[2], y[3]), (th[1], th[2], th[3]), (ph[1], ph[2], ph[3]))
-        jp, jq, jr = _euler_body_rate_jets(ang, dang)
-        R_d = R_from_euler_zyx_t(y[0], th[0], ph[0])
-        return R_d, (jp[0], jq[0], jr[0]), (jp[1], jq[1], jr[1]), (jp[2], jq[2], jr[2])
-    # TABLE: p = [t0, spacing, n, then n rows of 18 values]; nearest tabulated time
+def constant_law(t, p):
+    """A fixed R_d (p, a 9-tuple), at rest."""
+    z = (0.0, 0.0, 0.0)
+    return p, z, z, z
+
+
+@jit
+def euler_zyx_law(t, p):
+    """The Euler-angle profile packed by ``EulerZYXProfile.params``, with exact rate jets."""
+    y = _angle_derivs(p, t, 0)
+    th = _angle_derivs(p, t, 1)
+    ph = _angle_derivs(p, t, 2)
+    ang = ((y[0], y[1], y[2]), (th[0], th[1], th[2]), (ph[0], ph[1], ph[2]))
+    dang = ((y[1], y[2], y[3]), (th[1], th[2], th[3]), (ph[1], ph[2], ph[3]))
+    jp, jq, jr = _euler_body_rate_jets(ang, dang)
+    R_d = R_from_euler_zyx_t(y[0], th[0], ph[0])
+    return R_d, (jp[0], jq[0], jr[0]), (jp[1], jq[1], jr[1]), (jp[2], jq[2], jr[2])
+
+
+@jit
+def table_law(t, p):
+    """A tabulated reference, p = [t0, spacing, n, then n rows of 18 values]; nearest tabulated time."""
     i = int(round((t - p[0]) / p[1]))
     n = int(p[2])
     if i < 0:
@@ -116,16 +124,16 @@ def reference_t(kind, p, t):
 
 
 class Reference:
-    """Base class: subclasses give ``kind`` and ``pack()``, or override ``evaluate``."""
+    """Base class of compiled references: subclasses give ``law`` (compiled) and ``params()``."""
 
-    kind = TABLE
+    law = None
 
-    def pack(self) -> np.ndarray:
+    def params(self):
         raise NotImplementedError
 
     def evaluate(self, t: float):
         """(R_d (3, 3), Omega_d (3,) [rad/s], dOmega_d (3,) [rad/s²], ddOmega_d (3,) [rad/s³])."""
-        R_d, W, dW, ddW = reference_t(self.kind, self.pack(), float(t))
+        R_d, W, dW, ddW = type(self).law(float(t), self.params())
         return _la.as_array(R_d), _la.as_array(W), _la.as_array(dW), _la.as_array(ddW)
 
 
@@ -136,13 +144,13 @@ class ConstantAttitude(Reference):
 
     R_d: np.ndarray
     project: bool = False
-    kind = CONSTANT
+    law = constant_law
 
     def __post_init__(self):
         object.__setattr__(self, "R_d", rotation_matrix("reference.R", self.R_d, self.project))
 
-    def pack(self) -> np.ndarray:
-        return self.R_d.reshape(9).copy()
+    def params(self):
+        return _la.mat(self.R_d)
 
 
 @dataclass(frozen=True)
@@ -171,20 +179,32 @@ class EulerZYXProfile(Reference):
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     rate: np.ndarray = field(default_factory=lambda: np.zeros(3))
     terms: tuple[SineTerm, ...] = ()
-    kind = EULER_ZYX
+    law = euler_zyx_law
 
     def __post_init__(self):
         object.__setattr__(self, "offset", finite_array("offset", self.offset, (3,)))
         object.__setattr__(self, "rate", finite_array("rate", self.rate, (3,)))
         object.__setattr__(self, "terms", tuple(self.terms))
 
-    def pack(self) -> np.ndarray:
+    def params(self) -> np.ndarray:
         rows = [[AXES.index(s.axis), s.amplitude, s.frequency, s.phase] for s in self.terms]
         return np.concatenate([self.offset, self.rate, [len(rows)], np.ravel(rows)]).astype(float)
 
 
+class Tabulated(Reference):
+    """A user reference without a compiled law, sampled in Python (see ``tabulate``): the slow path."""
+
+    law = table_law
+
+    def __init__(self, table: np.ndarray):
+        self.table = table
+
+    def params(self) -> np.ndarray:
+        return self.table
+
+
 def tabulate(reference, times: np.ndarray) -> np.ndarray:
-    """Pack a user reference (any ``evaluate(t)``) sampled at evenly spaced ``times`` as a TABLE."""
+    """Pack a user reference (any ``evaluate(t)``) sampled at evenly spaced ``times`` as a table."""
     rows = np.empty((len(times), 18))
     for i, t in enumerate(times):
         R_d, W, dW, ddW = reference.evaluate(float(t))
@@ -196,10 +216,11 @@ def tabulate(reference, times: np.ndarray) -> np.ndarray:
     return np.concatenate([[float(times[0]), spacing, len(times)], rows.ravel()])
 
 
-def packed(reference) -> tuple[int, np.ndarray] | None:
-    """(kind, params) for a built-in reference, None for a user object (tabulated per chunk)."""
-    if isinstance(reference, (ConstantAttitude, EulerZYXProfile)):
-        return reference.kind, reference.pack()
+def is_compiled(reference) -> bool:
+    """True for a reference with a compiled law (built-in or a user's ``Reference`` subclass); False
+    for any other object with ``evaluate(t)`` (tabulated per chunk); an error otherwise."""
+    if isinstance(reference, Reference) and type(reference).law is not None:
+        return True
     if not callable(getattr(reference, "evaluate", None)):
         raise InputError("`reference` must have a method evaluate(t) -> (R_d, Omega_d, dOmega_d, ddOmega_d)")
-    return None
+    return False

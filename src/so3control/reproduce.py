@@ -115,7 +115,7 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=print) -> dict:
         d = out / preset
         d.mkdir(exist_ok=True)
         res.to_csv(d / "timeseries.csv")
-        res.write_metrics(d / "metrics.json", ONSET)
+        res.write_metrics(d / "metrics.json")
         paper_figures(res, d, title=f"preset {preset}")
         rows[preset] = _claims(res, fine, dt)
         summary[preset] = {"claims": {c.number: bool(c.holds) for c in rows[preset]}, "gains": scen.controller.gains.as_dict(),

@@ -1,12 +1,16 @@
 """The result of a simulation: the decimated log, the loop's metrics, and a status.
 
-``SimulationResult`` keeps data apart from export and plotting: ``to_csv`` writes the log,
-``summary()`` computes the standard metrics (``metrics`` module), ``plotting`` draws it.
+``SimulationResult`` keeps data apart from export and plotting: ``to_arrow``/``to_pandas`` give
+the log as a table, ``write_log`` writes it (CSV or Parquet, by pyarrow), ``summary()`` gathers
+the metrics (``metrics`` module), ``plot`` draws into given axes (``plotting``).
+
+Status: one vocabulary across the package, ``STATUSES``: "ok" (the run completed), "diverged"
+(|Omega| exceeded the limit or a state became non-finite; the message says when). Sweeps add
+"invalid" for a trial whose drawn parameters were rejected before it ran.
 """
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from dataclasses import dataclass, field
@@ -14,27 +18,34 @@ from pathlib import Path
 
 import numpy as np
 
-SUCCESS, DIVERGED = 0, 1
+SUCCESS, DIVERGED, INVALID = "ok", "diverged", "invalid"
+STATUSES = (SUCCESS, DIVERGED, INVALID)
+LOG_FORMATS = ("csv", "parquet")
 
 
 @dataclass
 class SimulationResult:
     """Decimated log ``data`` (n_rows, len(columns)) and what the run measured.
 
-    Columns (units): t [s]; e_R [-] and e_Omega [rad/s] of (2); tau [N·m]; dtau [N·m/s] (NaN where
-    the controller has none); d [N·m] the true disturbance; dhat [N·m] the estimate (NaN where
-    none); psi = Ψ of (4) [-]. ``loop_metrics`` are accumulated at every integration step.
+    Columns (units; ``simulator.COLUMNS``): t [s]; the attitude q (quat_wxyz, R body to inertial)
+    and Omega [rad/s] (body); the reference's qd (quat_wxyz) and Omega_d [rad/s]; e_R [-] and
+    e_Omega [rad/s] of (2); tau, the commanded torque, and tau_applied, what the body receives
+    [N·m]; dtau [N·m/s] (NaN where the controller has none); d [N·m] the true disturbance; dhat
+    [N·m] the estimate (NaN where none); psi = Ψ of (4) [-]; then the actuator's state (rotor
+    speeds ``rotor_1..4`` [rad/s] of a quadrotor mixer with motor lag). ``loop_metrics`` are
+    accumulated at every integration step; ``disturbance_onset`` [s] is None without disturbance.
     """
 
     columns: tuple[str, ...]
     data: np.ndarray
-    status: int = SUCCESS
+    status: str = SUCCESS
     message: str = "completed"
     loop_metrics: dict[str, float] = field(default_factory=dict)
     info: dict = field(default_factory=dict)
     final_R: np.ndarray | None = None  # (3, 3) attitude at the end (or at the last finite step)
     final_Omega: np.ndarray | None = None  # (3,) [rad/s]
     final_controller_state: np.ndarray | None = None
+    disturbance_onset: float | None = None
 
     @property
     def success(self) -> bool:
@@ -79,39 +90,119 @@ class SimulationResult:
         return self.column("psi")
 
     @property
+    def quat_wxyz(self) -> np.ndarray:
+        """The attitude as unit quaternions (w, x, y, z), w ≥ 0, shape (n, 4)."""
+        return np.column_stack([self.column(f"q_{a}") for a in "wxyz"])
+
+    @property
+    def R(self) -> np.ndarray:
+        """The attitude R (body to inertial), shape (n, 3, 3)."""
+        return _rotations(self.quat_wxyz)
+
+    @property
+    def R_d(self) -> np.ndarray:
+        """The desired attitude, shape (n, 3, 3)."""
+        return _rotations(np.column_stack([self.column(f"qd_{a}") for a in "wxyz"]))
+
+    @property
+    def Omega(self) -> np.ndarray:
+        return self._vec("Omega")
+
+    @property
+    def Omega_d(self) -> np.ndarray:
+        return self._vec("Omegad")
+
+    @property
+    def tau_applied(self) -> np.ndarray:
+        return self._vec("tau_applied")
+
+    @property
     def error_angle_deg(self) -> np.ndarray:
         """Attitude error angle [deg] from Ψ = 1 − cos(angle)."""
         return np.degrees(np.arccos(np.clip(1.0 - self.psi, -1.0, 1.0)))
 
-    def to_csv(self, path) -> Path:
-        """Write the log as CSV with a header row of ``columns``; NaN is written as ``nan``."""
+    # -- the log as data ----------------------------------------------------------------------
+
+    def to_arrow(self):
+        """The log as a ``pyarrow.Table``, one float64 column per entry of ``columns``."""
+        import pyarrow as pa
+
+        return pa.table({name: self.data[:, i] for i, name in enumerate(self.columns)})
+
+    def to_pandas(self):
+        """The log as a ``pandas.DataFrame`` indexed by t [s] (needs pandas)."""
+        try:
+            import pandas  # noqa: F401
+        except ImportError:
+            raise ImportError("to_pandas() needs pandas: pip install pandas (or use to_arrow())") from None
+        return self.to_arrow().to_pandas().set_index("t")
+
+    def write_log(self, path, format: str | None = None) -> Path:
+        """Write the log by pyarrow: ``format`` "csv" (a header row of ``columns``; every float
+        with the digits to read it back exactly; NaN as ``nan``) or "parquet"; by default from the
+        file's suffix (.parquet, else CSV). Written to a temporary file, then renamed."""
         path = Path(path)
+        fmt = format or ("parquet" if path.suffix == ".parquet" else "csv")
+        if fmt not in LOG_FORMATS:
+            from so3control.exceptions import InputError
+
+            raise InputError(f"log format {fmt!r} is not one of {', '.join(LOG_FORMATS)}")
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(path.suffix + ".part")
-        with open(tmp, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(self.columns)
-            for row in self.data:
-                w.writerow([repr(float(x)) if math.isfinite(x) else "nan" for x in row])
+        table = self.to_arrow()
+        if fmt == "parquet":
+            import pyarrow.parquet as pq
+
+            pq.write_table(table, tmp)
+        else:
+            import pyarrow.csv as pacsv
+
+            pacsv.write_csv(table, tmp)
         tmp.replace(path)
         return path
 
-    def summary(self, disturbance_onset: float | None = None) -> dict:
-        """Status and the standard metrics of this run (see ``metrics.summarize``)."""
-        from so3control.metrics import summarize
+    def to_csv(self, path) -> Path:
+        """Write the log as CSV (``write_log``)."""
+        return self.write_log(path, "csv")
 
-        out = {"status": "ok" if self.success else "diverged", "message": self.message}
-        out.update(summarize(self, disturbance_onset))
+    def to_parquet(self, path) -> Path:
+        """Write the log as Parquet (``write_log``)."""
+        return self.write_log(path, "parquet")
+
+    def plot(self, ax=None, quantity: str = "error_angle_deg"):
+        """Draw one quantity against t into ``ax`` (a new figure when None) and return the axes."""
+        from so3control.plotting import plot_result
+
+        return plot_result(self, ax=ax, quantity=quantity)
+
+    # -- metrics -------------------------------------------------------------------------------
+
+    def summary(self) -> dict:
+        """Status, the run's settings, its in-loop metrics (every step) and the metrics only the
+        log has (``metrics.log_metrics``), each computed once."""
+        from so3control.metrics import log_metrics
+
+        out = {"status": self.status, "message": self.message, **self.info,
+               "disturbance_onset": self.disturbance_onset}
         out.update(self.loop_metrics)
-        out.update(self.info)
+        out.update(log_metrics(self))
         return out
 
-    def write_metrics(self, path, disturbance_onset: float | None = None) -> Path:
+    def write_metrics(self, path) -> Path:
         path = Path(path)
         tmp = path.with_suffix(path.suffix + ".part")
-        tmp.write_text(json.dumps(_jsonable(self.summary(disturbance_onset)), indent=2) + "\n")
+        tmp.write_text(json.dumps(_jsonable(self.summary()), indent=2) + "\n")
         tmp.replace(path)
         return path
+
+
+def _rotations(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
 
 
 def _jsonable(x):

@@ -19,10 +19,15 @@ Control, two ways:
 Between the controller and the plant sits an actuator model (``actuators``): ideal, per-axis
 saturation, or a quadrotor X mixer with rotor limits and motor lag (rotor speeds are plant states).
 
-Logs are decimated to ``log_interval``; the columns are ``COLUMNS``. The loop also accumulates, at
-every step the metrics of ``LOOP_METRICS`` (largest step-to-step change of tau and of dtau/dt, total
-variation of tau, effort, error angles, threshold crossings), so that no full-rate log is needed:
-a sweep keeps one row per trial.
+The loop is composed of the run's components (controller, reference, disturbance terms, actuator;
+``_kernel``): each combination is compiled once, with its components inlined, and kept on disk.
+
+Logs are decimated to ``log_interval``; the columns are ``COLUMNS`` (the whole state, the reference,
+the errors, commanded and applied torque, the disturbance and its estimate), then the actuator's
+state (``rotor_1`` ... ``rotor_4`` [rad/s] for a quadrotor mixer with motor lag). The loop also
+accumulates, at every step, the metrics of ``LOOP_METRICS`` (largest step-to-step change of tau and
+of dtau/dt, total variation of tau, effort, error angles, threshold crossings), so that no
+full-rate log is needed: a sweep keeps one row per trial.
 """
 
 from __future__ import annotations
@@ -32,19 +37,19 @@ import math
 import numpy as np
 
 from so3control import _la
-from so3control._jit import jit
-from so3control.actuators import applied_torque_t, rotor_speed_rates_t
-from so3control.attitude_error import Psi_t, e_Omega_t, e_R_t
-from so3control.controllers._dispatch import controller_t
-from so3control.disturbances import disturbance_t
+from so3control import disturbances as dist_mod
+from so3control import references as ref_mod
+from so3control._kernel import kernel
 from so3control.exceptions import InputError, finite_array, positive
-from so3control.plant import dOmega_t
-from so3control.references import reference_t
-from so3control.so3 import exp_t, rotation_angle_t
+from so3control.so3 import rotation_angle_t
 
 COLUMNS = (
-    "t", "eR_x", "eR_y", "eR_z", "eOmega_x", "eOmega_y", "eOmega_z", "tau_x", "tau_y", "tau_z",
-    "dtau_x", "dtau_y", "dtau_z", "d_x", "d_y", "d_z", "dhat_x", "dhat_y", "dhat_z", "psi",
+    "t", "q_w", "q_x", "q_y", "q_z", "Omega_x", "Omega_y", "Omega_z",  # attitude (quat_wxyz), body rate [rad/s]
+    "qd_w", "qd_x", "qd_y", "qd_z", "Omegad_x", "Omegad_y", "Omegad_z",  # R_d (quat_wxyz), Omega_d [rad/s]
+    "eR_x", "eR_y", "eR_z", "eOmega_x", "eOmega_y", "eOmega_z",  # e_R [-], e_Omega [rad/s] (2)
+    "tau_x", "tau_y", "tau_z", "tau_applied_x", "tau_applied_y", "tau_applied_z",  # commanded, applied [N·m]
+    "dtau_x", "dtau_y", "dtau_z", "d_x", "d_y", "d_z", "dhat_x", "dhat_y", "dhat_z",  # [N·m/s], d, d̄ [N·m]
+    "psi",  # Ψ (4) [-]
 )  # fmt: skip
 METHODS = {"rk4": 0, "euler": 1}
 CONTROL_MODES = ("continuous", "sampled")
@@ -55,7 +60,7 @@ LOOP_METRICS = (
     "effort",  # ∫ |tau|² dt [N²·m²·s]
     "max_error_deg",  # max attitude error angle [deg]
     "error_sq_integral",  # ∫ θ² dt [deg²·s]
-    "peak_error_after_onset_deg",  # max θ for t ≥ onset [deg]
+    "peak_error_after_onset_deg",  # max θ for t ≥ onset [deg] (NaN: no step after the onset)
     "last_above_threshold_before_onset",  # end of the last step with θ > threshold, t < onset [s]
     "last_above_threshold_after_onset",  # the same for t ≥ onset [s]
     "max_abs_tau",  # max over steps of max_i |tau_i| (commanded) [N·m]
@@ -66,216 +71,10 @@ DERIVED_METRICS = ("final_error_deg", "rms_error_deg", "settling_threshold_deg",
 METRIC_NAMES = LOOP_METRICS + DERIVED_METRICS  # the keys of SimulationResult.loop_metrics, in order
 OMEGA_LIMIT = 1e4  # |Omega| [rad/s] beyond which a run is declared diverged
 
-# -- compiled loop ----------------------------------------------------------------------------
 
-
-@jit
-def dexpinv_t(theta, Omega):
-    """θ' for R = R0 exp(hat θ) with body rate Omega: Omega + ½ θ×Omega + (1/12) θ×(θ×Omega) + O(θ³)."""
-    c1 = _la.cross(theta, Omega)
-    return _la.add(Omega, _la.add(_la.scale(0.5, c1), _la.scale(1.0 / 12.0, _la.cross(theta, c1))))
-
-
-@jit
-def _stage(t, R, Omega, x, nc, ctrl_kind, cp, torque_state, ref_kind, rp, dist, series, d_extra, J, Jinv,
-           act_kind, ap, dx, aux, tau_hold, sampled, alpha):
-    """Closed-loop right-hand side at one stage. x = (controller state (nc), rotor speeds); dx gets
-    dx/dt (zero for the controller's part when it is sampled). Returns (tau_cmd, tau_applied, d,
-    dOmega)."""
-    # x and dx are passed whole (the controller reads and writes only its first nc entries): no views
-    R_d, W_d, dW_d, ddW_d = reference_t(ref_kind, rp, t)
-    d = _la.add(disturbance_t(t, R, Omega, dist, series), d_extra)
-    if sampled:
-        tau = tau_hold
-        for i in range(nc):
-            dx[i] = 0.0
-    else:
-        if torque_state >= 0:  # the controller integrates its torque: tell it what the body receives
-            _la.store(aux, 6, applied_torque_t(act_kind, ap, _la.vec_at(x, torque_state), x, nc))
-        tau = _control(ctrl_kind, t, R, Omega, R_d, W_d, dW_d, ddW_d, x, cp, dx, aux, alpha)
-    tau_a = applied_torque_t(act_kind, ap, tau, x, nc)
-    rotor_speed_rates_t(act_kind, ap, tau, x, dx, nc)
-    return tau, tau_a, d, dOmega_t(Omega, tau_a, d, J, Jinv)
-
-
-@jit
-def _control(ctrl_kind, t, R, Omega, R_d, W_d, dW_d, ddW_d, x, cp, dx, aux, alpha):
-    """The controller on the normalised body J/alpha (``Controller``): torque, d̄ and dtau/dt × alpha."""
-    for i in range(6, 9):
-        aux[i] /= alpha
-    tau = controller_t(ctrl_kind, t, R, Omega, R_d, W_d, dW_d, ddW_d, x, cp, dx, aux)
-    for i in range(6):
-        aux[i] *= alpha
-    return _la.scale(alpha, tau)
-
-
-@jit
-def _measure(R, Omega, k_s, noise, delay, meas):
-    """What the controller reads at control sample k_s: noisy, and delay samples old."""
-    if noise.shape[0] > 0:
-        R = _la.matmul(R, exp_t(_la.vec_at(noise[k_s], 0)))
-        Omega = _la.add(Omega, _la.vec_at(noise[k_s], 3))
-    if delay == 0:
-        return R, Omega
-    slot = k_s % (delay + 1)
-    _la.store(meas[slot], 0, R)
-    _la.store(meas[slot], 9, Omega)
-    old = meas[(k_s - delay) % (delay + 1)] if k_s >= delay else meas[0]
-    return _la.mat_at(old, 0), _la.vec_at(old, 9)
-
-
-@jit
-def _log_row(out, t, R, Omega, tau, d, aux, ref_kind, rp):
-    R_d, W_d, dW_d, ddW_d = reference_t(ref_kind, rp, t)
-    out[0] = t
-    _la.store(out, 1, e_R_t(R, R_d))
-    _la.store(out, 4, e_Omega_t(R, R_d, Omega, W_d))
-    _la.store(out, 7, tau)
-    for i in range(3):
-        out[10 + i] = aux[i]  # dtau/dt
-        out[16 + i] = aux[3 + i]  # d̄
-    _la.store(out, 13, d)
-    out[19] = Psi_t(R, R_d)
-
-
-@jit
-def _accumulate(metrics, prev, tau, aux, h, t, angle, mp, Omega):
-    """Per-step metrics (LOOP_METRICS). prev holds last step's tau, dtau and a 'has previous' flag;
-    mp = (disturbance onset [s], settling threshold [deg])."""
-    if prev[6] > 0.0:
-        jt = 0.0
-        jd = 0.0
-        tv = 0.0
-        for i in range(3):
-            dt_i = abs(tau[i] - prev[i])
-            jt = max(jt, dt_i)
-            tv += dt_i * dt_i
-            jd = max(jd, abs(aux[i] - prev[3 + i]))
-        metrics[0] = max(metrics[0], jd)  # NaN-free: max(x, NaN) keeps x
-        metrics[1] = max(metrics[1], jt)
-        metrics[2] += math.sqrt(tv)
-    metrics[3] += h * _la.dot(tau, tau)
-    for i in range(3):
-        prev[i] = tau[i]
-        prev[3 + i] = aux[i]
-    prev[6] = 1.0
-    deg = math.degrees(angle)
-    metrics[4] = max(metrics[4], deg)
-    metrics[5] += h * deg * deg
-    after = t >= mp[0]
-    if after:
-        metrics[6] = max(metrics[6], deg)
-    if deg > mp[1]:
-        if after:
-            metrics[8] = t + h
-        else:
-            metrics[7] = t + h
-    metrics[9] = max(metrics[9], abs(tau[0]), abs(tau[1]), abs(tau[2]))
-    metrics[10] = max(metrics[10], _la.norm(Omega))
-
-
-@jit
-def run_chunk(y, t0, h, n_steps, step0, method, sampled, sample_every, T_ctrl, ctrl_kind, cp, nc, torque_state,
-              ref_kind, rp, dist, series, d_extra, J, Jinv, act_kind, ap, na, noise, delay, meas,
-              log_every, log, log_i, log_final, tau_hold, aux, metrics, prev, mp):
-    """Advance y = (R (9), Omega (3), controller state (nc), rotor speeds (na)) by n_steps steps of h.
-
-    Steps are numbered from step0 (t = t0 at step0). Returns (status, t, rows logged so far):
-    status 0 ok, 1 diverged (y keeps the last finite state). tau_hold, aux, meas and prev carry
-    the sampled torque, (dtau, d̄, applied torque), the delayed measurements and the metrics'
-    memory from chunk to chunk.
-    """
-    R = _la.mat_at(y, 0)
-    Omega = _la.vec_at(y, 9)
-    nx = nc + na
-    x = y[12 : 12 + nx].copy()
-    xtmp = np.empty(nx)
-    k1 = np.zeros(nx)
-    k2 = np.zeros(nx)
-    k3 = np.zeros(nx)
-    k4 = np.zeros(nx)
-    th = (tau_hold[0], tau_hold[1], tau_hold[2])
-    t = t0
-    for k in range(n_steps):
-        step = step0 + k
-        t = t0 + k * h
-        if sampled and step % sample_every == 0:
-            R_m, W_m = _measure(R, Omega, step // sample_every, noise, delay, meas)
-            R_d, W_d, dW_d, ddW_d = reference_t(ref_kind, rp, t)
-            if torque_state >= 0:
-                _la.store(aux, 6, applied_torque_t(act_kind, ap, _la.vec_at(x, torque_state), x, nc))
-            th = _control(ctrl_kind, t, R_m, W_m, R_d, W_d, dW_d, ddW_d, x, cp, k1, aux, mp[2])
-            for i in range(nc):
-                x[i] += T_ctrl * k1[i]
-        tau, tau_a, d, a1 = _stage(t, R, Omega, x, nc, ctrl_kind, cp, torque_state, ref_kind, rp, dist,
-                                   series, d_extra, J, Jinv, act_kind, ap, k1, aux, th, sampled, mp[2])
-        if step % log_every == 0:
-            _log_row(log[log_i], t, R, Omega, tau, d, aux, ref_kind, rp)
-            log_i += 1
-        R_d, W_d, dW_d, ddW_d = reference_t(ref_kind, rp, t)
-        _accumulate(metrics, prev, tau, aux, h, t, rotation_angle_t(_la.matTmul(R_d, R)), mp, Omega)
-        if method == 0:  # RKMK4
-            th2 = _la.scale(0.5 * h, Omega)
-            R2 = _la.matmul(R, exp_t(th2))
-            W2 = _la.axpy(0.5 * h, a1, Omega)
-            for i in range(nx):
-                xtmp[i] = x[i] + 0.5 * h * k1[i]
-            _, _, _, a2 = _stage(t + 0.5 * h, R2, W2, xtmp, nc, ctrl_kind, cp, torque_state, ref_kind, rp,
-                                 dist, series, d_extra, J, Jinv, act_kind, ap, k2, aux, th, sampled, mp[2])
-            K2 = dexpinv_t(th2, W2)
-            th3 = _la.scale(0.5 * h, K2)
-            R3 = _la.matmul(R, exp_t(th3))
-            W3 = _la.axpy(0.5 * h, a2, Omega)
-            for i in range(nx):
-                xtmp[i] = x[i] + 0.5 * h * k2[i]
-            _, _, _, a3 = _stage(t + 0.5 * h, R3, W3, xtmp, nc, ctrl_kind, cp, torque_state, ref_kind, rp,
-                                 dist, series, d_extra, J, Jinv, act_kind, ap, k3, aux, th, sampled, mp[2])
-            K3 = dexpinv_t(th3, W3)
-            th4 = _la.scale(h, K3)
-            R4 = _la.matmul(R, exp_t(th4))
-            W4 = _la.axpy(h, a3, Omega)
-            for i in range(nx):
-                xtmp[i] = x[i] + h * k3[i]
-            _, _, _, a4 = _stage(t + h, R4, W4, xtmp, nc, ctrl_kind, cp, torque_state, ref_kind, rp,
-                                 dist, series, d_extra, J, Jinv, act_kind, ap, k4, aux, th, sampled, mp[2])
-            K4 = dexpinv_t(th4, W4)
-            theta = _la.scale(h / 6.0, _la.add(_la.add(Omega, K4), _la.scale(2.0, _la.add(K2, K3))))
-            R = _la.matmul(R, exp_t(theta))
-            Omega = _la.add(Omega, _la.scale(h / 6.0, _la.add(_la.add(a1, a4), _la.scale(2.0, _la.add(a2, a3)))))
-            for i in range(nx):
-                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        else:  # explicit Euler, R by the exponential map
-            R = _la.matmul(R, exp_t(_la.scale(h, Omega)))
-            Omega = _la.axpy(h, a1, Omega)
-            for i in range(nx):
-                x[i] += h * k1[i]
-        bad = not (abs(Omega[0]) + abs(Omega[1]) + abs(Omega[2]) < OMEGA_LIMIT)
-        for i in range(nx):
-            if not math.isfinite(x[i]):
-                bad = True
-        if bad:
-            for i in range(3):
-                tau_hold[i] = th[i]
-            return 1, t + h, log_i
-        _la.store(y, 0, R)
-        _la.store(y, 9, Omega)
-        for i in range(nx):
-            y[12 + i] = x[i]
-    t_end = t0 + n_steps * h
-    if log_final and (step0 + n_steps) % log_every == 0:
-        if sampled and (step0 + n_steps) % sample_every == 0:
-            R_m, W_m = _measure(R, Omega, (step0 + n_steps) // sample_every, noise, delay, meas)
-            R_d, W_d, dW_d, ddW_d = reference_t(ref_kind, rp, t_end)
-            if torque_state >= 0:
-                _la.store(aux, 6, applied_torque_t(act_kind, ap, _la.vec_at(x, torque_state), x, nc))
-            th = _control(ctrl_kind, t_end, R_m, W_m, R_d, W_d, dW_d, ddW_d, x, cp, k2, aux, mp[2])
-        tau, _, d, _ = _stage(t_end, R, Omega, x, nc, ctrl_kind, cp, torque_state, ref_kind, rp, dist,
-                              series, d_extra, J, Jinv, act_kind, ap, k1, aux, th, sampled, mp[2])
-        _log_row(log[log_i], t_end, R, Omega, tau, d, aux, ref_kind, rp)
-        log_i += 1
-    for i in range(3):
-        tau_hold[i] = th[i]
-    return 0, t_end, log_i
+def _deg_of_psi(psi: float) -> float:
+    """The angle [deg] whose Ψ = 1 − cos θ is psi."""
+    return math.degrees(2.0 * math.asin(math.sqrt(min(max(0.5 * psi, 0.0), 1.0))))
 
 
 # -- Python front -----------------------------------------------------------------------------
@@ -297,8 +96,9 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     """Simulate the closed loop and return a ``SimulationResult``.
 
     controller: a ``Controller`` (its own J is its model; ``J`` here is the plant's) [kg·m²].
-    reference: a built-in reference or any object with ``evaluate(t)``.
-    disturbance: built-in terms (one, a Sum, a list) and/or a callable d(t, R, Omega) -> (3,) [N·m].
+    reference: a built-in or compiled reference, or any object with ``evaluate(t)`` (slow path).
+    disturbance: built-in terms or compiled ``Disturbance`` terms (one, a Sum, a list) and/or one
+    Python callable d(t, R, Omega) -> (3,) [N·m] (slow path: sampled once per step).
     R0 (3, 3), Omega0 (3,) [rad/s]: initial state (identity, zero by default).
     dt [s], duration [s]: fixed step and length (rounded to whole steps); method: rk4 | euler.
     control: continuous | sampled, with control_rate [Hz] for sampled (1/rate a whole number of dt).
@@ -310,16 +110,17 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     initial error angle, or 0.1° when the run starts within 5° of the reference.
 
     A controller that integrates its own torque (the paper's) is told the torque the actuator
-    actually applies (``aux[6:9]``), so its differentiator sees only the disturbance, not the
-    actuator's shortfall; every other controller is fed nothing but the measured state.
+    actually applies, so its differentiator sees only the disturbance, not the actuator's
+    shortfall; every other controller is fed nothing but the measured state.
     """
-    from so3control import disturbances as dist_mod
-    from so3control import references as ref_mod
-    from so3control.actuators import IdealActuator
+    from so3control.actuators import Actuator, IdealActuator
+    from so3control.controllers.base import Controller
     from so3control.exceptions import rotation_matrix, spd_matrix
     from so3control.results import DIVERGED, SUCCESS, SimulationResult
     from so3control.sensors import Sensors
 
+    if not isinstance(controller, Controller):
+        raise InputError(f"`controller` must be a so3control Controller, got {type(controller).__name__}")
     J = spd_matrix("J", J)
     dt = positive("dt", dt)
     duration = positive("duration", duration)
@@ -340,103 +141,125 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         sample_every = _whole_steps("control period (1/control_rate)", T_ctrl, dt)
         T_ctrl = sample_every * dt
     actuator = actuator or IdealActuator()
+    if not isinstance(actuator, Actuator):
+        raise InputError(f"`actuator` must be a so3control Actuator, got {type(actuator).__name__}")
     sensors = sensors or Sensors()
     if not sensors.ideal and not sampled:
         raise InputError("sensor noise, bias and delay need `control = 'sampled'` with a control rate; "
                          "in continuous time the controller reads the exact state")
 
-    user_d = None
-    terms = disturbance
-    if callable(disturbance) and not isinstance(disturbance, dist_mod.Term):
-        user_d, terms = disturbance, None
-    elif isinstance(disturbance, (list, tuple)):
-        calls = [x for x in disturbance if callable(x) and not isinstance(x, dist_mod.Term)]
-        if len(calls) > 1:
-            raise InputError("`disturbance` may hold at most one user callable; sum them in one function")
-        user_d = calls[0] if calls else None
-        terms = [x for x in disturbance if not (callable(x) and not isinstance(x, dist_mod.Term))]
-    table, series = dist_mod.pack(terms, n_steps * dt)
-    packed = ref_mod.packed(reference)
+    # the disturbance: built-in terms (one table), compiled user terms, at most one Python callable
+    items = list(disturbance) if isinstance(disturbance, (list, tuple)) else [disturbance]
+    calls = [x for x in items if callable(x) and not isinstance(x, dist_mod.Disturbance)]
+    if len(calls) > 1:
+        raise InputError("`disturbance` may hold at most one user callable; sum them in one function")
+    user_d = calls[0] if calls else None
+    terms = dist_mod.as_terms([x for x in items if x is not None and x not in calls])
+    builtin = [x for x in terms if isinstance(x, dist_mod.Term)]
+    compiled = [x for x in terms if not isinstance(x, dist_mod.Term)]
+    for term in compiled:
+        if type(term).law is None:
+            raise InputError(f"disturbance {type(term).__name__} has no compiled `law`; give one, or pass a "
+                             "Python callable d(t, R, Omega)")
+    laws = ([dist_mod.table_law] if builtin else []) + [type(x).law for x in compiled]
+    dp = tuple(([dist_mod.pack(builtin, n_steps * dt)] if builtin else []) + [x.params() for x in compiled])
+
+    tabulated = not ref_mod.is_compiled(reference)
+    ref_law = ref_mod.table_law if tabulated else type(reference).law
+    rp = None if tabulated else reference.params()
+    k = kernel(type(controller).law, ref_law, laws, type(actuator).applied_law, type(actuator).rates_law)
 
     ref0 = reference.evaluate(0.0)
     nc, na = controller.state_size, actuator.state_size
     c0 = controller.initial_state(0.0, R0, Omega0, *ref0)
     y = np.concatenate([R0.reshape(9), Omega0, c0, actuator.initial_state(np.zeros(3))])
-    cp = controller.params
-    Jinv = np.linalg.inv(J)
-    log = np.full((n_steps // log_every + 1, len(COLUMNS)), np.nan)
-    tau_hold, aux = np.zeros(3), np.full(9, np.nan)
+    log = np.full((n_steps // log_every + 1, len(COLUMNS) + na), np.nan)
+    tau_hold, aux = np.zeros(3), np.full(6, np.nan)
     metrics, prev = np.zeros(len(LOOP_METRICS)), np.zeros(7)
+    metrics[6] = -1.0  # no step after the onset yet
     noise = (sensors.noise_table(n_steps // sample_every + 1, T_ctrl, seed) if not sensors.ideal
              else np.zeros((0, 6)))
     meas = np.zeros((sensors.delay_periods + 1, 12))
     theta0 = math.degrees(rotation_angle_t(_la.mat(ref0[0].T @ R0)))
     if settle_threshold_deg is None:
         settle_threshold_deg = 0.02 * theta0 if theta0 > 5.0 else 0.1
-    onsets = [term.onset for term in dist_mod.as_terms(terms)]
+    threshold = positive("settle_threshold_deg", settle_threshold_deg)
+    onsets = [float(getattr(term, "onset", 0.0)) for term in terms]
     onset = min(onsets) if onsets else math.inf
-    mp = np.array([onset, positive("settle_threshold_deg", settle_threshold_deg), controller.alpha])
+    cfg = k.LoopConfig(method=METHODS[method], sampled=int(sampled), sample_every=sample_every, T_ctrl=T_ctrl,
+                       nc=nc, na=na, torque_state=controller.torque_state_index, alpha=controller.alpha,
+                       delay=sensors.delay_periods, log_every=log_every, onset=onset,
+                       psi_threshold=1.0 - math.cos(math.radians(threshold)), omega_limit=OMEGA_LIMIT)
+    J_t, Jinv_t = _la.mat(J), _la.mat(np.linalg.inv(J))
     d_extra = (0.0, 0.0, 0.0)
 
     if user_d is not None:
         chunk = 1
-    elif packed is None:
+    elif tabulated:
         chunk = max(1, int(chunk_steps))
     else:
         chunk = n_steps
-    status, t_end, log_i, step = SUCCESS, 0.0, 0, 0
+    status, t_end, log_i, step = 0, 0.0, 0, 0
     while step < n_steps:
         n = min(chunk, n_steps - step)
         t0 = step * dt
-        if packed is None:
-            kind, rp = ref_mod.TABLE, ref_mod.tabulate(reference, t0 + 0.5 * dt * np.arange(2 * n + 1))
-        else:
-            kind, rp = packed
-        if user_d is not None:
-            d_extra = tuple(float(v) for v in finite_array("disturbance(t, R, Omega)",
-                                                           user_d(t0, y[:9].reshape(3, 3), y[9:12]), (3,)))
-        status, t_end, log_i = run_chunk(
-            y, t0, dt, n, step, METHODS[method], sampled, sample_every, T_ctrl, controller.kind, cp, nc,
-            controller.torque_state_index, kind, rp, table, series, d_extra, _la.mat(J), _la.mat(Jinv),
-            actuator.kind, actuator.pack(), na, noise, sensors.delay_periods, meas,
-            log_every, log, log_i, step + n == n_steps, tau_hold, aux, metrics, prev, mp)
-        if status != SUCCESS:
+        if tabulated:
+            rp = ref_mod.tabulate(reference, t0 + 0.5 * dt * np.arange(2 * n + 1))
+        if user_d is not None:  # copies: the callable cannot reach the plant's state
+            d_extra = tuple(float(v) for v in finite_array(
+                "disturbance(t, R, Omega)", user_d(t0, y[:9].reshape(3, 3).copy(), y[9:12].copy()), (3,)))
+        status, t_end, log_i = k.run_chunk(y, t0, dt, n, step, cfg, controller.params, rp, dp, actuator.params(),
+                                           J_t, Jinv_t, d_extra, noise, meas, log, log_i, step + n == n_steps,
+                                           tau_hold, aux, metrics, prev)
+        if status != 0:
             break
         step += n
-    message = "completed" if status == SUCCESS else f"diverged at t = {t_end:.6g} s"
-    info = {"dt": dt, "duration": n_steps * dt, "steps": n_steps, "method": method, "control": control}
+    diverged = status != 0
+    message = "completed" if not diverged else f"diverged at t = {t_end:.6g} s"
+    info = {"dt": dt, "duration": n_steps * dt, "steps": n_steps, "method": method, "control": control,
+            "kernel": k.__name__}
     if sampled:
         info["control_period"] = T_ctrl
-    loop = dict(zip(LOOP_METRICS, metrics.tolist()))
-    loop.update(_derived_metrics(metrics.tolist(), y, reference, t_end, step * dt if status else n_steps * dt,
-                                 onset, float(mp[1]), dt, status != SUCCESS))
-    return SimulationResult(COLUMNS, log[:log_i], status if status == SUCCESS else DIVERGED, message, loop, info,
+    m = metrics.tolist()
+    loop = dict(zip(LOOP_METRICS, m))
+    loop["max_error_deg"] = _deg_of_psi(m[4])
+    loop["peak_error_after_onset_deg"] = _deg_of_psi(m[6]) if m[6] >= 0.0 else math.nan
+    loop["error_sq_integral"] = m[5] * (180.0 / math.pi) ** 2
+    loop.update(_derived_metrics(m, y, reference, t_end, t_end if diverged else n_steps * dt, onset, threshold,
+                                 dt, diverged))
+    columns = COLUMNS + tuple(f"rotor_{i + 1}" for i in range(na))
+    return SimulationResult(columns, log[:log_i], DIVERGED if diverged else SUCCESS, message, loop, info,
                             final_R=y[:9].reshape(3, 3).copy(), final_Omega=y[9:12].copy(),
-                            final_controller_state=y[12:12 + nc].copy())
+                            final_controller_state=y[12:12 + nc].copy(),
+                            disturbance_onset=onset if math.isfinite(onset) else None)
 
 
 def _derived_metrics(m, y, reference, t_end, span, onset, threshold, h, diverged) -> dict:
     """Settling, recovery, RMS and final error from the loop's accumulators (no log needed).
 
-    settling_time: end of the last step above the threshold before the onset (the whole run without
-    a disturbance), NaN if the error was not inside the band by the onset or at the end, or the run
-    diverged. recovery_time: from the onset to the end of the last step above the threshold after
-    it, NaN if not back inside the band at the end."""
+    settling_time: the end of the last step above the threshold within the settling window, NaN
+    if the error is not inside the band at the end of the window or the run diverged. The window
+    is the run before the disturbance onset; the whole run when there is no disturbance, when it
+    acts from the start (onset ≤ 0), or when the run ends before the onset. recovery_time: from an
+    onset after the start to the end of the last step above the threshold after it, NaN if not
+    back inside the band at the end (or no step after the onset)."""
     R_d = reference.evaluate(t_end)[0]
     final = math.degrees(rotation_angle_t(_la.mat(np.asarray(R_d).T @ y[:9].reshape(3, 3))))
     settled = final <= threshold and not diverged
-    has_onset = math.isfinite(onset)
+    reached_onset = math.isfinite(onset) and span > onset
     if diverged:
         settling = math.nan
-    elif has_onset:
-        settling = m[7] if m[7] < onset - 0.5 * h else math.nan
+    elif onset <= 0.0:  # disturbed from the start: every step counts as "after the onset"
+        settling = m[8] if settled else math.nan
+    elif reached_onset:
+        settling = m[7] if m[7] < onset - 0.5 * h else math.nan  # m[7] = onset: above the band at the onset
     else:
         settling = m[7] if settled else math.nan
     return {
         "final_error_deg": final,
-        "rms_error_deg": math.sqrt(m[5] / span) if span > 0 else math.nan,
+        "rms_error_deg": math.degrees(math.sqrt(m[5] / span)) if span > 0 else math.nan,
         "settling_threshold_deg": threshold,
         "settling_time": settling,
-        "recovery_time": max(0.0, m[8] - onset) if has_onset and settled else math.nan,
+        "recovery_time": max(0.0, m[8] - onset) if 0.0 < onset and reached_onset and settled else math.nan,
         "diverged_at": t_end if diverged else math.nan,
     }

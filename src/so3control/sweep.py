@@ -1261,7 +1261,7 @@ def run_single(sweep: Sweep, k: int, out, plots: bool = True) -> tuple[dict, obj
     _atomic_write_table(out / "trial.parquet", rd.to_table({n: [row.get(n)] for n, _ in sweep.schema()}))
     if res is not None:
         res.to_csv(out / "timeseries.csv")
-        meta = {"trial": row, "run": res.summary(sweep.base.disturbance_onset)}
+        meta = {"trial": row, "run": res.summary()}
         if plots:
             from so3control.plotting import paper_figures
 

@@ -1,6 +1,14 @@
-"""Attitude controllers on SO(3), one module each, all on the interface of ``base.Controller``."""
+"""Attitude controllers on SO(3), one module each, all on the interface of ``base.Controller``.
+
+The registry ``CONTROLLERS`` (name -> class) holds every ``Controller`` subclass defined in a
+module of this package: adding a built-in controller is adding one file. A user's own controller
+needs no registration: give its class, ``"package.module:Class"`` or ``"path/to/file.py:Class"``.
+"""
 
 from __future__ import annotations
+
+import importlib
+import pkgutil
 
 from so3control.controllers.base import Controller, Gains
 from so3control.controllers.continuous_smc import ContinuousSMC
@@ -12,9 +20,20 @@ from so3control.controllers.sliding_mode import SlidingMode
 from so3control.controllers.super_twisting import SuperTwisting
 from so3control.exceptions import InputError, suggest
 
-CONTROLLERS: dict[str, type[Controller]] = {
-    c.name: c for c in (ContinuousSMC, GeometricPD, GeometricPID, PX4Cascade, SlidingMode, SuperTwisting, OpenLoop)
-}
+
+
+def _discover() -> dict[str, type[Controller]]:
+    found = {}
+    for info in pkgutil.iter_modules(__path__):
+        module = importlib.import_module(f"{__name__}.{info.name}")
+        for obj in vars(module).values():
+            if (isinstance(obj, type) and issubclass(obj, Controller) and obj.__module__ == module.__name__
+                    and "name" in obj.__dict__):
+                found[obj.name] = obj
+    return dict(sorted(found.items()))
+
+
+CONTROLLERS: dict[str, type[Controller]] = _discover()
 
 
 def controller_class(name) -> type[Controller]:

@@ -1,21 +1,47 @@
-"""What every controller shares: frozen validated gains, packed parameters, explicit state.
+"""What every controller shares: frozen validated gains, parameters by name, explicit state.
 
-A controller is data for the compiled loop: an integer ``kind``, a parameter vector (its model J,
-J⁻¹ and gains) and a state vector of ``state_size`` entries (the differentiator, the integrated
-torque, an integral, ...). Its equations are one compiled function per controller module,
+A controller is a class with a compiled law, a gains dataclass and presets; the simulator binds
+its law into the compiled loop (``so3control._kernel``), so a user's own controller, in its own
+file, runs there exactly as fast as a built-in one. The law is one compiled function,
 
-    tau = evaluate(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, c, p, dc, aux)
+    tau = law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux)
 
-which returns the commanded torque [N·m] and writes the state's time derivative into ``dc`` and,
-where the controller has them, dtau/dt and its disturbance estimate d̄ into ``aux[0:6]`` (else
-NaN). A controller whose torque is its own state (``torque_state_index`` ≥ 0, the paper's) reads
-the torque the actuators actually apply from ``aux[6:9]``.
+R (9-tuple, row-major) maps body to inertial; Omega, Omega_d, dOmega_d, ddOmega_d are body-frame
+3-tuples [rad/s, rad/s², rad/s³] (the reference's); ``c`` is the controller's state (an array of
+``state_size`` entries: the differentiator, the integrated torque, an integral, ...). It returns
+the commanded torque [N·m] (3-tuple), writes dc/dt into ``dc[:state_size]`` and, where it has
+them, dtau/dt into ``aux[0:3]`` and its disturbance estimate d̄ into ``aux[3:6]`` (left NaN
+otherwise). ``p`` is the class's ``Params`` named tuple: ``p.J`` and ``p.Jinv`` (9-tuples, the
+normalised body J/α, see ``Controller``), every gain by its field name (``p.k1``, ``p.k_o``), and
+the constants the class derives from its gains (``derived_params``). A controller whose torque is
+its own state (``torque_state_index`` ≥ 0, the paper's) is told in ``tau_applied`` the torque the
+actuators actually deliver for it (zeros for the others).
+
 The simulator integrates ``c`` with the plant (continuous time) or advances it by one explicit
 Euler step per control period (sampled). ``update`` does the latter for a user's own loop.
+
+Writing one (``examples/my_pd.py`` is a complete example)::
+
+    @so3control.jit
+    def my_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
+        ...
+
+    @dataclasses.dataclass(frozen=True)
+    class MyGains(Gains):
+        k_R: float
+        def __post_init__(self):
+            self._validate(positive=("k_R",))
+
+    class MyController(Controller):
+        name = "my_controller"
+        law = my_law
+        GainsType = MyGains
+        PRESETS = {"default": {"k_R": 8.8}}
 """
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 from typing import ClassVar
@@ -34,6 +60,9 @@ class Gains:
         """Make every field a finite float (naming ``gains.<field>`` otherwise), then require the
         ``positive`` fields > 0 and the ``nonnegative`` ones ≥ 0; ``defaults`` are quoted in the fix."""
         for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, (bool, str)) or not np.isscalar(v):
+                raise InputError(f"`gains.{f.name}` must be a number, got {v!r}")
             object.__setattr__(self, f.name, float(finite_array(f"gains.{f.name}", getattr(self, f.name), ())))
         rules = ((positive, lambda v: v > 0.0, "positive", "> 0"), (nonnegative, lambda v: v >= 0.0, "≥ 0", "≥ 0"))
         for names, ok, word, bound in rules:
@@ -58,7 +87,7 @@ J_REF = np.diag([0.1, 0.1, 0.15])  # [kg·m²] the paper's body: every preset's 
 
 
 class Controller:
-    """Base class. Subclasses set ``name``, ``kind``, ``state_size``, ``GainsType``, ``PRESETS``.
+    """Base class. Subclasses set ``name``, ``law``, ``state_size``, ``GainsType``, ``PRESETS``.
 
     Gains carry over between vehicles by an exact normalisation: the gains are those of a body of
     inertia ``J_ref`` (default ``J_REF``, the paper's), and on a vehicle whose model inertia is J the
@@ -71,12 +100,12 @@ class Controller:
     """
 
     name: ClassVar[str]
-    kind: ClassVar[int]
+    law: ClassVar[object]  # the compiled law (module docstring)
     state_size: ClassVar[int] = 0
-    has_dtau: ClassVar[bool] = False
-    has_dhat: ClassVar[bool] = False
     torque_state_index: ClassVar[int] = -1  # ≥ 0: the torque is state[i:i+3] (told the applied torque)
     GainsType: ClassVar[type]
+    DERIVED: ClassVar[tuple[str, ...]] = ()  # names of the constants derived_params() adds to Params
+    Params: ClassVar[type]  # named tuple (J, Jinv, *gains, *DERIVED), made for each subclass
     PRESETS: ClassVar[dict[str, dict[str, float]]] = {}
     DEFAULT_PRESET: ClassVar[str] = "default"
     GAINS_SOURCE: ClassVar[str] = ""  # one line: where the default gains come from
@@ -106,10 +135,19 @@ class Controller:
         self.params = self.pack()
         self.state = np.zeros(self.state_size)
         self._dc = np.zeros(max(self.state_size, 1))
-        self._aux = np.full(9, np.nan)
+        self._aux = np.full(6, np.nan)
         self._t_last = None  # time of the last update (None: none since reset)
         self._pending = False  # the last update left its state derivative in _dc, to apply at the next t
         self._tau_last = np.zeros(3)
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "GainsType" in cls.__dict__ or "DERIVED" in cls.__dict__:
+            fields = ("J", "Jinv", *(f.name for f in dataclasses.fields(cls.GainsType)), *cls.DERIVED)
+            params = collections.namedtuple("Params", fields)
+            # importable by qualified name, so numba's disk cache can pickle the type
+            params.__module__, params.__qualname__ = cls.__module__, f"{cls.__qualname__}.Params"
+            cls.Params = params
 
     def __repr__(self) -> str:
         g = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v!r}" for k, v in self.gains.as_dict().items())
@@ -117,8 +155,9 @@ class Controller:
 
     # -- what subclasses provide -----------------------------------------------------------
 
-    def pack_gains(self) -> list[float]:
-        return [float(v) for v in self.gains.as_dict().values()]
+    def derived_params(self) -> dict[str, float]:
+        """Constants of the law computed once from the gains (names in ``DERIVED``)."""
+        return {}
 
     def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
         """State at the start of a run (zeros unless the controller says otherwise)."""
@@ -126,9 +165,11 @@ class Controller:
 
     # -- shared ----------------------------------------------------------------------------
 
-    def pack(self) -> np.ndarray:
-        """Parameter vector for the compiled loop: J (9), J⁻¹ (9), then the gains in field order."""
-        return np.concatenate([self.J_law.reshape(9), np.linalg.inv(self.J_law).reshape(9), self.pack_gains()])
+    def pack(self):
+        """The law's ``Params``: the normalised body J/α and J⁻¹ (9-tuples), the gains, the derived
+        constants, by name."""
+        return self.Params(J=_la.mat(self.J_law), Jinv=_la.mat(np.linalg.inv(self.J_law)),
+                           **self.gains.as_dict(), **self.derived_params())
 
     def reset(self, t=0.0, R=None, Omega=None, reference=None, **ref) -> None:
         """Set the state for a run starting at t from (R, Omega) (default: identity, at rest), with the
@@ -153,8 +194,6 @@ class Controller:
         returns the previous torque without stepping. ``tau_applied`` (3,) [N·m]: the torque your
         actuators actually deliver, where you know it (the paper's controller feeds it to its
         differentiator; default: the commanded torque)."""
-        from so3control.controllers._dispatch import controller_t
-
         t = _finite_scalar("t", t)
         if dt is not None:
             dt = _finite_scalar("dt", dt)
@@ -172,11 +211,12 @@ class Controller:
         Omega = _vector("Omega", Omega)
         R_d, W, dW, ddW = _reference_at(t, reference, ref)
         a = self.alpha
+        applied = (0.0, 0.0, 0.0)
         if self.torque_state_index >= 0:
             i = self.torque_state_index
-            self._aux[6:9] = self.state[i:i + 3] if tau_applied is None else _vector("tau_applied", tau_applied) / a
-        tau = controller_t(self.kind, t, _la.mat(R), _as_t(Omega), _la.mat(R_d), _as_t(W),
-                           _as_t(dW), _as_t(ddW), self.state, self.params, self._dc, self._aux)
+            applied = _as_t(self.state[i:i + 3] if tau_applied is None else _vector("tau_applied", tau_applied) / a)
+        tau = type(self).law(t, _la.mat(R), _as_t(Omega), _la.mat(R_d), _as_t(W), _as_t(dW), _as_t(ddW), applied,
+                             self.state, self.params, self._dc, self._aux)
         if dt is not None:
             self.state += dt * self._dc[: self.state_size]
         self._pending = dt is None

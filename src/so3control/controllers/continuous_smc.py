@@ -18,9 +18,9 @@ dtau/dt        (17)   U − G − H J⁻¹ (tau + d̄ − Omega × J Omega)   [(
 
 The controller's state is c = (tau, x̄1, d̄, e), 12 entries; tau is a state, the law gives its
 derivative. Initial state: tau = 0, x̄1 = x1(0), d̄ = e = 0. Where the actuators cannot deliver
-tau (saturation, a mixer, motor lag), x2 and (17) use the torque actually applied, read from
-``aux[6:9]``: the differentiator then estimates the disturbance alone, as (14) assumes. The paper
-has no anti-windup for the integrated torque, and none is added.
+tau (saturation, a mixer, motor lag), x2 and (17) use the torque actually applied
+(``tau_applied``): the differentiator then estimates the disturbance alone, as (14) assumes. The
+paper has no anti-windup for the integrated torque; ``k_aw`` (default 0, the paper's law) adds one.
 """
 
 from __future__ import annotations
@@ -33,10 +33,9 @@ from so3control import _la
 from so3control._jit import jit
 from so3control.attitude_error import e_Omega_t, e_R_t
 from so3control.controllers.base import Controller, Gains
-from so3control.differentiator import levant
+from so3control.differentiator import levant, levant_constants
 from so3control.exceptions import InputError, warn
 
-KIND = 0
 
 
 @jit
@@ -86,34 +85,32 @@ def x1_t(R, Omega, R_d, Omega_d, J, k1):
 
 
 @jit
-def evaluate(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, c, p, dc, aux):
+def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
     """Torque tau (the state), and d/dt of (tau, x̄1, d̄, e) into dc, by (15)-(19)."""
-    J = _la.mat_at(p, 0)
-    Jinv = _la.mat_at(p, 9)
-    k1, k_o, a, b, xi = p[18], p[19], p[20], p[21], p[22]
-    k_a, k_b, k_c, L, k_aw = p[23], p[24], p[25], p[26], p[27]
+    J, k1, k_o = p.J, p.k1, p.k_o
     tau = _la.vec_at(c, 0)  # the commanded torque, a state
-    tau_a = _la.vec_at(aux, 6)  # the torque the body receives (= tau without actuator limits)
+    tau_a = tau_applied  # the torque the body receives (= tau without actuator limits)
     xbar1 = _la.vec_at(c, 3)
     dbar = _la.vec_at(c, 6)
     e = _la.vec_at(c, 9)
 
     x1 = x1_t(R, Omega, R_d, Omega_d, J, k1)
     x2 = _la.add(tau_a, f_s_t(R, Omega, R_d, Omega_d, dOmega_d, J, k1))  # (11)
-    dxbar1, v1, de = levant(x1, x2, xbar1, dbar, e, k_a, k_b, k_c, L)  # (15)
+    dxbar1, v1, de = levant(x1, x2, xbar1, dbar, e, p.kaL, p.kbL, p.kcL)  # (15)
     z = _la.add(x2, dbar)
-    s = _la.axpy(k_o, x1, _la.sig3(z, a / b))  # (16)
+    sig_z, sig_z_rest = _la.sig_pair3(z, p.ab)  # sig(z, a/b) and sig(z, 2 − a/b)
+    s = _la.axpy(k_o, x1, sig_z)  # (16)
     U = _la.sub(
-        _la.scale(-k_o * b / a, _la.sig3(z, 2.0 - a / b)),  # (18)
-        _la.add(_la.scale(k_o, _la.sig3(s, xi)), v1),
+        _la.scale(-k_o / p.ab, sig_z_rest),  # (18)
+        _la.add(_la.scale(k_o, _la.sig3(s, p.xi)), v1),
     )
     G, H = G_H_t(R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, J, k1)
     gyro = _la.cross(Omega, _la.matvec(J, Omega))
     # (17) with f_o + f_tau + f̄_d = G + H J⁻¹ (tau + d̄ − Omega × J Omega)
-    dtau = _la.sub(U, _la.add(G, _la.matvec(H, _la.matvec(Jinv, _la.sub(_la.add(tau_a, dbar), gyro)))))
+    dtau = _la.sub(U, _la.add(G, _la.matvec(H, _la.matvec(p.Jinv, _la.sub(_la.add(tau_a, dbar), gyro)))))
     # anti-windup (not in the paper; zero unless the actuators cannot deliver tau): pull the
     # integrated torque back to what is applied, so it cannot wind up while saturated
-    dtau = _la.axpy(k_aw, _la.sub(tau_a, tau), dtau)
+    dtau = _la.axpy(p.k_aw, _la.sub(tau_a, tau), dtau)
 
     _la.store(dc, 0, dtau)
     _la.store(dc, 3, dxbar1)
@@ -167,16 +164,19 @@ class ContinuousSMC(Controller):
     """
 
     name = "continuous_smc"
-    kind = KIND
+    law = law
     state_size = 12
-    has_dtau = True
-    has_dhat = True
     torque_state_index = 0
     GainsType = ContinuousSMCGains
+    DERIVED = ("ab", "kaL", "kbL", "kcL")
     PRESETS = {"paper": _PAPER, "levant": {**_PAPER, "k_a": 2.0, "k_b": 1.5, "k_c": 1.1}}
     DEFAULT_PRESET = "levant"
     GAINS_SOURCE = ("the paper's (36) for k1, k_o, a, b, ξ, L; differentiator gains as printed (`paper`) or "
                     "Levant's standard (2, 1.5, 1.1) (`levant`)")
+
+    def derived_params(self) -> dict[str, float]:
+        g = self.gains
+        return {"ab": g.a / g.b, **levant_constants(g.k_a, g.k_b, g.k_c, g.L)}
 
     def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
         c = np.zeros(12)

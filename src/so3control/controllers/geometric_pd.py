@@ -11,24 +11,24 @@ J = diag(0.1, 0.1, 0.15).
 from __future__ import annotations
 
 import dataclasses
-import math
 
 from so3control import _la
 from so3control._jit import jit
 from so3control.attitude_error import e_Omega_t, e_R_t, feedforward_t
 from so3control.controllers.base import Controller, Gains
 
-KIND = 1
 
 
 @jit
-def evaluate(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, c, p, dc, aux):
-    J = _la.mat_at(p, 0)
-    k_R, k_Omega = p[18], p[19]
+def pd_torque_t(R, Omega, R_d, Omega_d, dOmega_d, J, k_R, k_Omega):
+    """The PD law above [N·m]."""
     feedback = _la.add(_la.scale(-k_R, e_R_t(R, R_d)), _la.scale(-k_Omega, e_Omega_t(R, R_d, Omega, Omega_d)))
-    _la.store(aux, 0, (math.nan, math.nan, math.nan))  # no dtau/dt, no d̄
-    _la.store(aux, 3, (math.nan, math.nan, math.nan))
     return _la.add(feedback, feedforward_t(R, Omega, R_d, Omega_d, dOmega_d, J))
+
+
+@jit
+def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
+    return pd_torque_t(R, Omega, R_d, Omega_d, dOmega_d, p.J, p.k_R, p.k_Omega)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,7 +44,7 @@ class GeometricPD(Controller):
     """Lee's geometric PD tracking controller on SO(3)."""
 
     name = "geometric_pd"
-    kind = KIND
+    law = law
     state_size = 0
     GainsType = GeometricPDGains
     PRESETS = {"lee2010": dict(k_R=8.81, k_Omega=2.54)}

@@ -25,7 +25,6 @@ amplitude. Settles in 0.80 s on the paper scenario (PD: 1.01 s; paper's controll
 from __future__ import annotations
 
 import dataclasses
-import math
 
 from so3control import _la
 from so3control._jit import jit
@@ -33,7 +32,6 @@ from so3control.attitude_error import e_Omega_t, e_R_t
 from so3control.controllers import geometric_pd
 from so3control.controllers.base import Controller, Gains
 
-KIND = 2
 
 
 @jit
@@ -64,23 +62,20 @@ def windup_rate3(x, dx, bound):
 
 
 @jit
-def evaluate(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, c, p, dc, aux):
-    """Torque [N·m]: geometric PD (same packed k_R, k_Omega at p[18], p[19]) − k_I e_I; de_I/dt into dc."""
-    k_I, c2, e_I_max = p[20], p[21], p[22]
-    bound = (e_I_max, e_I_max, e_I_max)
+def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
+    """Torque [N·m]: geometric PD − k_I e_I; de_I/dt into dc."""
+    bound = (p.e_I_max, p.e_I_max, p.e_I_max)
     e_I_state = _la.vec_at(c, 0)
     e_I = clamp3(e_I_state, bound)
-    tau_pd = geometric_pd.evaluate(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, c, p, dc, aux)
-    integrand = _la.axpy(c2, e_R_t(R, R_d), e_Omega_t(R, R_d, Omega, Omega_d))
+    tau_pd = geometric_pd.pd_torque_t(R, Omega, R_d, Omega_d, dOmega_d, p.J, p.k_R, p.k_Omega)
+    integrand = _la.axpy(p.c2, e_R_t(R, R_d), e_Omega_t(R, R_d, Omega, Omega_d))
     _la.store(dc, 0, windup_rate3(e_I_state, integrand, bound))
-    _la.store(aux, 0, (math.nan, math.nan, math.nan))  # no dtau/dt, no d̄
-    _la.store(aux, 3, (math.nan, math.nan, math.nan))
-    return _la.axpy(-k_I, e_I, tau_pd)
+    return _la.axpy(-p.k_I, e_I, tau_pd)
 
 
 @dataclasses.dataclass(frozen=True)
 class GeometricPIDGains(Gains):
-    """Gains in packed order; k_R, k_Omega first, as in ``GeometricPDGains``."""
+    """k_R, k_Omega as in ``GeometricPDGains``, and the integral's gains."""
 
     k_R: float  # [N·m/rad]
     k_Omega: float  # [N·m·s/rad]
@@ -99,7 +94,7 @@ class GeometricPID(Controller):
     """Geometric PD on SO(3) plus the bounded integral of e_Omega + c2 e_R (Goodarzi et al. 2013)."""
 
     name = "geometric_pid"
-    kind = KIND
+    law = law
     state_size = 3
     GainsType = GeometricPIDGains
     PRESETS = {"lee2010_pid": _LEE_PID}

@@ -8,20 +8,15 @@ For checking the plant and integrators against conservation laws, and for identi
 from __future__ import annotations
 
 import dataclasses
-import math
 
-from so3control import _la
 from so3control._jit import jit
 from so3control.controllers.base import Controller, Gains
 
-KIND = 6
 
 
 @jit
-def evaluate(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, c, p, dc, aux):
-    _la.store(aux, 0, (math.nan, math.nan, math.nan))
-    _la.store(aux, 3, (math.nan, math.nan, math.nan))
-    return (p[18], p[19], p[20])
+def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
+    return (p.tau_x, p.tau_y, p.tau_z)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,7 +33,7 @@ class OpenLoop(Controller):
     """A constant torque, whatever the state (zero: the torque-free rigid body)."""
 
     name = "open_loop"
-    kind = KIND
+    law = law
     GainsType = OpenLoopGains
     PRESETS = {"zero": {}}
     DEFAULT_PRESET = "zero"

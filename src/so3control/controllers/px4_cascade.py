@@ -59,7 +59,6 @@ from so3control.controllers.geometric_pid import clamp3, windup_rate3
 from so3control.exceptions import InputError
 from so3control.so3 import quat_from_R_t
 
-KIND = 3
 
 TILT_FALLBACK_W = 4.4e-3  # w of q_tilt below this (tilt error within 0.5° of 180°): use the full q_d
 I_FACTOR_RATE = math.radians(400.0)  # [rad/s] PX4's rate error at which the integral gain reaches 0
@@ -137,19 +136,19 @@ def attitude_rate_setpoint_t(R, R_d, P, yaw_weight):
 
 
 @jit
-def evaluate(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, c, p, dc, aux):
+def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
     """Torque [N·m] of the cascade; d/dt of (I, w_f) into dc[0:6]."""
-    J = _la.mat_at(p, 0)
-    P = _la.vec_at(p, 18)
-    yaw_weight = p[21]
-    rate_max = _la.vec_at(p, 22)
-    rate_p = _la.vec_at(p, 25)
-    rate_i = _la.vec_at(p, 28)
-    rate_d = _la.vec_at(p, 31)
-    rate_ff = _la.vec_at(p, 34)
-    int_lim = _la.vec_at(p, 37)
-    w_D = 2.0 * math.pi * p[40]
-    accel_scale = p[41]
+    J = p.J
+    P = (p.roll_p, p.pitch_p, p.yaw_p)
+    yaw_weight = p.yaw_weight
+    rate_max = (p.rollrate_max, p.pitchrate_max, p.yawrate_max)
+    rate_p = (p.rollrate_p, p.pitchrate_p, p.yawrate_p)
+    rate_i = (p.rollrate_i, p.pitchrate_i, p.yawrate_i)
+    rate_d = (p.rollrate_d, p.pitchrate_d, p.yawrate_d)
+    rate_ff = (p.rollrate_ff, p.pitchrate_ff, p.yawrate_ff)
+    int_lim = (p.rr_int_lim, p.pr_int_lim, p.yr_int_lim)
+    w_D = 2.0 * math.pi * p.d_cutoff
+    accel_scale = p.accel_scale
     I_state = _la.vec_at(c, 0)
     w_f = _la.vec_at(c, 3)
 
@@ -170,8 +169,6 @@ def evaluate(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, c, p, dc, aux):
 
     _la.store(dc, 0, windup_rate3(I_state, dI, int_lim))
     _la.store(dc, 3, dw_f)
-    _la.store(aux, 0, (math.nan, math.nan, math.nan))  # no dtau/dt, no d̄
-    _la.store(aux, 3, (math.nan, math.nan, math.nan))
     gyro = _la.cross(Omega, _la.matvec(J, Omega))
     return _la.add(_la.matvec(J, _la.scale(accel_scale, u)), gyro)
 
@@ -183,9 +180,7 @@ _AXES = ("roll", "pitch", "yaw")
 
 @dataclasses.dataclass(frozen=True)
 class PX4CascadeGains(Gains):
-    """PX4's parameters by name (lower case, without MC_), SI units: rates in rad/s, not deg/s.
-
-    The per-axis triples are packed in the order written, so each is contiguous."""
+    """PX4's parameters by name (lower case, without MC_), SI units: rates in rad/s, not deg/s."""
 
     roll_p: float  # MC_ROLL_P [1/s]
     pitch_p: float  # MC_PITCH_P [1/s]
@@ -240,7 +235,7 @@ class PX4Cascade(Controller):
     """PX4's multicopter attitude P + rate PID cascade, torque through the model J."""
 
     name = "px4_cascade"
-    kind = KIND
+    law = law
     state_size = 6
     GainsType = PX4CascadeGains
     PRESETS = {"px4": _PX4}

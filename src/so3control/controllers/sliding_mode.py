@@ -27,7 +27,6 @@ control shows it as a flight controller would.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 from so3control import _la
 from so3control._jit import jit
@@ -35,7 +34,6 @@ from so3control.attitude_error import de_R_t, e_Omega_t, e_R_t, feedforward_t
 from so3control.controllers.base import Controller, Gains
 from so3control.exceptions import InputError
 
-KIND = 4
 
 
 @jit
@@ -61,14 +59,11 @@ def switch(x, phi):
 
 
 @jit
-def evaluate(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, c, p, dc, aux):
-    """Torque [N·m] of the first-order sliding mode; stateless (dc untouched)."""
-    J = _la.mat_at(p, 0)
-    lam, K, phi = p[18], p[19], p[20]
+def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
+    """Torque [N·m] of the first-order sliding mode; stateless (dc untouched; tau jumps: no dtau/dt)."""
+    lam, K, phi = p.lam, p.K, p.phi
     s, e_Omega = sliding_variable_t(R, Omega, R_d, Omega_d, lam)
-    tau_eq = equivalent_torque_t(R, Omega, R_d, Omega_d, dOmega_d, J, lam, e_Omega)
-    _la.store(aux, 0, (math.nan, math.nan, math.nan))  # tau jumps: no dtau/dt; no d̄
-    _la.store(aux, 3, (math.nan, math.nan, math.nan))
+    tau_eq = equivalent_torque_t(R, Omega, R_d, Omega_d, dOmega_d, p.J, lam, e_Omega)
     return _la.sub(tau_eq, _la.scale(K, (switch(s[0], phi), switch(s[1], phi), switch(s[2], phi))))
 
 
@@ -93,7 +88,7 @@ class SlidingMode(Controller):
     """First-order sliding mode on SO(3); presets ``sign`` (phi = 0) and ``boundary_layer``."""
 
     name = "sliding_mode"
-    kind = KIND
+    law = law
     state_size = 0
     GainsType = SlidingModeGains
     PRESETS = {"sign": _SIGN, "boundary_layer": _LAYER}

@@ -27,20 +27,19 @@ from so3control._jit import jit
 from so3control.controllers.base import Controller, Gains
 from so3control.controllers.sliding_mode import equivalent_torque_t, sliding_variable_t
 
-KIND = 5
 
 
 @jit
-def evaluate(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, c, p, dc, aux):
-    """Torque [N·m]; dv/dt into dc[0:3]; d̄ = −J v into aux[3:6]."""
-    J = _la.mat_at(p, 0)
-    lam, k1, k2 = p[18], p[19], p[20]
+def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
+    """Torque [N·m]; dv/dt into dc[0:3]; d̄ = −J v into aux[3:6] (no dtau/dt: sig(s, ½) has no
+    bounded derivative at s = 0)."""
+    J = p.J
+    lam, k1, k2 = p.lam, p.k1, p.k2
     v = _la.vec_at(c, 0)
     s, e_Omega = sliding_variable_t(R, Omega, R_d, Omega_d, lam)
     u = _la.sub(v, _la.scale(k1, _la.sig3(s, 0.5)))
     tau = _la.add(equivalent_torque_t(R, Omega, R_d, Omega_d, dOmega_d, J, lam, e_Omega), _la.matvec(J, u))
     _la.store(dc, 0, _la.scale(-k2, (_la.sign(s[0]), _la.sign(s[1]), _la.sign(s[2]))))
-    _la.store(aux, 0, (math.nan, math.nan, math.nan))  # sig(s, ½) has no bounded derivative at s = 0
     _la.store(aux, 3, _la.scale(-1.0, _la.matvec(J, v)))
     return tau
 
@@ -67,9 +66,8 @@ class SuperTwisting(Controller):
     """Super-twisting sliding mode on SO(3), torque through J; reports d̄ = −J v."""
 
     name = "super_twisting"
-    kind = KIND
+    law = law
     state_size = 3
-    has_dhat = True
     GainsType = SuperTwistingGains
     PRESETS = {"levant": _LEVANT}
     DEFAULT_PRESET = "levant"

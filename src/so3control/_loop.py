@@ -1,0 +1,264 @@
+"""The closed loop, written once: plant (1), controller, reference, disturbance, actuator, sensors.
+
+This file is the template of the compiled loop. ``_kernel`` writes a copy of it for each
+combination of components a run uses, with the block between the ``components`` markers replaced
+by imports of those components' compiled functions, and imports the copy by name, so numba
+inlines the components into the loop and keeps the compiled machine code on disk (see
+``_kernel``). The same copy runs uncompiled under ``NUMBA_DISABLE_JIT=1``.
+
+The bound names:
+
+- ``controller_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux)``
+  (``controllers.base``);
+- ``reference_law(t, p) -> (R_d, Omega_d, dOmega_d, ddOmega_d)`` (``references``);
+- ``disturbance(t, R, Omega, dp) -> d``: generated, the sum of the run's disturbance laws
+  ``law(t, R, Omega, p)`` over dp = (p of each term) (``disturbances``);
+- ``applied_law(tau_cmd, x, i, p)``, ``rates_law(tau_cmd, x, dx, i, p)`` (``actuators``).
+
+State y = (R (9, row-major), Omega (3), controller state (nc), actuator state (na)). The loop's
+settings come in ``cfg`` (``LoopConfig``); the step methods, control modes, logging and in-loop
+metrics are described in ``simulator``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+
+from so3control import _la
+from so3control._jit import jit
+from so3control.attitude_error import Psi_t, e_Omega_t, e_R_t
+from so3control.plant import dOmega_t
+from so3control.so3 import exp_t, quat_from_R_t
+
+# <components> (replaced in every generated kernel by the imports of the run's components)
+controller_law = reference_law = disturbance = applied_law = rates_law = None
+# </components>
+
+LoopConfig = namedtuple("LoopConfig", (
+    "method",  # 0 RKMK4, 1 Euler
+    "sampled",  # 0 continuous-time controller, 1 sampled with zero-order hold
+    "sample_every",  # steps per control period
+    "T_ctrl",  # control period [s]
+    "nc",  # controller state size
+    "na",  # actuator state size
+    "torque_state",  # index of the controller's torque in its state, or -1
+    "alpha",  # the controller's normalisation (controllers.base.Controller)
+    "delay",  # sensor delay [control periods]
+    "log_every",  # steps per log row
+    "onset",  # disturbance onset [s] (inf without disturbance)
+    "psi_threshold",  # Ψ of the settling threshold angle
+    "omega_limit",  # |Omega| [rad/s] beyond which the run has diverged
+))
+
+
+@jit
+def dexpinv_t(theta, Omega):
+    """θ' for R = R0 exp(hat θ) with body rate Omega: Omega + ½ θ×Omega + (1/12) θ×(θ×Omega) + O(θ³)."""
+    c1 = _la.cross(theta, Omega)
+    return _la.add(Omega, _la.add(_la.scale(0.5, c1), _la.scale(1.0 / 12.0, _la.cross(theta, c1))))
+
+
+@jit
+def control(t, R, Omega, ref, x, cfg, cp, ap, dc, aux):
+    """The controller's torque [N·m]: its law on the normalised body J/α (``controllers.base``),
+    told the torque its torque state receives from the actuators; dc gets its state derivative."""
+    a = cfg.alpha
+    tau_applied = (0.0, 0.0, 0.0)
+    if cfg.torque_state >= 0:
+        tau_cmd = _la.scale(a, _la.vec_at(x, cfg.torque_state))
+        tau_applied = _la.scale(1.0 / a, applied_law(tau_cmd, x, cfg.nc, ap))
+    tau = controller_law(t, R, Omega, ref[0], ref[1], ref[2], ref[3], tau_applied, x, cp, dc, aux)
+    return _la.scale(a, tau)
+
+
+@jit
+def stage(t, R, Omega, x, ref, cfg, cp, dp, ap, J, Jinv, dx, aux, tau_hold, d_extra):
+    """Closed-loop right-hand side at one stage: dx/dt of x = (controller state, actuator state)
+    into dx (zero for the controller's part when it is sampled). Returns (tau_cmd, tau_applied, d,
+    dOmega/dt)."""
+    d = _la.add(disturbance(t, R, Omega, dp), d_extra)
+    if cfg.sampled:
+        tau = tau_hold
+        for i in range(cfg.nc):
+            dx[i] = 0.0
+    else:
+        tau = control(t, R, Omega, ref, x, cfg, cp, ap, dx, aux)
+    tau_a = applied_law(tau, x, cfg.nc, ap)
+    rates_law(tau, x, dx, cfg.nc, ap)
+    return tau, tau_a, d, dOmega_t(Omega, tau_a, d, J, Jinv)
+
+
+@jit
+def measure(R, Omega, k_s, noise, delay, meas):
+    """What the controller reads at control sample k_s: noisy, and delay samples old."""
+    if noise.shape[0] > 0:  # (no array views in the loop: each costs a reference count)
+        R = _la.matmul(R, exp_t((noise[k_s, 0], noise[k_s, 1], noise[k_s, 2])))
+        Omega = _la.add(Omega, (noise[k_s, 3], noise[k_s, 4], noise[k_s, 5]))
+    if delay == 0:
+        return R, Omega
+    slot = k_s % (delay + 1)
+    for i in range(9):
+        meas[slot, i] = R[i]
+    for i in range(3):
+        meas[slot, 9 + i] = Omega[i]
+    old = (k_s - delay) % (delay + 1) if k_s >= delay else 0
+    return ((meas[old, 0], meas[old, 1], meas[old, 2], meas[old, 3], meas[old, 4], meas[old, 5], meas[old, 6],
+             meas[old, 7], meas[old, 8]), (meas[old, 9], meas[old, 10], meas[old, 11]))
+
+
+@jit
+def log_row(log, row, t, R, Omega, ref, x, cfg, tau, tau_a, d, aux):
+    """Row ``row`` of the log: ``simulator.COLUMNS`` (and the actuator state after them)."""
+    out = log[row]
+    R_d, W_d = ref[0], ref[1]
+    a = cfg.alpha
+    out[0] = t
+    _la.store(out, 1, quat_from_R_t(R))
+    _la.store(out, 5, Omega)
+    _la.store(out, 8, quat_from_R_t(R_d))
+    _la.store(out, 12, W_d)
+    _la.store(out, 15, e_R_t(R, R_d))
+    _la.store(out, 18, e_Omega_t(R, R_d, Omega, W_d))
+    _la.store(out, 21, tau)
+    _la.store(out, 24, tau_a)
+    for i in range(3):
+        out[27 + i] = a * aux[i]  # dtau/dt
+        out[33 + i] = a * aux[3 + i]  # d̄
+    _la.store(out, 30, d)
+    out[36] = Psi_t(R, R_d)
+    for i in range(cfg.na):
+        out[37 + i] = x[cfg.nc + i]
+
+
+@jit
+def accumulate(metrics, prev, tau, aux, h, t, psi, cfg, Omega):
+    """Per-step metrics (``simulator.LOOP_METRICS``, in Ψ where a maximum or a threshold needs no
+    angle). prev holds last step's tau, dtau and a 'has previous' flag."""
+    a = cfg.alpha
+    if prev[6] > 0.0:
+        jt = 0.0
+        jd = 0.0
+        tv = 0.0
+        for i in range(3):
+            dt_i = abs(tau[i] - prev[i])
+            jt = max(jt, dt_i)
+            tv += dt_i * dt_i
+            jd = max(jd, abs(a * aux[i] - prev[3 + i]))
+        metrics[0] = max(metrics[0], jd)  # NaN-free: max(x, NaN) keeps x
+        metrics[1] = max(metrics[1], jt)
+        metrics[2] += math.sqrt(tv)
+    metrics[3] += h * _la.dot(tau, tau)
+    for i in range(3):
+        prev[i] = tau[i]
+        prev[3 + i] = a * aux[i]
+    prev[6] = 1.0
+    metrics[4] = max(metrics[4], psi)
+    theta = 2.0 * math.asin(math.sqrt(min(max(0.5 * psi, 0.0), 1.0)))  # Ψ = 1 − cos θ = 2 sin²(θ/2)
+    metrics[5] += h * theta * theta
+    after = t >= cfg.onset
+    if after:
+        metrics[6] = max(metrics[6], psi)
+    if psi > cfg.psi_threshold:
+        if after:
+            metrics[8] = t + h
+        else:
+            metrics[7] = t + h
+    metrics[9] = max(metrics[9], abs(tau[0]), abs(tau[1]), abs(tau[2]))
+    metrics[10] = max(metrics[10], _la.norm(Omega))
+
+
+@jit
+def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, noise, meas, log, log_i,
+              log_final, tau_hold, aux, metrics, prev):
+    """Advance y by n_steps steps of h, numbered from step0 (t = t0 at step0).
+
+    Returns (status, t, rows logged so far): status 0 ok, 1 diverged (y keeps the last finite
+    state). tau_hold, aux, meas and prev carry the sampled torque, (dtau, d̄) of the law, the
+    delayed measurements and the metrics' memory from chunk to chunk."""
+    nc = cfg.nc
+    nx = nc + cfg.na
+    R = _la.mat_at(y, 0)
+    Omega = _la.vec_at(y, 9)
+    x = y[12 : 12 + nx].copy()
+    xtmp = np.empty(nx)
+    k1 = np.zeros(nx)
+    k2 = np.zeros(nx)
+    k3 = np.zeros(nx)
+    k4 = np.zeros(nx)
+    th = (tau_hold[0], tau_hold[1], tau_hold[2])
+    t = t0
+    for k in range(n_steps):
+        step = step0 + k
+        t = t0 + k * h
+        ref = reference_law(t, rp)
+        if cfg.sampled and step % cfg.sample_every == 0:
+            R_m, W_m = measure(R, Omega, step // cfg.sample_every, noise, cfg.delay, meas)
+            th = control(t, R_m, W_m, ref, x, cfg, cp, ap, k1, aux)
+            for i in range(nc):
+                x[i] += cfg.T_ctrl * k1[i]
+        tau, tau_a, d, a1 = stage(t, R, Omega, x, ref, cfg, cp, dp, ap, J, Jinv, k1, aux, th, d_extra)
+        if step % cfg.log_every == 0:
+            log_row(log, log_i, t, R, Omega, ref, x, cfg, tau, tau_a, d, aux)
+            log_i += 1
+        accumulate(metrics, prev, tau, aux, h, t, Psi_t(R, ref[0]), cfg, Omega)
+        if cfg.method == 0:  # RKMK4
+            ref2 = reference_law(t + 0.5 * h, rp)
+            th2 = _la.scale(0.5 * h, Omega)
+            R2 = _la.matmul(R, exp_t(th2))
+            W2 = _la.axpy(0.5 * h, a1, Omega)
+            for i in range(nx):
+                xtmp[i] = x[i] + 0.5 * h * k1[i]
+            a2 = stage(t + 0.5 * h, R2, W2, xtmp, ref2, cfg, cp, dp, ap, J, Jinv, k2, aux, th, d_extra)[3]
+            K2 = dexpinv_t(th2, W2)
+            th3 = _la.scale(0.5 * h, K2)
+            R3 = _la.matmul(R, exp_t(th3))
+            W3 = _la.axpy(0.5 * h, a2, Omega)
+            for i in range(nx):
+                xtmp[i] = x[i] + 0.5 * h * k2[i]
+            a3 = stage(t + 0.5 * h, R3, W3, xtmp, ref2, cfg, cp, dp, ap, J, Jinv, k3, aux, th, d_extra)[3]
+            K3 = dexpinv_t(th3, W3)
+            th4 = _la.scale(h, K3)
+            R4 = _la.matmul(R, exp_t(th4))
+            W4 = _la.axpy(h, a3, Omega)
+            for i in range(nx):
+                xtmp[i] = x[i] + h * k3[i]
+            ref4 = reference_law(t + h, rp)
+            a4 = stage(t + h, R4, W4, xtmp, ref4, cfg, cp, dp, ap, J, Jinv, k4, aux, th, d_extra)[3]
+            K4 = dexpinv_t(th4, W4)
+            theta = _la.scale(h / 6.0, _la.add(_la.add(Omega, K4), _la.scale(2.0, _la.add(K2, K3))))
+            R = _la.matmul(R, exp_t(theta))
+            Omega = _la.add(Omega, _la.scale(h / 6.0, _la.add(_la.add(a1, a4), _la.scale(2.0, _la.add(a2, a3)))))
+            for i in range(nx):
+                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        else:  # explicit Euler, R by the exponential map
+            R = _la.matmul(R, exp_t(_la.scale(h, Omega)))
+            Omega = _la.axpy(h, a1, Omega)
+            for i in range(nx):
+                x[i] += h * k1[i]
+        bad = not (abs(Omega[0]) + abs(Omega[1]) + abs(Omega[2]) < cfg.omega_limit)
+        for i in range(nx):
+            if not math.isfinite(x[i]):
+                bad = True
+        if bad:
+            for i in range(3):
+                tau_hold[i] = th[i]
+            return 1, t + h, log_i
+        _la.store(y, 0, R)
+        _la.store(y, 9, Omega)
+        for i in range(nx):
+            y[12 + i] = x[i]
+    t_end = t0 + n_steps * h
+    if log_final and (step0 + n_steps) % cfg.log_every == 0:
+        ref = reference_law(t_end, rp)
+        if cfg.sampled and (step0 + n_steps) % cfg.sample_every == 0:
+            R_m, W_m = measure(R, Omega, (step0 + n_steps) // cfg.sample_every, noise, cfg.delay, meas)
+            th = control(t_end, R_m, W_m, ref, x, cfg, cp, ap, k2, aux)
+        tau, tau_a, d, _ = stage(t_end, R, Omega, x, ref, cfg, cp, dp, ap, J, Jinv, k1, aux, th, d_extra)
+        log_row(log, log_i, t_end, R, Omega, ref, x, cfg, tau, tau_a, d, aux)
+        log_i += 1
+    for i in range(3):
+        tau_hold[i] = th[i]
+    return 0, t_end, log_i
