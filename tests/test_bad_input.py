@@ -32,6 +32,21 @@ def run_text(tmp_path, capsys, text, *extra):
     return code, err
 
 
+SINE = """
+[[disturbance]]
+type = "sinusoid"
+amplitude = 0.1
+frequency_hz = 0.5
+onset = 0.1
+"""
+GUST = """
+[[disturbance]]
+type = "gust"
+std = 0.01
+cutoff_hz = 2.0
+"""
+
+
 def replace(old, new):
     assert old in GOOD
     return GOOD.replace(old, new)
@@ -61,6 +76,45 @@ CASES = [
     ("unknown controller", replace('type = "continuous_smc"', 'type = "continuous_sm"'), ["continuous_smc"]),
     ("unknown preset", replace('preset = "levant"', 'preset = "levent"'), ["preset", "levant"]),
     ("log interval", replace("duration = 0.5", "duration = 0.5\nlog_interval = 1.5e-3"), ["log_interval", "multiple"]),
+    # strings and booleans where numbers are due
+    ("dt true", replace("dt = 1e-3", "dt = true"), ["simulation.dt", "must be a number", "true"]),
+    ("dt a string", replace("dt = 1e-3", 'dt = "1e-4"'), ["simulation.dt", "must be a number", "without quotes"]),
+    ("J holds a string", replace("J = [0.1, 0.1, 0.15]", 'J = [0.1, "0.1", 0.15]'), ["plant.J", "without quotes"]),
+    ("gain a string", GOOD + '[controller.gains]\nk_o = "8"\n', ["controller.gains.k_o", "without quotes"]),
+    ("gain a boolean", GOOD + "[controller.gains]\nk_o = false\n", ["controller.gains.k_o", "not numbers"]),
+    ("preset a table", replace('preset = "levant"', "preset = {a = 1}"), ["controller.preset", "must be a string"]),
+    ("type a number", replace('type = "continuous_smc"', "type = 3"), ["controller.type", "must be a string"]),
+    ("project a string", replace("euler_zyx_deg = [10.0, 20.0, 30.0]", 'R = [[1.0, 0, 0], [0, 1, 0], [0, 0, 1]]\n'
+                                 'project = "yes"'), ["reference.project", "true or false"]),
+    # frequencies must be positive
+    ("negative sinusoid frequency", GOOD + SINE.replace("frequency_hz = 0.5", "frequency_hz = -0.5"),
+     ["disturbance[0].frequency_hz", "positive"]),
+    ("zero frequency on one axis", GOOD + SINE.replace("frequency_hz = 0.5", "frequency_hz = [0.5, 0.0, 0.5]"),
+     ["disturbance[0].frequency_hz", "positive"]),
+    ("zero reference frequency", replace('type = "constant"\neuler_zyx_deg = [10.0, 20.0, 30.0]',
+                                         'type = "euler_zyx"\n[[reference.terms]]\naxis = "roll"\n'
+                                         "amplitude_deg = 10.0\nfrequency_hz = 0.0"),
+     ["reference.terms[0].frequency_hz", "positive"]),
+    ("negative control rate", GOOD + "control_rate_hz = -500\n", ["simulation.control_rate_hz", "positive"]),
+    ("zero gust cutoff", GOOD + GUST.replace("cutoff_hz = 2.0", "cutoff_hz = 0.0"),
+     ["disturbance[0].cutoff_hz", "positive"]),
+    ("negative gust cutoff", GOOD + GUST.replace("cutoff_hz = 2.0", "cutoff_hz = -2.0"),
+     ["disturbance[0].cutoff_hz", "positive"]),
+    # a disturbance term without its size is not silently zero
+    ("sinusoid without amplitude", GOOD + SINE.replace("amplitude = 0.1\n", ""),
+     ["disturbance[0].amplitude", "required"]),
+    ("sinusoid without frequency", GOOD + SINE.replace("frequency_hz = 0.5\n", ""),
+     ["disturbance[0].frequency_hz", "required"]),
+    ("constant without value", GOOD + "[[disturbance]]\ntype = \"constant\"\nonset = 0.1\n",
+     ["disturbance[0].value", "required"]),
+    # runs too large for the budget are refused before any work (they ran for hours or were OOM-killed)
+    ("duration 1e9", replace("duration = 0.5", "duration = 1e9"), ["integration steps", "SO3CONTROL_MAX_STEPS"]),
+    ("dt 1e-12", replace("dt = 1e-3", "dt = 1e-12\nlog_interval = 1e-3"),
+     ["integration steps", "SO3CONTROL_MAX_STEPS"]),
+    ("delay 1e9 periods", GOOD + 'control = "sampled"\ncontrol_rate_hz = 500\n[sensors]\ndelay_periods = 1000000000\n',
+     ["sensors.delay_periods", "SO3CONTROL_MAX_MEMORY_GB"]),
+    ("gust cutoff 1e9", GOOD + GUST.replace("cutoff_hz = 2.0", "cutoff_hz = 1e9"),
+     ["cutoff_hz", "SO3CONTROL_MAX_MEMORY_GB"]),
 ]
 
 

@@ -43,7 +43,12 @@ def warn(message: str) -> None:
 
 
 def finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.ndarray:
-    """``value`` as a float array of ``shape``, finite, or an InputError naming ``name``."""
+    """``value`` as a float array of ``shape``, finite, or an InputError naming ``name``.
+
+    Strings and booleans are refused (numpy would read "1e-4" and true as numbers)."""
+    bad = _not_a_number(value)
+    if bad is not None:
+        raise InputError(f"`{name}` must be {'a number' if shape == () else 'numeric'}, got {bad}")
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -54,6 +59,26 @@ def finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.n
     if not np.all(np.isfinite(a)):
         raise InputError(f"`{name}` contains NaN or Inf: {value!r}; give finite numbers")
     return a
+
+
+def _not_a_number(value) -> str | None:
+    """How a string or boolean in ``value`` (nested lists too) reads in a message, else None."""
+    if isinstance(value, (str, bytes)):
+        return f"the string {value!r}; write the number without quotes"
+    if isinstance(value, (bool, np.bool_)):
+        return f"{str(bool(value)).lower()}; give a number (true/false are not numbers)"
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind in "bUS":
+            return f"an array of {value.dtype}; give numbers"
+        if value.dtype.kind == "O":
+            return _not_a_number(value.tolist())
+        return None
+    if isinstance(value, (list, tuple)):
+        for x in value:
+            bad = _not_a_number(x)
+            if bad is not None:
+                return bad
+    return None
 
 
 def positive(name: str, value) -> float:

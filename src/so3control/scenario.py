@@ -10,10 +10,12 @@ Sections and keys (SI units; angles in degrees only where the key says ``_deg``)
                   type = "euler_zyx": offset_deg, rate_deg_s (yaw, pitch, roll), and
                   [[reference.terms]] axis = "yaw"|"pitch"|"roll", amplitude_deg, frequency_hz, phase_deg
     [[disturbance]] type = "constant": value [N·m] (number or 3), onset [s]
-                  type = "sinusoid": amplitude [N·m], frequency_hz, phase_deg (numbers or 3), onset [s]
+                  type = "sinusoid": amplitude [N·m], frequency_hz > 0, phase_deg (numbers or 3), onset [s]
                   type = "ramp": slope [N·m/s], onset [s], duration [s] (then held)
                   type = "impulse": impulse [N·m·s], onset [s], width [s]
-                  type = "gust": std [N·m], cutoff_hz, onset [s], seed (band-limited random)
+                  type = "gust": std [N·m], cutoff_hz > 0, onset [s], seed (band-limited random)
+                  (the magnitude of each type, value | amplitude and frequency_hz | slope | impulse |
+                  std, is required)
     [controller]  type = a name in ``CONTROLLERS``, preset, J (the controller's model; default the
                   plant's) or J_scale (number or 3: the controller's J = J_scale · plant J, e.g. 0.7
                   for −30 % mismatch), [controller.gains] any gain of that controller
@@ -23,20 +25,41 @@ Sections and keys (SI units; angles in degrees only where the key says ``_deg``)
                   thrust_coefficient, drag_coefficient, thrust_min, thrust_max [N],
                   motor_time_constant [s], collective_thrust [N])
     [simulation]  integrator = "rk4"|"euler", dt [s], duration [s], control = "continuous"|"sampled",
-                  control_rate_hz (sampled), log_interval [s]
+                  control_rate_hz > 0 (sampled), log_interval [s] (dt, 1/control_rate_hz and
+                  log_interval are checked by ``settings.Settings.check``)
 
-Unknown keys are errors that name the closest valid key. ``Scenario.with_overrides`` changes
-dotted keys (``"controller.gains.k_a"``) and validates again, for sweeps and the CLI.
+Numbers are numbers: a string ("1e-4") or a boolean where a number is due is an error, as are
+unknown keys (the message names the closest valid key). A run larger than the budget of
+``settings.check_budget`` (steps, memory) is refused when the file is read.
+
+A ``Scenario`` is one immutable value whose source of truth is its spec, the normalized
+TOML-shaped dict (``to_dict()``; ``raw`` is the same, kept for older callers): numpy arrays become
+lists, a single ``[disturbance]`` table becomes a list, ``name`` is filled in from the file name,
+and ``None`` means "key absent". The objects a run needs (``controller``, ``reference``,
+``disturbance``, ``actuator``, ``sensors``, ``settings``, ``J``, ``R0``, ``Omega0``) are derived from the
+spec once, when the scenario is built. ``with_overrides({"controller.gains.k_a": 3.0})`` is a new
+scenario with dotted keys changed (list items by index, ``"disturbance.0.onset"``), validated again;
+``to_toml()`` writes the spec, and ``loads(s.to_toml()) == s``. Built in Python::
+
+    s = Scenario.from_dict({"plant": {"J": [0.1, 0.1, 0.15]},
+                            "reference": {"euler_zyx_deg": [30.0, 0.0, 0.0]},
+                            "controller": {"type": "geometric_pd"},
+                            "simulation": {"dt": 1e-3, "duration": 5.0}}, source="mine")
+    s.with_overrides({"simulation.duration": 2.0}).to_toml()
 """
 
 from __future__ import annotations
 
 import copy
+import json
+import math
 import tomllib
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import tomli_w
 
 from so3control import _files
 from so3control import disturbances as dist
@@ -46,7 +69,8 @@ from so3control.controllers.base import J_REF
 from so3control.exceptions import InputError, check_keys, finite_array, positive, rotation_matrix, spd_matrix, suggest
 from so3control.references import ConstantAttitude, EulerZYXProfile, SineTerm
 from so3control.sensors import Sensors
-from so3control.simulator import CONTROL_MODES, METHODS, simulate
+from so3control.settings import Settings, check_budget
+from so3control.simulator import simulate
 from so3control.so3 import R_from_euler_zyx, R_from_quat_wxyz
 
 TOP_KEYS = {"name", "description", "plant", "initial", "reference", "disturbance", "controller", "simulation",
@@ -76,68 +100,361 @@ DISTURBANCE_KEYS = {
     "impulse": {"type", "impulse", "onset", "width"},
     "gust": {"type", "std", "cutoff_hz", "onset", "seed"},
 }
+# the keys a disturbance term cannot do without (a default of zero would be a silent no-op)
+DISTURBANCE_REQUIRED = {
+    "constant": ("value",),
+    "sinusoid": ("amplitude", "frequency_hz"),
+    "ramp": ("slope",),
+    "impulse": ("impulse",),
+    "gust": ("std",),
+}
+REQUIRED_HINTS = {
+    "value": "the torque [N·m], a number or 3 (x, y, z)",
+    "amplitude": "the amplitude [N·m], a number or 3 (x, y, z)",
+    "frequency_hz": "the frequency [Hz] > 0, a number or 3 (x, y, z)",
+    "slope": "the slope [N·m/s], a number or 3 (x, y, z)",
+    "impulse": "the impulse [N·m·s], a number or 3 (x, y, z)",
+    "std": "the standard deviation [N·m] per axis, a number or 3 (x, y, z)",
+}
 SIMULATION_DEFAULTS = dict(integrator="rk4", dt=1e-4, duration=20.0, control="continuous",
                            control_rate_hz=None, log_interval=1e-3)
+# how the settings' arguments are spelled in a scenario file, for the messages
+SETTING_NAMES = {"dt": "simulation.dt", "duration": "simulation.duration", "method": "simulation.integrator",
+                 "control": "simulation.control", "control_rate": "simulation.control_rate_hz",
+                 "log_interval": "simulation.log_interval"}
+
+# value types by key (anything else is a number or an array of numbers)
+STRING_KEYS = {"name", "description", "type", "preset", "axis", "integrator", "control"}
+BOOL_KEYS = {"project"}
+WHOLE_KEYS = {"seed", "delay_periods"}
+TABLE_KEYS = {"plant", "initial", "reference", "controller", "simulation", "sensors", "actuators", "gains"}
+TABLE_ARRAY_KEYS = {"disturbance", "terms"}
 
 
-@dataclass
-class Scenario:
-    """A validated run description; ``run()`` simulates it."""
+@dataclass(frozen=True)
+class _Parts:
+    """What a scenario's spec builds: the run's objects, validated."""
 
-    name: str
-    description: str
     J: np.ndarray
     R0: np.ndarray
     Omega0: np.ndarray
     reference: object
-    disturbance: list
+    disturbance: tuple
     controller: Controller
-    integrator: str
-    dt: float
-    duration: float
-    control: str
-    control_rate: float | None
-    log_interval: float
-    actuator: object = None
-    sensors: object = None
-    seed: int = 0
-    raw: dict = field(repr=False, default_factory=dict)
+    settings: Settings
+    actuator: object
+    sensors: Sensors
+    seed: int
+
+
+class Scenario:
+    """A validated run description, immutable; ``run()`` simulates it.
+
+    Build it with ``Scenario.from_dict(spec)``, ``Scenario.loads(text)`` or ``Scenario.load(path or
+    name)`` (or ``Scenario(spec)``); change it with ``with_overrides``. Two scenarios are equal when
+    their specs are."""
+
+    def __init__(self, spec: Mapping, source: str = "<dict>"):
+        spec = _normalize(spec, source)
+        parts = _build(spec)
+        object.__setattr__(self, "_spec", spec)
+        object.__setattr__(self, "_parts", parts)
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"a Scenario is immutable: use with_overrides({{{name!r}: ...}}) for a changed copy")
+
+    def __delattr__(self, name):
+        raise AttributeError("a Scenario is immutable")
+
+    # -- construction -----------------------------------------------------------------------
+
+    @classmethod
+    def from_dict(cls, spec: Mapping, source: str = "<dict>") -> Scenario:
+        """Validate a scenario spec (as parsed from TOML, numpy arrays allowed) and build its objects."""
+        return cls(spec, source)
+
+    @classmethod
+    def loads(cls, text: str, source: str = "<string>") -> Scenario:
+        return loads(text, source)
+
+    @classmethod
+    def load(cls, path_or_name) -> Scenario:
+        return load(path_or_name)
+
+    # -- the spec ---------------------------------------------------------------------------
+
+    def to_dict(self) -> dict:
+        """The spec: the normalized TOML-shaped dict (a copy; changing it changes nothing here)."""
+        return copy.deepcopy(self._spec)
+
+    @property
+    def raw(self) -> dict:
+        """The spec, as ``to_dict()`` (read-only: a copy)."""
+        return self.to_dict()
+
+    def to_toml(self) -> str:
+        """The spec as TOML; ``loads(s.to_toml()) == s``."""
+        return tomli_w.dumps(self._spec)
+
+    def with_overrides(self, changes: Mapping) -> Scenario:
+        """A new scenario with dotted keys replaced, e.g. {"controller.preset": "paper"}; list items by
+        index ("disturbance.0.onset"); a value of None removes the key."""
+        spec = self.to_dict()
+        for key, value in changes.items():
+            _set_dotted(spec, str(key), value)
+        return Scenario(spec, source=f"{self.name} (with overrides)")
+
+    def __eq__(self, other):
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        return self._spec == other._spec
+
+    def __hash__(self):
+        return hash(json.dumps(self._spec, sort_keys=True, default=str))
+
+    def __repr__(self):
+        c = self.controller
+        return (f"<Scenario {self.name!r}: {c.name} ({c.preset}), {self.duration:g} s at dt = {self.dt:g} s, "
+                f"{self.integrator}, {self.control}>")
+
+    # -- derived ----------------------------------------------------------------------------
+
+    @property
+    def name(self) -> str:
+        return self._spec["name"]
+
+    @property
+    def description(self) -> str:
+        return self._spec.get("description", "")
+
+    @property
+    def J(self) -> np.ndarray:
+        """Plant inertia (3, 3) [kg·m²] (a copy)."""
+        return self._parts.J.copy()
+
+    @property
+    def R0(self) -> np.ndarray:
+        """Initial attitude (3, 3), body to inertial (a copy)."""
+        return self._parts.R0.copy()
+
+    @property
+    def Omega0(self) -> np.ndarray:
+        """Initial body rate (3,) [rad/s] (a copy)."""
+        return self._parts.Omega0.copy()
+
+    @property
+    def reference(self):
+        return self._parts.reference
+
+    @property
+    def disturbance(self) -> tuple:
+        """The disturbance terms (a tuple of ``disturbances.Term``)."""
+        return self._parts.disturbance
+
+    @property
+    def controller(self) -> Controller:
+        return self._parts.controller
+
+    @property
+    def actuator(self):
+        return self._parts.actuator
+
+    @property
+    def sensors(self) -> Sensors:
+        return self._parts.sensors
+
+    @property
+    def seed(self) -> int:
+        """Seed of the sensor noise."""
+        return self._parts.seed
+
+    @property
+    def settings(self) -> Settings:
+        return self._parts.settings
+
+    @property
+    def integrator(self) -> str:
+        return self.settings.method
+
+    @property
+    def dt(self) -> float:
+        return self.settings.dt
+
+    @property
+    def duration(self) -> float:
+        return self.settings.duration
+
+    @property
+    def control(self) -> str:
+        return self.settings.control
+
+    @property
+    def control_rate(self) -> float | None:
+        return self.settings.control_rate
+
+    @property
+    def log_interval(self) -> float:
+        return self.settings.log_interval
 
     @property
     def disturbance_onset(self) -> float | None:
         """Earliest onset of the disturbance terms (None without disturbance)."""
         return min((t.onset for t in self.disturbance), default=None)
 
+    # -- running ----------------------------------------------------------------------------
+
     def run(self, **overrides):
-        """Simulate; keyword overrides (dt, duration, log_interval, ...) go to ``simulate``."""
-        kw = dict(J=self.J, R0=self.R0, Omega0=self.Omega0, dt=self.dt, duration=self.duration,
-                  method=self.integrator, control=self.control, control_rate=self.control_rate,
-                  log_interval=self.log_interval, actuator=self.actuator, sensors=self.sensors, seed=self.seed)
+        """Simulate; keyword overrides (dt, duration, log_interval, R0, J, ...) go to ``simulate``.
+
+        Overridden settings are checked (``Settings.check``) and the run's budget
+        (``check_budget``) before anything runs."""
+        settings = self.settings
+        changed = {k: overrides[k] for k in settings.as_dict() if k in overrides}
+        if changed:
+            settings = Settings.check(**{**settings.as_dict(), **changed})
+            _check_budget(settings, self.sensors, self.disturbance)
+        kw = dict(J=self._parts.J, R0=self._parts.R0, Omega0=self._parts.Omega0, **settings.as_dict(),
+                  actuator=self.actuator, sensors=self.sensors, seed=self.seed)
         kw.update(overrides)
-        return simulate(self.controller, self.reference, self.disturbance, **kw)
-
-    def with_overrides(self, changes: dict) -> Scenario:
-        """A new scenario with dotted keys replaced, e.g. {"controller.preset": "paper"}."""
-        raw = copy.deepcopy(self.raw)
-        for key, value in changes.items():
-            node = raw
-            parts = key.split(".")
-            for p in parts[:-1]:
-                if isinstance(node, list):
-                    node = node[int(p)]
-                else:
-                    node = node.setdefault(p, {})
-            if isinstance(node, list):
-                node[int(parts[-1])] = value
-            else:
-                node[parts[-1]] = value
-        return from_dict(raw, source=f"{self.name} (with overrides)")
-
-    def to_toml(self) -> str:
-        return dumps(self.raw)
+        return simulate(self.controller, self.reference, list(self.disturbance), **kw)
 
 
-# -- parsing ----------------------------------------------------------------------------------
+# -- the spec ---------------------------------------------------------------------------------
+
+
+def _plain(value, where: str):
+    """``value`` as plain TOML-shaped Python: dicts, lists, str, bool, int, float (no numpy, no
+    tuples); None entries of a table are dropped (key absent)."""
+    if isinstance(value, Mapping):
+        out = {}
+        for k, v in value.items():
+            if not isinstance(k, str):
+                raise InputError(f"`{where}` has a key {k!r} that is not a string")
+            if v is not None:
+                out[k] = _plain(v, f"{where}.{k}" if where else k)
+        return out
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist(), where)
+    if isinstance(value, (list, tuple)):
+        return [_plain(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    if value is None or isinstance(value, (str, bool, int, float)):
+        return value
+    raise InputError(f"`{where}` = {value!r} ({type(value).__name__}) cannot be written in a scenario file; "
+                     "give numbers, strings, booleans, lists or tables")
+
+
+def _describe(v) -> str:
+    if isinstance(v, dict):
+        return f"a table {v!r}"
+    if isinstance(v, list):
+        return f"a list {v!r}"
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, str):
+        return f"the string {v!r}"
+    return repr(v)
+
+
+def _check_types(node, where: str, key: str | None) -> None:
+    """Every value of the spec has the type its key calls for (see STRING_KEYS etc.)."""
+    if key in STRING_KEYS:
+        if not isinstance(node, str):
+            raise InputError(f"`{where}` must be a string, got {_describe(node)}; write it in quotes, "
+                             f'e.g. {key} = "..."')
+        return
+    if key in BOOL_KEYS:
+        if not isinstance(node, bool):
+            raise InputError(f"`{where}` must be true or false, got {_describe(node)}")
+        return
+    if key in WHOLE_KEYS:
+        if isinstance(node, bool) or not isinstance(node, int):
+            raise InputError(f"`{where}` must be a whole number ≥ 0, got {_describe(node)}")
+        return
+    if key is None or key in TABLE_KEYS:
+        if not isinstance(node, dict):
+            raise InputError(f"`{where}` must be a table ([{where}]), got {_describe(node)}")
+        for k, v in node.items():
+            _check_types(v, f"{where}.{k}" if where else k, k)
+        return
+    if key in TABLE_ARRAY_KEYS:
+        if not isinstance(node, list) or not all(isinstance(x, dict) for x in node):
+            raise InputError(f"`{where}` must be tables ([[{where}]]), got {_describe(node)}")
+        for i, item in enumerate(node):
+            for k, v in item.items():
+                _check_types(v, f"{where}[{i}].{k}", k)
+        return
+    _check_number(node, where)
+
+
+def _check_number(node, where: str) -> None:
+    if isinstance(node, list):
+        for x in node:
+            _check_number(x, where)
+    elif isinstance(node, bool):
+        raise InputError(f"`{where}` must be a number, got {str(node).lower()}; give a number "
+                         "(true/false are not numbers)")
+    elif isinstance(node, str):
+        raise InputError(f"`{where}` must be a number, got the string {node!r}; write the number without quotes")
+    elif not isinstance(node, (int, float)):
+        raise InputError(f"`{where}` must be a number or an array of numbers, got {_describe(node)}")
+
+
+def _normalize(raw, source: str) -> dict:
+    """The spec of ``raw``: plain types checked, a single disturbance table as a list, the name."""
+    if not isinstance(raw, Mapping):
+        raise InputError(f"{source}: a scenario must be a table of sections, got {type(raw).__name__}")
+    spec = _plain(raw, "")
+    if isinstance(spec.get("disturbance"), dict):
+        spec["disturbance"] = [spec["disturbance"]]
+    spec.setdefault("name", Path(source).stem)
+    check_keys("", spec, TOP_KEYS)  # unknown keys first: their message names the closest valid key
+    for sec, allowed in SECTION_KEYS.items():
+        if isinstance(spec.get(sec), dict):
+            check_keys(f"{sec}.", spec[sec], allowed)
+    _check_types(spec, "", None)
+    return spec
+
+
+def _set_dotted(spec: dict, key: str, value) -> None:
+    node = spec
+    parts = key.split(".")
+    for i, p in enumerate(parts[:-1]):
+        if isinstance(node, list):
+            node = node[_index(node, p, ".".join(parts[: i + 1]))]
+        elif isinstance(node, dict):
+            node = node.setdefault(p, {})
+        else:
+            raise InputError(f"`{key}`: `{'.'.join(parts[:i])}` is a value, not a table")
+    last = parts[-1]
+    if isinstance(node, list):
+        j = _index(node, last, key)
+        if value is None:
+            del node[j]
+        else:
+            node[j] = value
+    elif isinstance(node, dict):
+        if value is None:
+            node.pop(last, None)
+        else:
+            node[last] = value
+    else:
+        raise InputError(f"`{key}`: `{'.'.join(parts[:-1])}` is a value, not a table")
+
+
+def _index(items: list, part: str, where: str) -> int:
+    if not part.isdigit() or int(part) >= len(items):
+        raise InputError(f"`{where}`: there are {len(items)} item(s) here; index them from 0, "
+                         f"e.g. `{where.rsplit('.', 1)[0]}.0`")
+    return int(part)
+
+
+# -- building ---------------------------------------------------------------------------------
 
 
 def _table(raw: dict, key: str) -> dict:
@@ -184,16 +501,14 @@ def _reference(sec: dict):
                 raise InputError(f"`reference.terms[{i}]` needs `{req}`")
         terms.append(SineTerm(term["axis"],
                               np.radians(float(finite_array(f"reference.terms[{i}].amplitude_deg", term["amplitude_deg"], ()))),
-                              float(finite_array(f"reference.terms[{i}].frequency_hz", term["frequency_hz"], ())),
+                              positive(f"reference.terms[{i}].frequency_hz", term["frequency_hz"]),
                               np.radians(float(finite_array(f"reference.terms[{i}].phase_deg", term.get("phase_deg", 0.0), ())))))
     return EulerZYXProfile(np.radians(finite_array("reference.offset_deg", sec.get("offset_deg", [0, 0, 0]), (3,))),
                            np.radians(finite_array("reference.rate_deg_s", sec.get("rate_deg_s", [0, 0, 0]), (3,))),
                            tuple(terms))
 
 
-def _disturbances(items) -> list:
-    if isinstance(items, dict):
-        items = [items]
+def _disturbances(items) -> tuple:
     out = []
     for i, sec in enumerate(items):
         where = f"disturbance[{i}]"
@@ -201,29 +516,40 @@ def _disturbances(items) -> list:
         if kind not in DISTURBANCE_KEYS:
             raise InputError(f"`{where}.type` is {kind!r}" + suggest(kind, DISTURBANCE_KEYS))
         check_keys(f"{where}.", sec, DISTURBANCE_KEYS[kind])
+        for req in DISTURBANCE_REQUIRED[kind]:
+            if req not in sec:
+                raise InputError(f"`{where}.{req}` is required with type = {kind!r}: {REQUIRED_HINTS[req]}")
+        for key in ("frequency_hz", "cutoff_hz"):
+            if key in sec:
+                f = finite_array(f"{where}.{key}", sec[key])
+                if np.any(f <= 0):
+                    raise InputError(f"`{where}.{key}` must be positive [Hz], got {sec[key]!r}")
         onset = sec.get("onset", 0.0)
         try:
             if kind == "constant":
-                out.append(dist.Constant(sec.get("value", 0.0), onset))
+                out.append(dist.Constant(sec["value"], onset))
             elif kind == "ramp":
-                out.append(dist.Ramp(sec.get("slope", 0.0), onset, sec.get("duration", 1e300)))
+                out.append(dist.Ramp(sec["slope"], onset, sec.get("duration", 1e300)))
             elif kind == "impulse":
-                out.append(dist.Impulse(sec.get("impulse", 0.0), onset, sec.get("width", 0.01)))
+                out.append(dist.Impulse(sec["impulse"], onset, sec.get("width", 0.01)))
             elif kind == "gust":
-                out.append(dist.Gust(sec.get("std", 0.0), sec.get("cutoff_hz", 2.0), onset, sec.get("seed", 0)))
+                out.append(dist.Gust(sec["std"], sec.get("cutoff_hz", 2.0), onset, sec.get("seed", 0)))
             else:
-                out.append(dist.Sinusoid(sec.get("amplitude", 0.0), sec.get("frequency_hz", 0.0),
+                out.append(dist.Sinusoid(sec["amplitude"], sec["frequency_hz"],
                                          np.radians(finite_array(f"{where}.phase_deg", sec.get("phase_deg", 0.0))),
                                          onset))
         except InputError as e:
             raise InputError(f"{where}: {e}") from None
-    return out
+    return tuple(out)
 
 
-def from_dict(raw: dict, source: str = "<dict>") -> Scenario:
+def from_dict(raw: Mapping, source: str = "<dict>") -> Scenario:
     """Validate a parsed scenario (as from TOML) and build its objects."""
-    if not isinstance(raw, dict):
-        raise InputError(f"{source}: a scenario must be a table of sections")
+    return Scenario(raw, source)
+
+
+def _build(raw: dict) -> _Parts:
+    """The run's objects from a normalized spec, every value validated."""
     check_keys("", raw, TOP_KEYS)
     for sec, allowed in SECTION_KEYS.items():
         check_keys(f"{sec}.", _table(raw, sec), allowed)
@@ -258,15 +584,8 @@ def from_dict(raw: dict, source: str = "<dict>") -> Scenario:
     controller = cls(Jc, csec.get("preset"), J_ref=J_ref, **gains)
 
     sim = {**SIMULATION_DEFAULTS, **_table(raw, "simulation")}
-    if sim["integrator"] not in METHODS:
-        raise InputError(f"`simulation.integrator` must be one of {', '.join(METHODS)}, got {sim['integrator']!r}")
-    if sim["control"] not in CONTROL_MODES:
-        raise InputError(f"`simulation.control` must be one of {', '.join(CONTROL_MODES)}, got {sim['control']!r}")
-    rate = sim["control_rate_hz"]
-    if sim["control"] == "sampled":
-        if rate is None:
-            raise InputError("`simulation.control_rate_hz` is required when `simulation.control` = 'sampled'")
-        rate = positive("simulation.control_rate_hz", rate)
+    settings = Settings.check(sim["dt"], sim["duration"], sim["integrator"], sim["control"], sim["control_rate_hz"],
+                              sim["log_interval"], names=SETTING_NAMES)
     actuator = _actuator(_table(raw, "actuators"))
     sens = _table(raw, "sensors")
     seed = sens.get("seed", 0)
@@ -276,16 +595,23 @@ def from_dict(raw: dict, source: str = "<dict>") -> Scenario:
                       np.radians(float(finite_array("sensors.attitude_noise_std_deg",
                                                     sens.get("attitude_noise_std_deg", 0.0), ()))),
                       sens.get("delay_periods", 0))
-    if not sensors.ideal and sim["control"] != "sampled":
+    if not sensors.ideal and not settings.sampled:
         raise InputError("`[sensors]` noise, bias and delay need `simulation.control = 'sampled'` "
                          "with `control_rate_hz`")
-    return Scenario(
-        name=str(raw.get("name", Path(source).stem)), description=str(raw.get("description", "")), J=J,
-        R0=R0, Omega0=Omega0, reference=reference, disturbance=disturbance, controller=controller,
-        integrator=sim["integrator"], dt=positive("simulation.dt", sim["dt"]),
-        duration=positive("simulation.duration", sim["duration"]), control=sim["control"],
-        control_rate=rate, log_interval=positive("simulation.log_interval", sim["log_interval"]),
-        actuator=actuator, sensors=sensors, seed=seed, raw=raw)
+    _check_budget(settings, sensors, disturbance)
+    return _Parts(J=J, R0=R0, Omega0=Omega0, reference=reference, disturbance=disturbance, controller=controller,
+                  settings=settings, actuator=actuator, sensors=sensors, seed=seed)
+
+
+def _check_budget(settings: Settings, sensors: Sensors, disturbance) -> int:
+    """``check_budget`` with the sizes of what this run would allocate (see ``simulator.simulate``)."""
+    t_end = settings.n_steps * settings.dt
+    gust = 0
+    for term in disturbance:
+        if isinstance(term, dist.Gust):  # Gust.samples: one sample per spacing from the onset, + 2
+            gust += max(2, math.ceil(max(t_end - term.onset, 0.0) / term.spacing) + 2)
+    return check_budget(settings.n_steps, settings.log_rows, sensors.delay_periods, gust,
+                        0 if sensors.ideal else settings.control_samples)
 
 
 def _actuator(sec: dict):
@@ -323,42 +649,3 @@ def load(path_or_name) -> Scenario:
     """A scenario from a TOML file, or a built-in scenario by name."""
     text, source, _ = _files.read(path_or_name, "so3control.scenarios", "scenario")
     return loads(text, source=source)
-
-
-def dumps(raw: dict) -> str:
-    """Minimal TOML writer for scenario dicts (tables, arrays of tables, numbers, strings, bools)."""
-    lines: list[str] = []
-
-    def val(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-        if isinstance(v, (list, tuple, np.ndarray)):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        if isinstance(v, (int, np.integer)):
-            return str(int(v))
-        return repr(float(v))
-
-    def emit(prefix, table):
-        scalars = {k: v for k, v in table.items() if not isinstance(v, dict) and not _is_aot(v)}
-        if prefix:
-            lines.append(f"\n[{prefix}]")
-        for k, v in scalars.items():
-            lines.append(f"{k} = {val(v)}")
-        for k, v in table.items():
-            name = f"{prefix}.{k}" if prefix else k
-            if isinstance(v, dict):
-                emit(name, v)
-            elif _is_aot(v):
-                for item in v:
-                    lines.append(f"\n[[{name}]]")
-                    for kk, vv in item.items():
-                        lines.append(f"{kk} = {val(vv)}")
-
-    emit("", raw)
-    return "\n".join(lines).lstrip() + "\n"
-
-
-def _is_aot(v) -> bool:
-    return isinstance(v, list) and len(v) > 0 and all(isinstance(x, dict) for x in v)

@@ -1,0 +1,88 @@
+"""A scenario is one immutable value: its spec (TOML-shaped) is the source of truth, the run's
+objects are derived from it, and it round-trips through TOML."""
+
+import pickle
+import tomllib
+
+import numpy as np
+import pytest
+
+from so3control import scenario as sc
+from so3control.exceptions import InputError
+from so3control.scenario import Scenario
+
+PY = {
+    "plant": {"J": np.array([0.1, 0.1, 0.15])},  # numpy arrays and tuples, as a Python user writes them
+    "initial": {"euler_zyx_deg": (30.0, -10.0, 5.0), "Omega": np.zeros(3)},
+    "reference": {"type": "constant", "quat_wxyz": [1.0, 0.0, 0.0, 0.0]},
+    "disturbance": {"type": "constant", "value": np.array([0.01, 0.0, -0.01]), "onset": np.float64(0.5)},
+    "controller": {"type": "geometric_pd", "gains": {"k_R": 2.0}},
+    "simulation": {"dt": 1e-3, "duration": 1.0, "control": "sampled", "control_rate_hz": np.int64(250)},
+}
+
+
+def test_builtin_scenarios_round_trip_through_toml(quiet):
+    for name in sc.builtin_names():
+        s = sc.load(name)
+        text = s.to_toml()
+        assert sc.loads(text) == s, name
+        assert tomllib.loads(text) == s.to_dict()
+
+
+def test_a_scenario_built_in_python_round_trips_and_derives_its_objects():
+    s = Scenario.from_dict(PY, source="mine")
+    assert s.name == "mine"
+    again = sc.loads(s.to_toml())
+    assert again == s and hash(again) == hash(s)
+    assert s.control == "sampled" and s.control_rate == 250.0 and s.dt == 1e-3
+    assert s.controller.name == "geometric_pd" and s.controller.gains.k_R == 2.0
+    assert s.disturbance_onset == 0.5 and len(s.disturbance) == 1
+    np.testing.assert_allclose(s.J, np.diag([0.1, 0.1, 0.15]))
+    d = s.to_dict()
+    assert d["disturbance"] == [{"type": "constant", "value": [0.01, 0.0, -0.01], "onset": 0.5}]
+    assert isinstance(d["simulation"]["control_rate_hz"], int)
+
+
+def test_overrides_change_the_spec_and_the_objects_and_round_trip():
+    s = Scenario.from_dict(PY)
+    o = s.with_overrides({"simulation.duration": 2.0, "controller.gains.k_R": 3.0, "disturbance.0.onset": 0.0,
+                          "simulation.control": "continuous", "simulation.control_rate_hz": None})
+    assert (o.duration, o.controller.gains.k_R, o.disturbance_onset, o.control_rate) == (2.0, 3.0, 0.0, None)
+    assert "control_rate_hz" not in o.to_dict()["simulation"]  # None removes the key
+    assert sc.loads(o.to_toml()) == o
+    assert s.duration == 1.0 and s.controller.gains.k_R == 2.0  # the original is unchanged
+    assert o != s
+
+
+def test_overrides_are_validated():
+    s = Scenario.from_dict(PY)
+    with pytest.raises(InputError, match="simulation.dt"):
+        s.with_overrides({"simulation.dt": -1.0})
+    with pytest.raises(InputError, match="disturbance.3"):
+        s.with_overrides({"disturbance.3.onset": 1.0})
+    with pytest.raises(InputError, match="controller.gains.k_R"):
+        s.with_overrides({"controller.gains.k_R": "2"})
+
+
+def test_a_scenario_cannot_be_changed_in_place():
+    s = Scenario.from_dict(PY)
+    with pytest.raises(AttributeError):
+        s.dt = 1.0
+    s.raw["simulation"]["dt"] = 5.0  # a copy
+    s.to_dict()["plant"]["J"][0] = 9.0
+    s.J[0, 0] = 9.0
+    assert s.dt == 1e-3 and s.J[0, 0] == 0.1 and s.to_dict()["plant"]["J"] == [0.1, 0.1, 0.15]
+
+
+def test_a_scenario_pickles_for_worker_processes(quiet):
+    s = sc.load("gusts_noise")
+    again = pickle.loads(pickle.dumps(s))
+    assert again == s and again.sensors.delay_periods == 1 and again.controller.preset == "levant"
+
+
+def test_run_checks_overridden_settings_before_running():
+    s = Scenario.from_dict(PY)
+    with pytest.raises(InputError, match="whole number"):
+        s.run(dt=3e-4)  # the 1/250 s control period is not a whole number of 3e-4 s steps
+    with pytest.raises(InputError, match="SO3CONTROL_MAX_STEPS"):
+        s.run(dt=1e-9, duration=1000.0)
