@@ -2,11 +2,14 @@
 
 import csv
 import json
+import os
 import subprocess
 import sys
+import time
 import tomllib
 
 import numpy as np
+import pytest
 
 from so3control import scenario as sc
 from so3control.cli import main
@@ -71,3 +74,59 @@ def test_reproduce_writes_both_presets_and_a_report(tmp_path):
     claims = json.loads((out / "claims.json").read_text())
     assert claims["levant"]["claims"] == {"1": True, "2": True, "3": True, "4": True}
     assert claims["paper"]["claims"] == {"1": True, "2": False, "3": True, "4": False}
+
+
+OUT_COMMANDS = {
+    "run": ["run", "paper", "--no-plots"],
+    "reproduce": ["reproduce", "--dt", "2e-4"],
+    "compare": ["compare", "standard", "--no-progress"],
+    "sweep": ["sweep", "paper_large_angles", "--no-plots"],
+}
+
+
+def _refused(capsys, argv):
+    code = main(argv)
+    captured = capsys.readouterr()
+    errors = [line for line in captured.err.splitlines() if "error:" in line]
+    return code, errors, captured.out
+
+
+@pytest.mark.parametrize("command", list(OUT_COMMANDS))
+def test_out_that_is_a_file_is_refused_before_any_work(tmp_path, capsys, command):
+    f = tmp_path / "taken"
+    f.write_text("not a directory")
+    for out, words in ((f, ["--out", "existing file"]), (f / "sub", ["--out", "is a file"])):
+        t0 = time.perf_counter()
+        code, errors, stdout = _refused(capsys, [*OUT_COMMANDS[command], "--out", str(out)])
+        assert code == 2 and len(errors) == 1, errors
+        for w in words:
+            assert w in errors[0], errors[0]
+        assert "running" not in stdout and time.perf_counter() - t0 < 5.0  # nothing was simulated
+    assert f.read_text() == "not a directory"
+
+
+@pytest.mark.parametrize("command", list(OUT_COMMANDS))
+def test_out_at_the_filesystem_root_is_refused(capsys, command):
+    code, errors, stdout = _refused(capsys, [*OUT_COMMANDS[command], "--out", "/"])
+    assert code == 2 and len(errors) == 1 and "filesystem root" in errors[0], errors
+    assert not os.path.exists("/timeseries.csv") and not os.path.exists("/report.md")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root can write into a read-only directory")
+def test_out_in_a_read_only_directory_is_refused(tmp_path, capsys):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        code, errors, _ = _refused(capsys, ["run", "paper", "--no-plots", "--out", str(ro / "out")])
+    finally:
+        ro.chmod(0o755)
+    assert code == 2 and "cannot be written" in errors[0]
+
+
+def test_writable_out_probes_without_creating(tmp_path):
+    from so3control.cli import writable_out
+
+    out = tmp_path / "a" / "b"
+    assert writable_out(out) == out and not (tmp_path / "a").exists()
+    assert list(tmp_path.iterdir()) == []  # the probe file is gone

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -52,19 +53,46 @@ def _float_arg(name, value):
     return None if value is None else positive(name, value)
 
 
+def writable_out(path, flag: str = "--out") -> Path:
+    """``path`` as an output directory that can be written, checked before any work: an InputError
+    (one line naming ``flag`` and the fix) for a filesystem root, an existing file, a path under a
+    file, or a place where no file can be created. Nothing is created here."""
+    out = Path(path).expanduser()
+    full = out.resolve()
+    if full == full.parent:
+        raise InputError(f"`{flag}` is the filesystem root {full}; give a directory for the results, "
+                         f"e.g. {flag} runs/NAME")
+    if full.exists() and not full.is_dir():
+        raise InputError(f"`{flag}` {out} is an existing file, not a directory; give a directory for the results")
+    probe_dir = full
+    while not probe_dir.exists():
+        probe_dir = probe_dir.parent
+    if not probe_dir.is_dir():
+        raise InputError(f"`{flag}` {out} cannot be created: {probe_dir} is a file; give a directory path")
+    try:  # what os.access cannot tell (a read-only filesystem, root's rights): try to write
+        with tempfile.TemporaryFile(dir=probe_dir):
+            pass
+    except OSError as e:
+        raise InputError(f"`{flag}` {out} cannot be written ({probe_dir}: {e.strerror}); "
+                         "give a directory you can write to") from None
+    return out
+
+
 def cmd_run(args) -> int:
     from so3control import scenario as sc
 
     scen = sc.load(args.scenario)
     over = {}
     if args.duration is not None:
-        over["duration"] = _float_arg("--duration", args.duration)
+        over["simulation.duration"] = _float_arg("--duration", args.duration)
     if args.dt is not None:
-        over["dt"] = _float_arg("--dt", args.dt)
-    out = Path(args.out)
+        over["simulation.dt"] = _float_arg("--dt", args.dt)
+    if over:  # validated, and the run's budget checked, like the file's own values
+        scen = scen.with_overrides(over)
+    out = writable_out(args.out)
     print(f"running {scen.name}: {scen.controller.name} ({scen.controller.preset}), "
-          f"{over.get('duration', scen.duration):g} s at dt = {over.get('dt', scen.dt):g} s ...")
-    res = scen.run(**over)
+          f"{scen.duration:g} s at dt = {scen.dt:g} s ...")
+    res = scen.run()
     out.mkdir(parents=True, exist_ok=True)
     res.to_csv(out / "timeseries.csv")
     res.write_metrics(out / "metrics.json", scen.disturbance_onset)
@@ -86,7 +114,7 @@ def cmd_run(args) -> int:
 def cmd_reproduce(args) -> int:
     from so3control.reproduce import reproduce
 
-    out = Path(args.out)
+    out = writable_out(args.out)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the printed preset's k_c ≤ 1 and (35) are the point here
         summary = reproduce(out, dt=_float_arg("--dt", args.dt))
@@ -100,6 +128,7 @@ def cmd_reproduce(args) -> int:
 def cmd_sweep(args) -> int:
     from so3control.sweep import command
 
+    writable_out(args.out)
     return command(args.spec, out=args.out, trial=args.trial, workers=args.workers, scheduler=args.scheduler,
                    chunk_size=args.chunk_size, plots=not args.no_plots)
 
@@ -108,7 +137,7 @@ def cmd_compare(args) -> int:
     from so3control.compare import load_suite, run_suite
 
     suite = load_suite(args.suite)
-    out = Path(args.out)
+    out = writable_out(args.out)
     n = len(list(suite.runs()))
     print(f"suite {suite.name}: {len(suite.controllers)} controllers × {len(suite.scenarios)} scenarios, {n} runs")
     rows = run_suite(suite, out, progress=not args.no_progress)
@@ -162,6 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     warnings.showwarning = _warning_line
+    import matplotlib
+
+    matplotlib.use("Agg")  # the CLI only writes files; the library leaves the backend to the user
     try:
         return args.func(args)
     except InputError as e:
