@@ -1,0 +1,59 @@
+"""Plotting draws into the caller's axes and leaves matplotlib's backend alone."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from so3control.results import SimulationResult
+from so3control.simulator import COLUMNS
+
+
+@pytest.fixture
+def result():
+    t = np.linspace(0.0, 2.0, 201)
+    data = np.zeros((len(t), len(COLUMNS)))
+    data[:, 0] = t
+    for i, a in enumerate("xyz"):
+        data[:, COLUMNS.index(f"eR_{a}")] = 0.3 * np.exp(-(i + 1) * t)
+        data[:, COLUMNS.index(f"tau_{a}")] = np.sin(t + i)
+        data[:, COLUMNS.index(f"dtau_{a}")] = np.nan  # a controller without dtau/dt
+        data[:, COLUMNS.index(f"dhat_{a}")] = np.nan
+    data[:, COLUMNS.index("psi")] = 1.0 - np.cos(0.5 * np.exp(-t))
+    return SimulationResult(COLUMNS, data)
+
+
+def test_importing_plotting_keeps_the_users_backend():
+    code = ("import matplotlib; matplotlib.use('pdf'); import so3control.plotting, so3control.compare, "
+            "so3control.reproduce; print(matplotlib.get_backend())")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "pdf"
+
+
+def test_plot_functions_draw_into_given_axes_and_return_them(result):
+    from matplotlib.figure import Figure
+
+    from so3control import plotting
+
+    fig = Figure()
+    axes = fig.subplots(2, 2).ravel()
+    assert plotting.plot_paper_figure(result, 1, ax=axes[0]) is axes[0]
+    assert plotting.plot_components(result, "tau", ax=axes[1], unit="N·m") is axes[1]
+    assert plotting.plot_error_angle(result, ax=axes[2]) is axes[2]
+    assert plotting.plot_overlay({"a": result, "b": result}, ax=axes[3], log=False) is axes[3]
+    assert len(axes[0].lines) == 3 and len(axes[1].lines) == 3 and len(axes[3].lines) == 2
+    np.testing.assert_allclose(axes[0].lines[0].get_ydata(), result.e_R[:, 0])
+    assert axes[2].get_yscale() == "log"
+
+
+def test_paper_figures_skip_what_the_controller_does_not_have(result, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from so3control.plotting import paper_figures
+
+    names = [p.name for p in paper_figures(result, tmp_path)]
+    assert names == ["fig1_e_R.png", "fig2_tau.png", "error_angle.png"]
+    assert all((tmp_path / n).stat().st_size > 5_000 for n in names)
