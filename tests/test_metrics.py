@@ -60,3 +60,55 @@ def test_estimation_error():
 
 def test_exponential_rate():
     assert M.exponential_rate(t, 0.6 * np.exp(-3.0 * t), (0.0, 5.0)) == pytest.approx(3.0, rel=1e-6)
+
+
+def _result(t, angle_deg):
+    """A SimulationResult whose log has the error angle ``angle_deg`` (zero torque, no estimate)."""
+    from so3control.results import SimulationResult
+    from so3control.simulator import COLUMNS
+
+    data = np.zeros((len(t), len(COLUMNS)))
+    data[:, 0] = t
+    data[:, COLUMNS.index("psi")] = 1.0 - np.cos(np.radians(angle_deg))
+    for c in ("dtau", "dhat"):
+        for a in "xyz":
+            data[:, COLUMNS.index(f"{c}_{a}")] = np.nan
+    return SimulationResult(COLUMNS, data)
+
+
+def test_summarize_settling_is_measured_before_the_onset():
+    # settles by ln(50)/2 = 1.96 s; a disturbance at 5 s throws it out of the band and it recovers
+    a = 40.0 * np.exp(-2.0 * t) + np.where(t >= 5.0, 3.0 * (t - 5.0) * np.exp(-(t - 5.0)), 0.0)
+    s = M.summarize(_result(t, a), disturbance_onset=5.0)
+    assert s["settling_time"] == pytest.approx(np.log(50) / 2, abs=2e-3)
+    assert s["recovery_time"] > 1.0 and s["peak_error_after_onset_deg"] == pytest.approx(3 / np.e, rel=1e-3)
+
+
+def test_summarize_run_shorter_than_the_onset_has_nan_after_it():
+    short = t[t <= 1.0]  # 1 s of a 40° error decaying at 2/s: not yet inside the 0.8° band
+    s = M.summarize(_result(short, 40.0 * np.exp(-2.0 * short)), disturbance_onset=10.0)
+    assert np.isnan(s["settling_time"])  # not settled: not the run's length
+    for k in ("peak_error_after_onset_deg", "rms_error_after_onset_deg", "recovery_time"):
+        assert np.isnan(s[k]), k  # no sample after the onset: not 0.0
+    settled = M.summarize(_result(t[t <= 3.0], 40.0 * np.exp(-2.0 * t[t <= 3.0])), disturbance_onset=10.0)
+    assert settled["settling_time"] == pytest.approx(np.log(50) / 2, abs=2e-3)
+
+
+def test_summarize_with_a_disturbance_from_the_start_settles_over_the_whole_run():
+    a = 40.0 * np.exp(-2.0 * t) + 0.1  # a constant offset of 0.1° under the disturbance
+    s = M.summarize(_result(t, a), disturbance_onset=0.0)
+    assert s["settling_time"] == pytest.approx(np.log(40 / 0.7) / 2, abs=2e-3)
+    assert np.isnan(M.summarize(_result(t, 0 * t + 5.0), disturbance_onset=0.0)["settling_time"])
+
+
+@pytest.mark.xfail(strict=True, reason="simulator._derived_metrics (not this module's) reports a run shorter "
+                   "than the onset as settled at its end and its peak after the onset as 0.0, and "
+                   "SimulationResult.summary() lets those loop metrics overwrite summarize's; remove this "
+                   "mark when the simulator reports NaN")
+def test_summary_of_a_run_shorter_than_the_onset(quiet):
+    from so3control import scenario as sc
+
+    s = sc.load("paper").with_overrides({"controller.preset": "levant", "simulation.duration": 0.3,
+                                         "simulation.dt": 1e-3})
+    m = s.run().summary(s.disturbance_onset)
+    assert np.isnan(m["settling_time"]) and np.isnan(m["peak_error_after_onset_deg"])

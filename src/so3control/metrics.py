@@ -120,37 +120,42 @@ def exponential_rate(t, x, window=None, floor=1e-9) -> float:
 
 
 def summarize(result, disturbance_onset=None, settle_fraction=0.02) -> dict:
-    """The standard metrics of a ``SimulationResult``.
+    """The standard metrics of a ``SimulationResult``, from its log.
 
-    settling: time until θ stays below ``settle_fraction`` of its initial value (or 0.1° if the
-    run starts on the reference). With a disturbance onset: peak θ after it, recovery time to the
-    same threshold, and the estimation error after it.
+    threshold: ``settle_fraction`` of the initial error angle (0.1° if the run starts within
+    0.1°/settle_fraction of the reference). settling_time: over the samples before the disturbance
+    onset (the whole run without a disturbance, with one from t = 0, or when the run ends before
+    the onset), the time from which θ stays ≤ the threshold; NaN if θ is above it at the last of
+    those samples. With a disturbance onset: the peak θ, RMS θ and estimation error from the onset
+    on, and the recovery time to the same threshold; each NaN when no sample is at or after the
+    onset.
     """
     t = result.t
     ang = error_angle_deg(result.psi)
     if len(t) == 0:
         return {}
     thr = settle_fraction * ang[0] if ang[0] > 0.1 / settle_fraction else 0.1
+    onset = None if disturbance_onset is None else float(disturbance_onset)
+    before = np.ones(len(t), dtype=bool) if onset is None or onset <= t[0] else t < onset
     out = {
         "initial_error_deg": float(ang[0]),
         "final_error_deg": float(ang[-1]),
         "settling_threshold_deg": float(thr),
-        "settling_time": settling_time(t, ang, thr),
+        "settling_time": settling_time(t[before], ang[before], thr),
         "rms_error_deg": rms(t, ang),
         "max_error_deg": max_abs(t, ang),
         "effort": control_effort(t, result.tau),
         "chattering_index_log": chattering_index(t, result.tau),
         "max_abs_dtau": max_abs(t, result.dtau) if not np.all(np.isnan(result.dtau)) else float("nan"),
     }
-    if disturbance_onset is not None:
-        before = (None, disturbance_onset)
-        after = (disturbance_onset, None)
+    if onset is not None:
+        after = (onset, None)
         out.update({
-            "disturbance_onset": float(disturbance_onset),
-            "max_error_before_onset_deg": max_abs(t, ang, before),
-            "peak_error_after_onset_deg": peak_after(t, ang, disturbance_onset),
+            "disturbance_onset": onset,
+            "max_error_before_onset_deg": max_abs(t, ang, (None, onset)),
+            "peak_error_after_onset_deg": peak_after(t, ang, onset),
             "rms_error_after_onset_deg": rms(t, ang, after),
-            "recovery_time": recovery_time(t, ang, disturbance_onset, thr),
+            "recovery_time": recovery_time(t, ang, onset, thr),
             "dhat_error_rms_after_onset": estimation_error_rms(t, result.d, result.dhat, after),
         })
     return out
