@@ -47,9 +47,30 @@ def test_small_suite_writes_a_row_per_run_and_a_report(tmp_path, capsys):
     assert float(by[("paper", "paper")]["dhat_error_rms"]) < 0.03  # RMS(d) = 0.071; includes the onset transient
     report = (out / "report.md").read_text()
     assert "## paper" in report and "## sat" in report and "How the gains were chosen" in report
-    assert "**" in report
+    for label in ("paper", "sat"):
+        assert_bold_is_the_best(report, label, [r for r in rows if r["scenario"] == label])
     assert (out / "paper_error.png").exists() and (out / "sat_torque.png").exists()
     assert "runs" in capsys.readouterr().err  # the progress bar
+
+
+def assert_bold_is_the_best(report, label, rows):
+    """In the report's table of scenario ``label``, a cell is bold exactly when its run completed and
+    its value (from results.csv, unrounded) is the smallest of its column among completed runs."""
+    section = report.split(f"\n## {label}\n", 1)[1].split("\n## ", 1)[0]
+    table = [line for line in section.splitlines() if line.startswith("| ")]
+    header = [c.strip() for c in table[0].strip("|").split("|")]
+    cells = {c[0]: c for c in ([x.strip() for x in line.strip("|").split("|")] for line in table[1:])}
+    assert set(cells) == {r["controller"] for r in rows}
+    n_bold = 0
+    for m in METRICS:
+        col = header.index(m[0])
+        ok = [float(r[m[0]]) for r in rows if r["status"] == "ok" and r[m[0]] != "nan"]
+        for r in rows:
+            value = float(r[m[0]])
+            bold = cells[r["controller"]][col].startswith("**")
+            assert bold == (r["status"] == "ok" and bool(ok) and value == min(ok)), (label, m[0], r["controller"])
+            n_bold += bold
+    assert n_bold > 0  # the table has a best somewhere: the check above is not vacuous
 
 
 @pytest.mark.parametrize("change, words", [

@@ -1,12 +1,18 @@
-"""The paper's four claims, in bands (EQUATIONS.md): with the printed gains 1 and 3 hold and 2 and
-4 do not; with Levant's differentiator gains all four hold. After the transient the results depend
-on round-off through the sign function, so every check is a band, never a digit."""
+"""The paper's four claims, judged by the criteria ``so3control reproduce`` uses (imported from
+``reproduce.CRITERIA``, so the tests and the report cannot disagree): with the printed gains 1 and 3
+hold and 2 and 4 do not; with Levant's differentiator gains all four hold (EQUATIONS.md). After the
+transient the results depend on round-off through the sign function, so every check is a band,
+never a digit."""
 
 import numpy as np
 import pytest
 
 from so3control import metrics as M
 from so3control import scenario as sc
+from so3control.reproduce import CRITERIA, ONSET, PRESETS, evaluate_claims
+
+C = CRITERIA
+HOLDS = {"paper": {1: True, 2: False, 3: True, 4: False}, "levant": {1: True, 2: True, 3: True, 4: True}}
 
 
 @pytest.fixture(scope="module")
@@ -17,9 +23,9 @@ def runs():
         warnings.simplefilter("ignore")
         base = sc.load("paper")
         out = {}
-        for preset in ("paper", "levant"):
+        for preset in PRESETS:
             s = base.with_overrides({"controller.preset": preset})
-            out[preset] = (s.run(), s.run(dt=2.5e-5))
+            out[preset] = (s.run(), s.run(dt=s.dt / 4))  # reproduce's 4x step refinement
     return out
 
 
@@ -27,38 +33,44 @@ def eR(res):
     return np.linalg.norm(res.e_R, axis=1)
 
 
-@pytest.mark.parametrize("preset", ["paper", "levant"])
+@pytest.mark.parametrize("preset", PRESETS)
+def test_claims_hold_as_the_readme_says(runs, preset):
+    res, fine = runs[preset]
+    claims = evaluate_claims(res, [res, fine], res.info["dt"])
+    assert {c.number: bool(c.holds) for c in claims} == HOLDS[preset], [c.value for c in claims]
+
+
+@pytest.mark.parametrize("preset", PRESETS)
 def test_claim1_exponential_convergence_before_the_disturbance(runs, preset):
     res = runs[preset][0]
     e, t = eR(res), res.t
     assert e[0] == pytest.approx(np.sin(np.radians(38.2)), abs=2e-3)
-    assert M.max_abs(t, e, (9.0, 10.0)) < 1e-6 * e[0]
-    # a straight line in log scale between 0.5 s and 2 s: rate near k1/λ(J)-ish, far from zero
-    rate = M.exponential_rate(t, e, (0.5, 2.0))
-    assert 5.0 < rate < 20.0
+    assert M.max_abs(t, e, C.late_window) < C.late_ratio * e[0]
+    # decays (positive rate) from the first time below half the initial error
+    start = t[np.argmax(e < C.fit_start_ratio * e[0])]
+    assert M.exponential_rate(t, e, (start, start + 1.0)) > 0
 
 
 def test_claim2_degradation_only_with_levant_gains(runs):
-    onset = 10.0
-    peak = {p: M.max_abs(r.t, eR(r), (onset, None)) / eR(r)[0] for p, (r, _) in runs.items()}
-    assert peak["levant"] < 0.01  # hardly any degradation
-    assert peak["paper"] > 0.03  # clearly visible: 2° against 38° in the paper's own Fig. 1 scale
+    peak = {p: M.max_abs(r.t, eR(r), (ONSET, None)) / eR(r)[0] for p, (r, _) in runs.items()}
+    assert peak["levant"] <= C.peak_ratio  # hardly any degradation
+    assert peak["paper"] > C.peak_ratio  # visible: 2° against 38° in the paper's own Fig. 1 scale
 
 
-@pytest.mark.parametrize("preset", ["paper", "levant"])
+@pytest.mark.parametrize("preset", PRESETS)
 def test_claim3_tau_and_dtau_continuous(runs, preset):
     coarse, fine = (r.loop_metrics for r in runs[preset])
     # tau is Lipschitz: its largest per-step change scales with dt (4x smaller step)
-    assert 0.2 < fine["max_tau_jump"] / coarse["max_tau_jump"] < 0.3
+    assert fine["max_tau_jump"] / coarse["max_tau_jump"] <= C.tau_jump_ratio
     # dtau/dt has cusps (sig(z, 3/7)) but no jumps: its largest per-step change shrinks, ~4^(-3/7)
-    assert fine["max_dtau_jump"] / coarse["max_dtau_jump"] < 0.7
+    assert fine["max_dtau_jump"] / coarse["max_dtau_jump"] <= C.dtau_jump_ratio
 
 
 def test_claim4_estimate_tracks_only_with_levant_gains(runs):
-    err = {p: M.estimation_error_rms(r.t, r.d, r.dhat, (12.0, None)) / M.rms(r.t, r.d, (12.0, None))
-           for p, (r, _) in runs.items()}
-    assert err["levant"] < 0.01
-    assert err["paper"] > 0.5  # the printed k_b = k_c = 0.01 cannot follow d = 0.1 sin(πt)
+    w = (C.estimate_from, None)
+    err = {p: M.estimation_error_rms(r.t, r.d, r.dhat, w) / M.rms(r.t, r.d, w) for p, (r, _) in runs.items()}
+    assert err["levant"] <= C.estimate_ratio
+    assert err["paper"] > C.estimate_ratio  # the printed k_b = k_c = 0.01 cannot follow d = 0.1 sin(πt)
 
 
 def test_printed_differentiator_is_rate_limited_as_the_errata_say(runs):

@@ -30,6 +30,25 @@ PRESETS = ("paper", "levant")
 ONSET = 10.0
 
 
+@dataclass(frozen=True)
+class Criteria:
+    """The claims' pass criteria (the module docstring), fixed before any run; the tests import them."""
+
+    late_window: tuple[float, float] = (9.0, ONSET)  # 1: [s]
+    late_ratio: float = 1e-4  # 1: max |e_R| on late_window < late_ratio · |e_R(0)|
+    fit_start_ratio: float = 0.5  # 1: fit from the first time |e_R| < fit_start_ratio · |e_R(0)|
+    fit_floor: float = 1e-8  # 1: ... until |e_R| < fit_floor (round-off) or the onset
+    min_r2: float = 0.9  # 1: R² of the log-linear fit
+    peak_ratio: float = 0.01  # 2: peak |e_R| after the onset ≤ peak_ratio · |e_R(0)|
+    tau_jump_ratio: float = 0.35  # 3: max step change of tau at dt/4 over that at dt
+    dtau_jump_ratio: float = 0.8  # 3: the same for dtau/dt
+    estimate_from: float = 12.0  # 4: [s] window start, after the onset's re-convergence
+    estimate_ratio: float = 0.1  # 4: RMS(d̄ − d) ≤ estimate_ratio · RMS(d)
+
+
+CRITERIA = Criteria()
+
+
 @dataclass
 class ClaimResult:
     number: int
@@ -39,33 +58,36 @@ class ClaimResult:
     holds: bool
 
 
-def _claims(res, fine_runs, dt) -> list[ClaimResult]:
+def evaluate_claims(res, fine_runs, dt, criteria: Criteria = CRITERIA) -> list[ClaimResult]:
+    """The four claims on a run ``res`` at step ``dt``; ``fine_runs`` = [the run at dt, ..., the run at
+    dt/4] for claim 3 (only the first and the last are compared)."""
+    c = criteria
     t = res.t
     eR = np.linalg.norm(res.e_R, axis=1)
     e0 = eR[0]
     # 1. exponential convergence before the onset
-    late = M.max_abs(t, eR, (9.0, ONSET))
-    start = t[np.argmax(eR < 0.5 * e0)]
-    below = np.nonzero((eR < 1e-8) & (t > start))[0]
+    late = M.max_abs(t, eR, c.late_window)
+    start = t[np.argmax(eR < c.fit_start_ratio * e0)]
+    below = np.nonzero((eR < c.fit_floor) & (t > start))[0]
     stop = min(t[below[0]] if len(below) else ONSET, ONSET)
     m = (t >= start) & (t <= stop)
     slope, icpt = np.polyfit(t[m], np.log(eR[m]), 1)
     fit = slope * t[m] + icpt
     ss = np.sum((np.log(eR[m]) - np.log(eR[m]).mean()) ** 2)
     r2 = 1.0 - np.sum((np.log(eR[m]) - fit) ** 2) / ss if ss > 0 else float("nan")
-    c1 = late < 1e-4 * e0 and r2 >= 0.9 and slope < 0
+    c1 = late < c.late_ratio * e0 and r2 >= c.min_r2 and slope < 0
     # 2. degradation after the onset
     peak = M.max_abs(t, eR, (ONSET, None))
-    c2 = peak <= 0.01 * e0
+    c2 = peak <= c.peak_ratio * e0
     # 3. continuity under step refinement
     coarse, fine = fine_runs[0].loop_metrics, fine_runs[-1].loop_metrics
     r_tau = fine["max_tau_jump"] / coarse["max_tau_jump"]
     r_dtau = fine["max_dtau_jump"] / coarse["max_dtau_jump"]
-    c3 = r_tau <= 0.35 and r_dtau <= 0.8
+    c3 = r_tau <= c.tau_jump_ratio and r_dtau <= c.dtau_jump_ratio
     # 4. estimation
-    d_rms = M.rms(t, res.d, (12.0, None))
-    err = M.estimation_error_rms(t, res.d, res.dhat, (12.0, None))
-    c4 = err <= 0.1 * d_rms
+    d_rms = M.rms(t, res.d, (c.estimate_from, None))
+    err = M.estimation_error_rms(t, res.d, res.dhat, (c.estimate_from, None))
+    c4 = err <= c.estimate_ratio * d_rms
     fine_dt = fine_runs[-1].info["dt"]
     return [
         ClaimResult(1, "e_R → 0 exponentially before the disturbance (Fig. 1)",
@@ -117,7 +139,7 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=print) -> dict:
         res.to_csv(d / "timeseries.csv")
         res.write_metrics(d / "metrics.json", ONSET)
         paper_figures(res, d, title=f"preset {preset}")
-        rows[preset] = _claims(res, fine, dt)
+        rows[preset] = evaluate_claims(res, fine, dt)
         summary[preset] = {"claims": {c.number: bool(c.holds) for c in rows[preset]}, "gains": scen.controller.gains.as_dict(),
                            "status": res.message}
     report = _report(rows, summary, base, dt)
