@@ -499,10 +499,11 @@ def _reference(sec: dict):
         for req in ("axis", "amplitude_deg", "frequency_hz"):
             if req not in term:
                 raise InputError(f"`reference.terms[{i}]` needs `{req}`")
+        where = f"reference.terms[{i}]"
         terms.append(SineTerm(term["axis"],
-                              np.radians(float(finite_array(f"reference.terms[{i}].amplitude_deg", term["amplitude_deg"], ()))),
-                              positive(f"reference.terms[{i}].frequency_hz", term["frequency_hz"]),
-                              np.radians(float(finite_array(f"reference.terms[{i}].phase_deg", term.get("phase_deg", 0.0), ())))))
+                              np.radians(float(finite_array(f"{where}.amplitude_deg", term["amplitude_deg"], ()))),
+                              positive(f"{where}.frequency_hz", term["frequency_hz"]),
+                              np.radians(float(finite_array(f"{where}.phase_deg", term.get("phase_deg", 0.0), ())))))
     return EulerZYXProfile(np.radians(finite_array("reference.offset_deg", sec.get("offset_deg", [0, 0, 0]), (3,))),
                            np.radians(finite_array("reference.rate_deg_s", sec.get("rate_deg_s", [0, 0, 0]), (3,))),
                            tuple(terms))
