@@ -86,3 +86,12 @@ def test_run_checks_overridden_settings_before_running():
         s.run(dt=3e-4)  # the 1/250 s control period is not a whole number of 3e-4 s steps
     with pytest.raises(InputError, match="SO3CONTROL_MAX_STEPS"):
         s.run(dt=1e-9, duration=1000.0)
+
+
+def test_the_default_log_interval_fits_any_dt():
+    base = {"plant": {"J": [0.1, 0.1, 0.15]}, "controller": {"type": "geometric_pd"}}
+    for dt, log in ((1e-4, 1e-3), (3e-4, 1.2e-3), (2e-3, 2e-3)):
+        s = Scenario.from_dict({**base, "simulation": {"dt": dt, "duration": 1.0}})
+        assert s.log_interval == pytest.approx(log) and s.settings.log_every == round(log / dt)
+    with pytest.raises(InputError, match="simulation.log_interval"):  # one the user gives is checked
+        Scenario.from_dict({**base, "simulation": {"dt": 2e-3, "duration": 1.0, "log_interval": 1e-3}})

@@ -25,7 +25,8 @@ Sections and keys (SI units; angles in degrees only where the key says ``_deg``)
                   thrust_coefficient, drag_coefficient, thrust_min, thrust_max [N],
                   motor_time_constant [s], collective_thrust [N])
     [simulation]  integrator = "rk4"|"euler", dt [s], duration [s], control = "continuous"|"sampled",
-                  control_rate_hz > 0 (sampled), log_interval [s] (dt, 1/control_rate_hz and
+                  control_rate_hz > 0 (sampled), log_interval [s] (default: the shortest whole
+                  number of dt ≥ 1 ms) (dt, 1/control_rate_hz and
                   log_interval are checked by ``settings.Settings.check``)
 
 Numbers are numbers: a string ("1e-4") or a boolean where a number is due is an error, as are
@@ -585,6 +586,10 @@ def _build(raw: dict) -> _Parts:
     controller = cls(Jc, csec.get("preset"), J_ref=J_ref, **gains)
 
     sim = {**SIMULATION_DEFAULTS, **_table(raw, "simulation")}
+    if "log_interval" not in _table(raw, "simulation") and isinstance(sim["dt"], (int, float)) and sim["dt"] > 0:
+        # the default log interval: the shortest whole number of steps ≥ 1 ms (a default never makes
+        # a valid dt an error)
+        sim["log_interval"] = sim["dt"] * max(1, math.ceil(SIMULATION_DEFAULTS["log_interval"] / sim["dt"] - 1e-9))
     settings = Settings.check(sim["dt"], sim["duration"], sim["integrator"], sim["control"], sim["control_rate_hz"],
                               sim["log_interval"], names=SETTING_NAMES)
     actuator = _actuator(_table(raw, "actuators"))
