@@ -26,8 +26,7 @@ Sections and keys (SI units; angles in degrees only where the key says ``_deg``)
                   motor_time_constant [s], collective_thrust [N])
     [simulation]  integrator = "rk4"|"euler", dt [s], duration [s], control = "continuous"|"sampled",
                   control_rate_hz > 0 (sampled), log_interval [s] (default: the shortest whole
-                  number of dt ≥ 1 ms) (dt, 1/control_rate_hz and
-                  log_interval are checked by ``settings.Settings.check``)
+                  number of dt ≥ 1 ms); checked by ``settings.Settings.check``
 
 Numbers are numbers: a string ("1e-4") or a boolean where a number is due is an error, as are
 unknown keys (the message names the closest valid key). A run larger than the budget of
