@@ -1,6 +1,7 @@
 """Sweeps: the spec's errors, one trial alone, resume after kill -9 and Ctrl-C, a changed spec
 refused, and a Dask LocalCluster giving the local table."""
 
+import ast
 import math
 import os
 import signal
@@ -14,6 +15,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+import so3control.sweep
 from so3control import sweep as sw
 from so3control.cli import main
 from so3control.exceptions import InputError, InputWarning
@@ -351,3 +353,38 @@ def test_scenario_path_relative_to_spec_and_invalid_draws_are_rows(tmp_path, qui
     bad = [r for r in t if r["controller.gains.k_o"] <= 0]
     assert bad and all(r["status"] == "invalid" and "k_o" in r["message"] and not r["success"] for r in bad)
     assert all(r["status"] == "ok" for r in t if r["controller.gains.k_o"] > 0)
+
+
+def test_sweep_modules_import_each_other_without_a_cycle():
+    """Every import between the modules of so3control.sweep (lazy ones inside functions too) points
+    one way: the package's modules form a chain of layers, not a cycle."""
+    folder = os.path.dirname(so3control.sweep.__file__)
+    modules = {f[:-3] for f in os.listdir(folder) if f.endswith(".py") and f != "__init__.py"}
+    assert {"spec", "sampling", "storage", "executors", "runner", "report"} <= modules
+    graph = {}
+    for m in modules:
+        tree = ast.parse(open(os.path.join(folder, f"{m}.py")).read())
+        deps = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module == "so3control.sweep":
+                deps |= {a.name for a in node.names} & modules
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("so3control.sweep."):
+                deps.add(node.module.split(".")[2])
+            elif isinstance(node, ast.Import):
+                deps |= {a.name.split(".")[2] for a in node.names if a.name.startswith("so3control.sweep.")}
+        graph[m] = deps - {m}
+    done, path = set(), []
+
+    def visit(m):
+        assert m not in path, f"import cycle: {' -> '.join(path[path.index(m):] + [m])}"
+        if m in done:
+            return
+        path.append(m)
+        for d in sorted(graph[m]):
+            visit(d)
+        path.pop()
+        done.add(m)
+
+    for m in sorted(graph):
+        visit(m)
+    assert not os.path.exists(os.path.join(os.path.dirname(folder), "sweep_report.py"))

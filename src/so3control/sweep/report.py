@@ -10,9 +10,13 @@ a 2-D grid. Angles in degrees, times in seconds.
 from __future__ import annotations
 
 import math
+import shlex
 from pathlib import Path
 
 import numpy as np
+
+from so3control.sweep.sampling import grid_point
+from so3control.sweep.storage import atomic_write_bytes
 
 QUANTILES = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
 METRICS = (  # column, label, shown only with a disturbance onset
@@ -90,10 +94,15 @@ def worst_trials(table, n: int = N_WORST) -> np.ndarray:
     return np.lexsort((second, first, rank))[:n]
 
 
+def rerun_command(spec_arg: str, k: int, out) -> str:
+    """The shell command that reruns trial k of a sweep."""
+    dest = shlex.quote(str(Path(out) / f"trial-{k}"))
+    return f"so3control sweep {shlex.quote(str(spec_arg))} --trial {k} --out {dest}"
+
+
 def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
     """Write ``out/report.md`` (and ``out/figures/*.png`` with ``plots``) for a finished sweep."""
     from so3control import __version__
-    from so3control.sweep import _atomic_write_bytes, _grid_point, rerun_command
 
     out = Path(out)
     base = sweep.base
@@ -151,7 +160,7 @@ def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
               "|" + "---|" * len(keys) + "---:|---:|---:|"]
         for g in range(int(gp.max()) + 1 if n else 0):
             m = gp == g
-            vals = " | ".join(_fmt(v) for v in _grid_point(sweep.grid, g))
+            vals = " | ".join(_fmt(v) for v in grid_point(sweep.grid, g))
             L.append(f"| {vals} | {int(m.sum())} | {100 * success[m].mean():.0f} % | "
                      f"{_fmt(_finite(np.median, settle[m]))} |")
         L.append("")
@@ -191,7 +200,7 @@ def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
         L += ["## Figures", ""] + [f"![{p.stem}](figures/{p.name})" for p in figs] + [""]
 
     path = out / "report.md"
-    _atomic_write_bytes(path, "\n".join(L).encode())
+    atomic_write_bytes(path, "\n".join(L).encode())
     return path
 
 

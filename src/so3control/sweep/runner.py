@@ -1,0 +1,262 @@
+"""Running a sweep: one trial, one chunk of trials, the whole sweep (resumable), the CLI command.
+
+``run`` opens the results directory (``storage``), plans the missing trials as chunks, hands them
+to an executor (``executors``: this process, a fork pool, Dask), writes each chunk as it arrives,
+assembles the table and writes the report (``report``). ``compute_chunk`` is the unit of work of
+every executor and depends only on its arguments.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from so3control.exceptions import InputError
+from so3control.progress import Progress
+from so3control.sweep import executors
+from so3control.sweep.spec import Sweep, from_dict, load, metric_names
+from so3control.sweep.storage import ResultsDir, atomic_write_bytes, atomic_write_table
+
+
+class TrialRun(NamedTuple):
+    """One trial: its row of the table, its SimulationResult and its scenario (both None when the
+    drawn values were rejected)."""
+
+    row: dict
+    result: object
+    scenario: object
+
+
+def run_trial(sweep: Sweep, k: int, log_interval: float | None = None) -> TrialRun:
+    """Run trial k.
+
+    Without ``log_interval`` the log has one row at each end of the run (the sweep's way);
+    the metrics do not depend on the log interval."""
+    try:
+        cols, scen, kw = sweep.prepare(k)
+        n_steps = max(1, int(round(scen.duration / scen.dt)))
+        if log_interval is None:
+            log_interval = n_steps * scen.dt
+        else:
+            log_interval = scen.dt * max(1, int(round(log_interval / scen.dt)))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = scen.run(log_interval=log_interval, **kw)
+    except InputError as e:  # the drawn values are not a valid run: a status, not a crash
+        cols, _, _, _, _ = sweep.draw(k)
+        row = {**cols, "status": "invalid", "success": False, "message": str(e),
+               "initial_error_deg": math.nan}
+        return TrialRun(row, None, None)
+    lm = res.loop_metrics
+    final = lm.get("final_error_deg", math.nan)
+    row = dict(cols)
+    row["status"] = "ok" if res.success else "diverged"
+    row["success"] = bool(res.success and final < sweep.max_final_error_deg)
+    row["message"] = res.message
+    for m in metric_names(sweep):
+        row[m] = float(lm.get(m, math.nan))
+    return TrialRun(row, res, scen)
+
+
+# -- computing chunks (runs in worker processes) --------------------------------------------------
+
+_WORKER_SWEEPS: dict[str, Sweep] = {}
+
+
+def _worker_sweep(normalized: dict, digest: str) -> Sweep:
+    sw = _WORKER_SWEEPS.get(digest)
+    if sw is None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sw = from_dict(normalized, source="sweep")
+        if sw.digest != digest:
+            from so3control import __version__
+
+            raise InputError(f"this worker's so3control ({__version__}) gives the spec another digest; "
+                             "install the same so3control version on every worker")
+        _WORKER_SWEEPS.clear()
+        _WORKER_SWEEPS[digest] = sw
+    return sw
+
+
+def compute_chunk(normalized: dict, digest: str, start: int, stop: int) -> dict:
+    """Run trials start .. stop-1 and return their rows as plain columns (no pyarrow in workers).
+
+    This is the unit of work of both the local pool and Dask; it depends only on its arguments."""
+    from so3control._jit import _SOURCE_HASH
+
+    sw = _worker_sweep(normalized, digest)
+    names = [n for n, _ in sw.schema()]
+    columns: dict[str, list] = {n: [] for n in names}
+    steps = 0
+    t0 = time.perf_counter()
+    for k in range(start, stop):
+        row, res, _ = run_trial(sw, k)
+        for n in names:
+            columns[n].append(row.get(n, math.nan if n not in ("message", "status") else ""))
+        if res is not None:
+            steps += int(res.info.get("steps", 0))
+    return {"start": start, "stop": stop, "columns": columns, "steps": steps,
+            "seconds": time.perf_counter() - t0, "source_hash": _SOURCE_HASH.hex(), "pid": os.getpid()}
+
+
+# -- planning -----------------------------------------------------------------------------------
+
+
+def plan_chunks(missing: list[int], chunk_size: int) -> list[tuple[int, int]]:
+    """Contiguous runs of the missing trials, cut into pieces of at most chunk_size."""
+    pieces = []
+    i = 0
+    while i < len(missing):
+        j = i
+        while j + 1 < len(missing) and missing[j + 1] == missing[j] + 1 and j + 1 - i < chunk_size:
+            j += 1
+        pieces.append((missing[i], missing[j] + 1))
+        i = j + 1
+    return pieces
+
+
+def default_chunk_size(n_missing: int, workers: int) -> int:
+    """About 8 chunks per worker, at most 64 trials each: little lost on a kill, little overhead."""
+    return max(1, min(64, math.ceil(n_missing / (8 * max(1, workers)))))
+
+
+# -- running ------------------------------------------------------------------------------------
+
+
+def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None = None,
+        chunk_size: int | None = None, spec_arg: str | None = None, report: bool = True,
+        plots: bool = True, stream=None) -> dict:
+    """Run (or resume) the sweep into ``out``; returns a summary dict.
+
+    workers: local processes (default all cores; 1 runs in this process). scheduler: a Dask
+    scheduler address (then ``workers`` is ignored). Raises KeyboardInterrupt after saving the
+    finished chunks when interrupted."""
+    from so3control._jit import _SOURCE_HASH
+
+    stream = sys.stderr if stream is None else stream
+    spec_arg = spec_arg or sweep.name
+    if workers is not None and workers < 1:
+        raise InputError(f"--workers must be ≥ 1, got {workers}")
+    rd = ResultsDir(out, sweep)
+    rd.open(spec_arg)
+    client = None
+    try:
+        missing = rd.missing()
+        if scheduler and missing:
+            client = executors.dask_client(scheduler)
+            n_workers = executors.dask_threads(client)
+        else:
+            n_workers = workers or executors.cpu_count()
+        size = chunk_size or default_chunk_size(len(missing), n_workers)
+        pieces = plan_chunks(missing, size)
+        where = f"Dask at {scheduler}" if scheduler else f"{n_workers} local worker(s)"
+        if missing:
+            print(f"sweep {sweep.name}: {sweep.n_trials:,} trials, {len(missing):,} to compute "
+                  f"in {len(pieces)} chunks on {where}", file=stream, flush=True)
+            metric_names(sweep)  # compiles (or loads) the kernels here, once, before any fork
+        progress = Progress(sweep.n_trials, sweep.n_trials - len(missing), stream) if missing else None
+        stats = {"steps": 0, "computed": 0}
+        own_hash = _SOURCE_HASH.hex()
+
+        def on_done(result):
+            if result["source_hash"] != own_hash:
+                raise InputError("a worker runs other so3control sources than this machine; install the "
+                                 "same version everywhere (its digest of the sources differs)")
+            rd.write_chunk(result)
+            n = result["stop"] - result["start"]
+            stats["steps"] += result["steps"]
+            stats["computed"] += n
+            progress.advance(n, result["steps"])
+
+        normalized, digest = sweep.normalized(), sweep.digest
+        _WORKER_SWEEPS.clear()
+        _WORKER_SWEEPS[digest] = sweep  # this process and forked workers need not parse it again
+        args = (normalized, digest)
+        t0 = time.perf_counter()
+        try:
+            if not pieces:
+                pass
+            elif client is not None:
+                executors.run_dask(client, compute_chunk, args, pieces, on_done)
+            elif n_workers == 1 or len(pieces) == 1:
+                executors.run_serial(compute_chunk, args, pieces, on_done)
+            else:
+                executors.run_pool(compute_chunk, args, pieces, min(n_workers, len(pieces)), on_done, stream)
+        except KeyboardInterrupt:
+            if progress:
+                progress.close()
+            saved = sweep.n_trials - len(rd.missing())
+            print(f"interrupted: {saved:,} of {sweep.n_trials:,} trials are saved in {rd.out}; "
+                  "run the same command to resume", file=stream, flush=True)
+            raise
+        seconds = time.perf_counter() - t0
+        if progress:
+            progress.close()
+        table = rd.assemble()
+        success = np.asarray(table.column("success").to_numpy(zero_copy_only=False), bool)
+        summary = {"out": str(rd.out), "n_trials": sweep.n_trials, "computed": stats["computed"],
+                   "seconds": seconds, "steps": stats["steps"],
+                   "steps_per_s": stats["steps"] / seconds if seconds > 0 and stats["steps"] else math.nan,
+                   "workers": n_workers, "success_rate": float(success.mean()),
+                   "table": str(rd.out / "trials.parquet")}
+        if report:
+            from so3control.sweep.report import write_report
+
+            summary["report"] = str(write_report(table, sweep, rd.out, spec_arg, plots=plots))
+        return summary
+    finally:
+        if client is not None:
+            client.close()
+        rd.close()
+
+
+def run_single(sweep: Sweep, k: int, out, plots: bool = True) -> tuple[dict, object]:
+    """Rerun trial k alone with a full log: timeseries.csv, metrics.json, trial.parquet (the row)."""
+    out = Path(out)
+    row, res, _ = run_trial(sweep, k, log_interval=sweep.base.log_interval)
+    out.mkdir(parents=True, exist_ok=True)
+    rd = ResultsDir(out, sweep)
+    atomic_write_table(out / "trial.parquet", rd.to_table({n: [row.get(n)] for n, _ in sweep.schema()}))
+    if res is not None:
+        res.to_csv(out / "timeseries.csv")
+        meta = {"trial": row, "run": res.summary(sweep.base.disturbance_onset)}
+        if plots:
+            from so3control.plotting import paper_figures
+
+            paper_figures(res, out, title=f"{sweep.name}, trial {k}")
+    else:
+        meta = {"trial": row}
+    from so3control.results import _jsonable
+
+    atomic_write_bytes(out / "metrics.json", (json.dumps(_jsonable(meta), indent=2) + "\n").encode())
+    return row, res
+
+
+def command(spec: str, *, out: str, trial: int | None = None, workers: int | None = None,
+            scheduler: str | None = None, chunk_size: int | None = None, plots: bool = True) -> int:
+    """The ``so3control sweep`` command (the CLI's handler calls this)."""
+    sweep = load(spec)
+    if chunk_size is not None and chunk_size < 1:
+        raise InputError(f"--chunk-size must be ≥ 1, got {chunk_size}")
+    if trial is not None:
+        row, res = run_single(sweep, trial, out, plots=plots)
+        print(f"trial {trial} (seed {row['seed']}): {row['status']}, "
+              f"{'success' if row['success'] else 'failure'}; final error {row.get('final_error_deg', math.nan):.3g}°, "
+              f"settling time {row.get('settling_time', math.nan):.3g} s; {row['message']}")
+        print(f"wrote {out}/: trial.parquet, metrics.json" + (", timeseries.csv" if res is not None else ""))
+        return 1 if row["status"] == "diverged" else 0  # as `so3control run` does
+    s = run(sweep, out, workers=workers, scheduler=scheduler, chunk_size=chunk_size, spec_arg=spec, plots=plots)
+    rate = f"; {s['steps_per_s']:,.0f} trial-steps/s on {s['workers']} worker(s)" if s["computed"] else ""
+    print(f"{s['n_trials']:,} trials ({s['computed']:,} computed now, {s['seconds']:.1f} s{rate}); "
+          f"success rate {100 * s['success_rate']:.2f} %")
+    print(f"wrote {s['table']}" + (f", {s['report']}" if "report" in s else ""))
+    return 0

@@ -1,0 +1,569 @@
+"""A sweep spec: its parsing, its validation and the ``Sweep`` it describes.
+
+A spec (TOML) names a scenario, a number of trials (or a ``[grid]`` with ``repeats``), a root seed,
+``[[param]]`` distributions, the success threshold and the settling band. Every error is an
+``InputError`` naming the field and the fix, raised before anything runs. The format is described
+in full in ``docs/sweep-spec.md``.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import hashlib
+import json
+import math
+import tomllib
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from so3control import _files
+from so3control import scenario as sc
+from so3control.exceptions import InputError, check_keys, suggest
+from so3control.sweep import sampling
+from so3control.sweep.sampling import AXES, GRID_ANGLE_KEY
+
+FORMAT = 1  # version of the normalized spec and of the results directory
+SPEC_KEYS = ("name", "description", "scenario", "scenario_overrides", "trials", "repeats", "seed",
+             "param", "grid", "success", "metrics")
+SUCCESS_KEYS = ("max_final_error_deg",)
+METRICS_KEYS = ("settle_threshold_deg",)
+DEFAULT_MAX_FINAL_ERROR_DEG = 1.0
+ATTITUDE_KEYS = ("R", "quat_wxyz", "euler_zyx_deg")
+
+# Distributions: name -> (required args, optional args with defaults).
+DISTS = {
+    "uniform_so3": ((), {"relative_to": "reference"}),
+    "bounded_angle": (("max_deg",), {"min_deg": 0.0, "relative_to": "reference"}),
+    "scale_per_axis": (("low", "high"), {}),
+    "uniform": (("low", "high"), {"per_axis": False}),
+    "loguniform": (("low", "high"), {"per_axis": False}),
+    "normal": (("std",), {"mean": None, "per_axis": False}),
+    "choice": (("values",), {}),
+    "random_seed": ((), {}),
+}
+# Which distributions each kind of key takes.
+KEY_DISTS = {
+    "initial.attitude": ("uniform_so3", "bounded_angle"),
+    "initial.Omega": ("normal", "uniform"),
+    "plant.J": ("scale_per_axis",),
+}
+SCALAR_DISTS = ("uniform", "loguniform", "normal", "choice", "random_seed")
+SECTION_KEYS_ALL = ("J", "R", "quat_wxyz", "euler_zyx_deg", "Omega", "project")  # special or not sweepable
+
+
+# -- the spec -----------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Param:
+    """One random parameter: a key, a distribution name and its (normalized) arguments."""
+
+    key: str
+    dist: str
+    args: dict
+
+    @property
+    def columns(self) -> list[tuple[str, str]]:
+        """(column name, type) pairs: type "float64" or "string"."""
+        if self.key == "initial.attitude":
+            return [("initial.angle_deg", "float64")] + [(f"initial.axis_{a}", "float64") for a in AXES]
+        if self.key == "initial.Omega":
+            return [(f"initial.Omega_{a}", "float64") for a in AXES]
+        if self.key == "plant.J":
+            return [(f"plant.J_scale_{a}", "float64") for a in AXES]
+        if self.dist == "choice":
+            return [(self.key, _value_type(self.args["values"]))]
+        if self.dist == "random_seed":
+            return [(self.key, "int64")]
+        if self.args.get("per_axis"):
+            return [(f"{self.key}_{a}", "float64") for a in AXES]
+        return [(self.key, "float64")]
+
+    def normalized(self) -> dict:
+        return {"key": self.key, "dist": self.dist, **self.args}
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """A validated sweep spec: the base scenario, the random parameters and the grid."""
+
+    base: sc.Scenario
+    params: tuple[Param, ...]
+    grid: tuple[tuple[str, tuple], ...]
+    trials: int | None
+    repeats: int | None
+    seed: int
+    max_final_error_deg: float
+    settle_threshold_deg: float | None
+    name: str = "sweep"
+    description: str = ""
+
+    # -- identity ---------------------------------------------------------------------------
+
+    @property
+    def n_trials(self) -> int:
+        if self.grid:
+            return math.prod(len(v) for _, v in self.grid) * self.repeats
+        return self.trials
+
+    def normalized(self) -> dict:
+        """The spec with defaults filled in and the scenario inlined: itself a valid spec."""
+        out = {"scenario": copy.deepcopy(self.base.raw), "seed": self.seed}
+        if self.grid:
+            out["repeats"] = self.repeats
+            out["grid"] = [{"key": k, "values": list(v)} for k, v in self.grid]
+        else:
+            out["trials"] = self.trials
+        out["param"] = [p.normalized() for p in self.params]
+        out["success"] = {"max_final_error_deg": self.max_final_error_deg}
+        out["metrics"] = {} if self.settle_threshold_deg is None else \
+            {"settle_threshold_deg": self.settle_threshold_deg}
+        return out
+
+    @property
+    def digest(self) -> str:
+        """sha256 of the normalized spec (name and description excluded) and the package version."""
+        from so3control import __version__
+
+        text = json.dumps({"format": FORMAT, "version": __version__, "spec": self.normalized()},
+                          sort_keys=True, allow_nan=False, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def replace(self, **changes) -> Sweep:
+        """A copy with fields changed (e.g. ``trials=100``), validated again."""
+        d = self.normalized()
+        d["name"], d["description"] = self.name, self.description
+        for k, v in changes.items():
+            if k == "trials" and self.grid:
+                raise InputError("this sweep has a [grid]: change `repeats`, not `trials`")
+            d[k] = v
+        return from_dict(d, source=f"{self.name} (changed)")
+
+    # -- table layout -----------------------------------------------------------------------
+
+    def param_columns(self) -> list[tuple[str, str]]:
+        cols = []
+        for key, values in self.grid:
+            if key == GRID_ANGLE_KEY:
+                cols += [(GRID_ANGLE_KEY, "float64")] + [(f"initial.axis_{a}", "float64") for a in AXES]
+            else:
+                cols.append((key, _value_type(values)))
+        for p in self.params:
+            cols += p.columns
+        return cols
+
+    def schema(self) -> list[tuple[str, str]]:
+        """Every column of trials.parquet with its type, in order."""
+        cols = [("trial", "int64"), ("seed", "int64"), ("status", "string"), ("success", "bool")]
+        if self.grid:
+            cols += [("grid_point", "int64"), ("repeat", "int64")]
+        cols += self.param_columns()
+        cols.append(("initial_error_deg", "float64"))
+        cols += [(m, "float64") for m in metric_names(self)]
+        cols.append(("message", "string"))
+        return cols
+
+    # -- one trial (see ``sampling``) ---------------------------------------------------------
+
+    def trial_seed(self, k: int) -> int:
+        """The seed of trial k's generator: SeedSequence(seed, spawn_key=(k,)), 63 bits."""
+        return sampling.trial_seed(self.seed, k)
+
+    def draw(self, k: int):
+        """Trial k's sampled values: (columns, scenario overrides, attitude draw, Omega0, J scales)."""
+        return sampling.draw(self, k)
+
+    def prepare(self, k: int):
+        """Trial k as (row so far, scenario, keyword arguments of ``Scenario.run``)."""
+        return sampling.prepare(self, k)
+
+
+def _value_type(values) -> str:
+    """Column type of a list of grid or choice values (all strings, all whole numbers, or numbers)."""
+    if isinstance(values[0], str):
+        return "string"
+    return "int64" if all(isinstance(v, int) for v in values) else "float64"
+
+
+def _values(where: str, values) -> list:
+    """Grid or choice values: all strings, all integers (kept, e.g. delay periods) or all numbers."""
+    if not isinstance(values, list) or not values:
+        raise InputError(f"`{where}` must be a non-empty list of values, got {values!r}")
+    if all(isinstance(v, str) for v in values):
+        return list(values)
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return list(values)
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return [float(v) for v in values]
+    raise InputError(f"`{where}` must hold all numbers or all strings, got {values!r}")
+
+
+_METRIC_NAMES: list[str] = []
+
+
+def metric_names(sweep: Sweep) -> list[str]:
+    """Names of the simulator's per-run metrics, in its order (asked of a one-step run, once)."""
+    if not _METRIC_NAMES:
+        base = sweep.base
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = base.run(duration=base.dt, log_interval=base.dt)
+        _METRIC_NAMES.extend(res.loop_metrics)
+    return _METRIC_NAMES
+
+
+# -- parsing and validation ---------------------------------------------------------------------
+
+
+def _closest(word: str, options) -> str:
+    """'; did you mean `key`?' for the closest dotted key (``check_keys``'s wording), else the valid ones."""
+    close = difflib.get_close_matches(str(word), sorted(options), n=1, cutoff=0.5)
+    return f"; did you mean `{close[0]}`?" if close else f"; valid: {', '.join(sorted(options))}"
+
+
+def _check_finite(where: str, value) -> None:
+    """Reject NaN and Inf anywhere in a spec value."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _check_finite(f"{where}.{k}" if where else k, v)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _check_finite(f"{where}[{i}]", v)
+    elif isinstance(value, float) and not math.isfinite(value):
+        raise InputError(f"`{where}` is {value}: NaN and Inf are not allowed; give a finite number")
+
+
+def _number(where: str, v, positive=False, integer=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise InputError(f"`{where}` must be a number, got {v!r}")
+    if integer and (not isinstance(v, int) and not float(v).is_integer()):
+        raise InputError(f"`{where}` must be a whole number, got {v!r}")
+    if positive and v <= 0:
+        raise InputError(f"`{where}` must be positive, got {v!r}")
+    return int(v) if integer else float(v)
+
+
+def _vec_or_number(where: str, v, nonneg=False) -> float | list[float]:
+    if isinstance(v, list):
+        if len(v) != 3:
+            raise InputError(f"`{where}` must be a number or 3 numbers (x, y, z), got {v!r}")
+        out = [_number(f"{where}[{i}]", x) for i, x in enumerate(v)]
+    else:
+        out = _number(where, v)
+    if nonneg and np.any(np.asarray(out) < 0):
+        raise InputError(f"`{where}` must be ≥ 0, got {v!r}")
+    return out
+
+
+def _flatten(prefix: str, d: dict) -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, dict):
+            out.update(_flatten(key, v))
+        else:
+            out[key] = v
+    return out
+
+
+def _scalar_keys(base: sc.Scenario) -> list[str]:
+    """Dotted scenario keys that a scalar distribution or a grid may set (read from the scenario
+    module's own key tables, so new scenario keys become sweepable without a change here)."""
+    skip = {"plant": set(SECTION_KEYS_ALL), "initial": set(SECTION_KEYS_ALL),
+            "controller": {"type", "gains", "J"}, "simulation": {"log_interval"}}
+    keys = []
+    for section, allowed in sc.SECTION_KEYS.items():
+        keys += [f"{section}.{k}" for k in sorted(allowed) if k not in skip.get(section, ())]
+    keys += [f"controller.gains.{f}" for f in base.controller.GainsType.__dataclass_fields__]
+    for i, d in enumerate(base.raw.get("disturbance", [])):
+        keys += [f"disturbance.{i}.{k}" for k in sorted(sc.DISTURBANCE_KEYS.get(d.get("type"), ())) if k != "type"]
+    ref = base.raw.get("reference", {})
+    kind = ref.get("type", "constant")
+    keys += [f"reference.{k}" for k in sorted(sc.REFERENCE_KEYS.get(kind, ()))
+             if k not in ("type", "terms", "project", *ATTITUDE_KEYS)]
+    for i, _ in enumerate(ref.get("terms", [])):
+        keys += [f"reference.terms.{i}.{k}" for k in ("amplitude_deg", "frequency_hz", "phase_deg")]
+    act = base.raw.get("actuators", {})
+    act_keys = getattr(sc, "ACTUATOR_KEYS", {}).get(act.get("type", "ideal"), ())
+    keys += [f"actuators.{k}" for k in sorted(act_keys) if k != "type"]
+    return keys
+
+
+def _current_value(base: sc.Scenario, key: str):
+    """The scenario's value at a dotted key (gains from the controller), or None."""
+    parts = key.split(".")
+    if parts[:2] == ["controller", "gains"]:
+        return getattr(base.controller.gains, parts[2], None)
+    node = base.raw
+    for p in parts:
+        if isinstance(node, list):
+            node = node[int(p)] if p.isdigit() and int(p) < len(node) else None
+        elif isinstance(node, dict):
+            node = node.get(p)
+        else:
+            return None
+        if node is None:
+            return None
+    return node
+
+
+def _try_value(base: sc.Scenario, where: str, key: str, value) -> None:
+    """Raise an InputError naming ``where`` if the scenario rejects ``key = value``."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            base.with_overrides({key: value})
+    except InputError as e:
+        raise InputError(f"{where}: `{key}` = {value!r} is rejected by the scenario: {e}") from None
+
+
+def _base_scenario(raw_scenario, overrides: dict, base_dir: Path | None) -> sc.Scenario:
+    """The scenario with the overrides applied; only its own warnings are shown (not those of the
+    scenario before the overrides, e.g. of a preset that an override replaces)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        raw = _overridden_raw(raw_scenario, overrides, base_dir)
+    return sc.from_dict(raw, source=str(raw.get("name", "scenario")))
+
+
+def _overridden_raw(raw_scenario, overrides: dict, base_dir: Path | None) -> dict:
+    if isinstance(raw_scenario, dict):
+        base = sc.from_dict(copy.deepcopy(raw_scenario), source="scenario (inline)")
+    elif isinstance(raw_scenario, str):
+        p = Path(raw_scenario)
+        if base_dir is not None and not p.is_absolute() and (base_dir / p).exists():
+            p = base_dir / p
+        base = sc.load(p if p.exists() else raw_scenario)
+    else:
+        raise InputError(f"`scenario` must be a built-in name, a path or a table, got {raw_scenario!r}")
+    raw = copy.deepcopy(base.raw)
+    if isinstance(raw.get("disturbance"), dict):
+        raw["disturbance"] = [raw["disturbance"]]
+    # Setting one attitude form replaces the others (the scenario accepts only one).
+    for section in ("initial", "reference"):
+        given = [k for k in ATTITUDE_KEYS if f"{section}.{k}" in overrides]
+        if given and isinstance(raw.get(section), dict):
+            for k in ATTITUDE_KEYS:
+                if k not in given:
+                    raw[section].pop(k, None)
+    base = sc.from_dict(raw, source=base.name)
+    if not overrides:
+        return base.raw
+    for key in overrides:
+        head = key.split(".")[0]
+        if head not in sc.TOP_KEYS:
+            raise InputError(f"unknown key `scenario_overrides.{key}`{_closest(head, sc.TOP_KEYS)}")
+    try:
+        return base.with_overrides(overrides).raw
+    except InputError as e:
+        raise InputError(f"scenario_overrides: {e}") from None
+    except (IndexError, KeyError, ValueError, TypeError) as e:
+        raise InputError(f"scenario_overrides: a key does not exist in scenario {base.name!r} ({e}); "
+                         "index disturbances from 0, e.g. `disturbance.0.amplitude`") from None
+
+
+def _param(i: int, raw: dict, base: sc.Scenario, scalar_keys: list[str]) -> Param:
+    where = f"param[{i}]"
+    if not isinstance(raw, dict):
+        raise InputError(f"`{where}` must be a table ([[param]] key = ..., dist = ...)")
+    for req in ("key", "dist"):
+        if req not in raw:
+            raise InputError(f"`{where}` needs `{req}`, e.g. key = \"initial.attitude\", dist = \"uniform_so3\"")
+    key, dist = raw["key"], raw["dist"]
+    valid_keys = list(KEY_DISTS) + scalar_keys
+    if key not in valid_keys:
+        hint = " (a grid axis only)" if key == GRID_ANGLE_KEY else ""
+        raise InputError(f"`{where}.key` = {key!r} is not a parameter of this scenario{hint}"
+                         f"{_closest(key, valid_keys)}")
+    allowed = KEY_DISTS.get(key, SCALAR_DISTS)
+    if dist not in allowed:
+        raise InputError(f"`{where}.dist` = {dist!r} is not a distribution for `{key}`{suggest(dist, allowed)}")
+    required, optional = DISTS[dist]
+    check_keys(f"{where}.", raw, ("key", "dist", *required, *optional))
+    for req in required:
+        if req not in raw:
+            raise InputError(f"`{where}` ({dist}) needs `{req}`")
+    args = {**optional, **{k: v for k, v in raw.items() if k not in ("key", "dist")}}
+    w = f"{where}."
+    if "relative_to" in args and args["relative_to"] not in ("reference", "identity"):
+        raise InputError(f"`{w}relative_to` must be \"reference\" or \"identity\", got {args['relative_to']!r}")
+    if "per_axis" in args:
+        if not isinstance(args["per_axis"], bool):
+            raise InputError(f"`{w}per_axis` must be true or false, got {args['per_axis']!r}")
+        if key in KEY_DISTS:
+            args.pop("per_axis")  # initial.Omega is always per axis
+    if dist == "bounded_angle":
+        args["max_deg"] = _number(f"{w}max_deg", args["max_deg"])
+        args["min_deg"] = _number(f"{w}min_deg", args["min_deg"])
+        if not 0.0 <= args["min_deg"] <= args["max_deg"] <= 180.0:
+            raise InputError(f"`{w}min_deg`, `{w}max_deg` must satisfy 0 ≤ min_deg ≤ max_deg ≤ 180, "
+                             f"got {args['min_deg']:g}, {args['max_deg']:g}")
+    elif dist == "scale_per_axis":
+        lo, hi = _number(f"{w}low", args["low"], positive=True), _number(f"{w}high", args["high"], positive=True)
+        if lo > hi:
+            raise InputError(f"`{w}low` = {lo:g} > `{w}high` = {hi:g}; give low ≤ high")
+        args.update(low=lo, high=hi)
+    elif key == "initial.Omega":
+        if dist == "normal":
+            args["std"] = _vec_or_number(f"{w}std", args["std"], nonneg=True)
+            if args["mean"] is not None:
+                args["mean"] = _vec_or_number(f"{w}mean", args["mean"])
+        else:
+            args["low"], args["high"] = _vec_or_number(f"{w}low", args["low"]), _vec_or_number(f"{w}high", args["high"])
+            if np.any(np.asarray(args["low"]) > np.asarray(args["high"])):
+                raise InputError(f"`{w}low` > `{w}high`; give low ≤ high")
+    elif dist in ("uniform", "loguniform"):
+        lo = _number(f"{w}low", args["low"], positive=dist == "loguniform")
+        hi = _number(f"{w}high", args["high"], positive=dist == "loguniform")
+        if lo > hi:
+            raise InputError(f"`{w}low` = {lo:g} > `{w}high` = {hi:g}; give low ≤ high")
+        args.update(low=lo, high=hi)
+        for v in (lo, hi):
+            _try_value(base, where, key, [v] * 3 if args["per_axis"] else v)
+    elif dist == "normal":
+        args["std"] = _number(f"{w}std", args["std"])
+        if args["std"] < 0:
+            raise InputError(f"`{w}std` must be ≥ 0, got {args['std']:g}")
+        if args["mean"] is None:
+            cur = _current_value(base, key)
+            if isinstance(cur, bool) or not isinstance(cur, (int, float)):
+                raise InputError(f"`{where}` (normal) needs `mean`: the scenario has no number at `{key}`")
+            args["mean"] = float(cur)
+        args["mean"] = _number(f"{w}mean", args["mean"])
+        _try_value(base, where, key, [args["mean"]] * 3 if args["per_axis"] else args["mean"])
+    elif dist == "random_seed":
+        if not key.endswith(".seed"):
+            raise InputError(f"`{where}.dist` = \"random_seed\" is for seed keys (e.g. `sensors.seed`, "
+                             f"`disturbance.0.seed` of a gust), not `{key}`")
+        _try_value(base, where, key, 0)
+    elif dist == "choice":
+        vals = _values(f"{w}values", args["values"])
+        for v in vals:
+            _try_value(base, where, key, v)
+        args["values"] = vals
+    return Param(key, dist, args)
+
+
+def _grid(raw, base: sc.Scenario, scalar_keys: list[str]) -> tuple:
+    if isinstance(raw, dict):
+        items = list(_flatten("", raw).items())
+    elif isinstance(raw, list):
+        items = []
+        for i, t in enumerate(raw):
+            if not isinstance(t, dict):
+                raise InputError(f"`grid[{i}]` must be a table with `key` and `values`")
+            check_keys(f"grid[{i}].", t, ("key", "values"))
+            if "key" not in t or "values" not in t:
+                raise InputError(f"`grid[{i}]` needs `key` and `values`")
+            items.append((t["key"], t["values"]))
+    else:
+        raise InputError("`grid` must be a table of key = [values] ([grid])")
+    if not items:
+        raise InputError("`grid` is empty; give at least one key = [values], or drop [grid]")
+    valid = [GRID_ANGLE_KEY] + scalar_keys
+    out = []
+    for key, values in items:
+        where = f"grid.{key}"
+        if key not in valid:
+            hint = "; use [[param]] for vector-valued keys" if key in KEY_DISTS else ""
+            raise InputError(f"unknown grid key `{key}`{_closest(key, valid)}{hint}")
+        vals = _values(where, values)
+        if key == GRID_ANGLE_KEY:
+            vals = [float(v) for v in vals]
+            if not all(0.0 <= v <= 180.0 for v in vals):
+                raise InputError(f"`{where}` values must lie in [0, 180] degrees, got {values!r}")
+        else:
+            for v in vals:
+                _try_value(base, f"`{where}`", key, v)
+        out.append((key, tuple(vals)))
+    return tuple(out)
+
+
+def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -> Sweep:
+    """Validate a parsed sweep spec (as from TOML) and build the ``Sweep``."""
+    if not isinstance(raw, dict):
+        raise InputError(f"{source}: a sweep spec must be a table of keys")
+    _check_finite("", raw)
+    check_keys("", raw, SPEC_KEYS)
+    if "scenario" not in raw:
+        raise InputError(f"{source}: `scenario` is required: a built-in name (e.g. \"paper\"), a path "
+                         "relative to the spec file, or a table")
+    overrides = raw.get("scenario_overrides", {})
+    if not isinstance(overrides, dict):
+        raise InputError("`scenario_overrides` must be a table ([scenario_overrides])")
+    base = _base_scenario(raw["scenario"], _flatten("", overrides), base_dir)
+    scalar_keys = _scalar_keys(base)
+
+    grid = ()
+    if "grid" in raw:
+        grid = _grid(raw["grid"], base, scalar_keys)
+        if "trials" in raw:
+            raise InputError("a sweep with a [grid] takes `repeats` (trials per grid point), not `trials`: "
+                             "the number of trials is the number of grid points times repeats")
+        repeats, trials = _number("repeats", raw.get("repeats", 1), positive=True, integer=True), None
+    else:
+        if "repeats" in raw:
+            raise InputError("`repeats` counts trials per grid point and needs a [grid]; "
+                             "without a grid give `trials`")
+        if "trials" not in raw:
+            raise InputError(f"{source}: `trials` is required (the number of random trials), or give a [grid]")
+        trials, repeats = _number("trials", raw["trials"], positive=True, integer=True), None
+    seed = _number("seed", raw.get("seed", 0), integer=True)
+    if seed < 0:
+        raise InputError(f"`seed` must be ≥ 0, got {seed}")
+
+    items = raw.get("param", [])
+    if isinstance(items, dict):
+        items = [items]
+    if not isinstance(items, list):
+        raise InputError("`param` must be an array of tables ([[param]])")
+    params = tuple(_param(i, p, base, scalar_keys) for i, p in enumerate(items))
+    seen: dict[str, str] = {}
+    for owner, cols in [(f"grid.{k}", [k] if k != GRID_ANGLE_KEY else ["initial.angle_deg"]) for k, _ in grid] + \
+            [(f"param `{p.key}`", [c for c, _ in p.columns]) for p in params]:
+        for c in cols:
+            if c in seen:
+                raise InputError(f"{owner} sets `{c}`, which {seen[c]} sets already; give each parameter once")
+            seen[c] = owner
+
+    succ = raw.get("success", {})
+    if not isinstance(succ, dict):
+        raise InputError("`success` must be a table ([success])")
+    check_keys("success.", succ, SUCCESS_KEYS)
+    thr = _number("success.max_final_error_deg", succ.get("max_final_error_deg", DEFAULT_MAX_FINAL_ERROR_DEG),
+                  positive=True)
+    met = raw.get("metrics", {})
+    if not isinstance(met, dict):
+        raise InputError("`metrics` must be a table ([metrics])")
+    check_keys("metrics.", met, METRICS_KEYS)
+    settle = met.get("settle_threshold_deg")
+    if settle is not None:
+        settle = _number("metrics.settle_threshold_deg", settle, positive=True)
+    name = str(raw.get("name", Path(source).stem if source.endswith(".toml") else source))
+    return Sweep(base=base, params=params, grid=grid, trials=trials, repeats=repeats, seed=seed,
+                 max_final_error_deg=thr, settle_threshold_deg=settle, name=name,
+                 description=str(raw.get("description", "")))
+
+
+def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> Sweep:
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{source} is not valid TOML: {e}") from None
+    return from_dict(raw, source, base_dir)
+
+
+def builtin_names() -> list[str]:
+    """Names of the sweep specs shipped with the package."""
+    return _files.builtin_names("so3control.sweeps")
+
+
+def load(path_or_name) -> Sweep:
+    """A sweep spec from a TOML file, or a built-in one by name."""
+    text, source, folder = _files.read(path_or_name, "so3control.sweeps", "sweep")
+    return loads(text, source=source, base_dir=folder)
+

@@ -1,0 +1,198 @@
+"""The results directory of a sweep: its manifest, its chunk files (written atomically) and the
+assembled table.
+
+    DIR/sweep.json         the normalized spec and its digest; a different sweep is refused
+    DIR/.lock              held by the one process that runs the sweep
+    DIR/chunks/            trials-START-STOP.parquet, one per finished chunk
+    DIR/trials.parquet     every trial, ordered by trial
+
+Every file is written to a temporary file beside it, flushed to disk and renamed over it, with
+Ctrl-C held back meanwhile, so a kill at any moment leaves whole files or none.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from so3control.exceptions import InputError, warn
+from so3control.sweep.spec import FORMAT, Sweep
+
+CHUNK_RE = re.compile(r"^trials-(\d+)-(\d+)\.parquet$")
+
+
+class _Uninterrupted:
+    """Hold back Ctrl-C (SIGINT) while a file is written, so that an interrupt never leaves half a
+    chunk behind; the KeyboardInterrupt is raised as soon as the write is done."""
+
+    def __enter__(self):
+        self.masked = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
+        if self.masked:
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        return self
+
+    def __exit__(self, *exc):
+        if self.masked:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        return False
+
+
+def atomic_write(path: Path, write) -> None:
+    """write(file) into a temporary file beside ``path``, flushed to disk, then renamed over it."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    with _Uninterrupted():
+        try:
+            with open(tmp, "wb") as f:
+                write(f)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    atomic_write(path, lambda f: f.write(data))
+
+
+def atomic_write_table(path: Path, table) -> None:
+    import pyarrow.parquet as pq
+
+    atomic_write(path, lambda f: pq.write_table(table, f))
+
+
+def _first_difference(a, b, where="spec") -> str | None:
+    if type(a) is not type(b):
+        return where
+    if isinstance(a, dict):
+        for k in sorted(set(a) | set(b), key=str):
+            if k not in a or k not in b:
+                return f"{where}.{k}"
+            d = _first_difference(a[k], b[k], f"{where}.{k}")
+            if d:
+                return d
+        return None
+    if isinstance(a, list):
+        if len(a) != len(b):
+            return f"{where} (length {len(a)} vs {len(b)})"
+        for i, (x, y) in enumerate(zip(a, b)):
+            d = _first_difference(x, y, f"{where}[{i}]")
+            if d:
+                return d
+        return None
+    return None if a == b else where
+
+
+class ResultsDir:
+    """DIR of one sweep: the manifest, the chunk files and the assembled table."""
+
+    def __init__(self, out, sweep: Sweep):
+        self.out = Path(out)
+        self.sweep = sweep
+        self.chunks = self.out / "chunks"
+        self.manifest_path = self.out / "sweep.json"
+        self._lock = None
+
+    def open(self, spec_arg: str) -> None:
+        """Create or check DIR (refusing another spec's results) and lock it for this process."""
+        from so3control import __version__
+        from so3control._jit import _SOURCE_HASH
+
+        if self.out.exists() and not self.out.is_dir():
+            raise InputError(f"--out {str(self.out)!r} is a file; give a directory")
+        if self.out.is_dir() and any(self.out.iterdir()) and not self.manifest_path.exists():
+            raise InputError(f"--out {str(self.out)!r} exists and is not a sweep directory (no sweep.json); "
+                             "give a new or empty directory")
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._acquire_lock()
+        digest = self.sweep.digest
+        if self.manifest_path.exists():
+            try:
+                old = json.loads(self.manifest_path.read_text())
+            except (OSError, ValueError) as e:
+                raise InputError(f"{self.manifest_path} is unreadable ({e}); use a new --out directory") from None
+            if old.get("digest") != digest:
+                what = []
+                if old.get("version") != __version__:
+                    what.append(f"it was made by so3control {old.get('version')}, this is {__version__}")
+                diff = _first_difference(old.get("spec"), self.sweep.normalized())
+                if diff:
+                    what.append(f"the spec differs at `{diff}`")
+                raise InputError(
+                    f"{self.out} holds the results of a different sweep ({'; '.join(what) or 'digest differs'}); "
+                    f"refusing to mix them: use a new --out directory, or delete {self.out} to start over")
+            if old.get("source_hash") != _SOURCE_HASH.hex():
+                warn(f"the package's source changed since this sweep started in {self.out}; "
+                     "the remaining trials run the current code")
+        else:
+            manifest = {"format": FORMAT, "digest": digest, "version": __version__,
+                        "source_hash": _SOURCE_HASH.hex(), "name": self.sweep.name, "spec_arg": spec_arg,
+                        "n_trials": self.sweep.n_trials, "spec": self.sweep.normalized()}
+            atomic_write_bytes(self.manifest_path, (json.dumps(manifest, indent=1) + "\n").encode())
+        self.chunks.mkdir(exist_ok=True)
+        for p in list(self.chunks.glob(".*.part")) + list(self.out.glob(".*.part")):
+            p.unlink(missing_ok=True)  # left by a killed run; we hold the lock
+
+    def _acquire_lock(self) -> None:
+        import fcntl
+
+        f = open(self.out / ".lock", "a+")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            raise InputError(f"{self.out} is in use by another running sweep; wait for it or use another --out") \
+                from None
+        self._lock = f
+
+    def close(self) -> None:
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
+
+    def done_ranges(self) -> list[tuple[int, int]]:
+        out = []
+        for p in self.chunks.iterdir():
+            m = CHUNK_RE.match(p.name)
+            if m:
+                out.append((int(m.group(1)), int(m.group(2))))
+        return sorted(out)
+
+    def missing(self) -> list[int]:
+        """Trial indices without a chunk file."""
+        have = np.zeros(self.sweep.n_trials, dtype=bool)
+        for a, b in self.done_ranges():
+            have[a:min(b, len(have))] = True
+        return np.flatnonzero(~have).tolist()
+
+    def write_chunk(self, result: dict) -> None:
+        table = self.to_table(result["columns"])
+        atomic_write_table(self.chunks / f"trials-{result['start']:07d}-{result['stop']:07d}.parquet", table)
+
+    def to_table(self, columns: dict):
+        import pyarrow as pa
+
+        types = {"int64": pa.int64(), "float64": pa.float64(), "string": pa.string(), "bool": pa.bool_()}
+        schema = pa.schema([(n, types[t]) for n, t in self.sweep.schema()])
+        return pa.table({n: pa.array(columns[n], type=schema.field(n).type) for n in schema.names}, schema=schema)
+
+    def assemble(self):
+        """All chunk files as one table ordered by trial; written to trials.parquet atomically."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        tables = [pq.read_table(self.chunks / f"trials-{a:07d}-{b:07d}.parquet") for a, b in self.done_ranges()]
+        table = pa.concat_tables(tables).sort_by("trial")
+        trial = table.column("trial").to_numpy()
+        if not np.array_equal(trial, np.arange(self.sweep.n_trials)):
+            raise RuntimeError(f"{self.chunks} does not hold every trial exactly once "
+                               f"({len(trial)} rows for {self.sweep.n_trials} trials)")
+        table = table.replace_schema_metadata({"so3control.sweep_digest": self.sweep.digest})
+        atomic_write_table(self.out / "trials.parquet", table)
+        return table
