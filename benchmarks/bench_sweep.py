@@ -45,7 +45,7 @@ def main() -> None:
     base = sw.load("paper_large_angles")
     sweep = base if args.full else base.replace(trials=args.trials)
     workers = args.workers or sw.cpu_count()
-    sw.metric_names(sweep)  # load the kernels before timing
+    sw.load_kernels(sweep)  # load the compiled kernels before timing
     one = timed_run(sweep, 1)
     many = timed_run(sweep, workers)
     r1 = one["steps"] / one["wall"]

@@ -27,6 +27,7 @@ from so3control.sweep.runner import (
     command,
     compute_chunk,
     default_chunk_size,
+    load_kernels,
     plan_chunks,
     run,
     run_single,
@@ -37,6 +38,6 @@ from so3control.sweep.storage import ResultsDir
 
 __all__ = [
     "Param", "ResultsDir", "Sweep", "TrialRun", "builtin_names", "command", "compute_chunk", "cpu_count",
-    "default_chunk_size", "from_dict", "load", "loads", "metric_names", "plan_chunks", "rerun_command", "run",
-    "run_single", "run_trial", "write_report",
+    "default_chunk_size", "from_dict", "load", "load_kernels", "loads", "metric_names", "plan_chunks",
+    "rerun_command", "run", "run_single", "run_trial", "write_report",
 ]  # fmt: skip

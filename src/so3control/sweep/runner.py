@@ -132,6 +132,15 @@ def default_chunk_size(n_missing: int, workers: int) -> int:
 # -- running ------------------------------------------------------------------------------------
 
 
+def load_kernels(sweep: Sweep) -> None:
+    """Compile (or load from the cache) the compiled loop in this process: a one-step run of the
+    base scenario. Forked workers then inherit the kernels instead of loading them each."""
+    base = sweep.base
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        base.run(duration=base.dt, log_interval=base.dt)
+
+
 def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None = None,
         chunk_size: int | None = None, spec_arg: str | None = None, report: bool = True,
         plots: bool = True, stream=None) -> dict:
@@ -162,7 +171,8 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
         if missing:
             print(f"sweep {sweep.name}: {sweep.n_trials:,} trials, {len(missing):,} to compute "
                   f"in {len(pieces)} chunks on {where}", file=stream, flush=True)
-            metric_names(sweep)  # compiles (or loads) the kernels here, once, before any fork
+            if client is None:
+                load_kernels(sweep)  # here, once, before any fork
         progress = Progress(sweep.n_trials, sweep.n_trials - len(missing), stream) if missing else None
         stats = {"steps": 0, "computed": 0}
         own_hash = _SOURCE_HASH.hex()

@@ -23,6 +23,7 @@ import numpy as np
 from so3control import _files
 from so3control import scenario as sc
 from so3control.exceptions import InputError, check_keys, suggest
+from so3control.simulator import METRIC_NAMES
 from so3control.sweep import sampling
 from so3control.sweep.sampling import AXES, GRID_ANGLE_KEY
 
@@ -202,18 +203,11 @@ def _values(where: str, values) -> list:
     raise InputError(f"`{where}` must hold all numbers or all strings, got {values!r}")
 
 
-_METRIC_NAMES: list[str] = []
-
-
-def metric_names(sweep: Sweep) -> list[str]:
-    """Names of the simulator's per-run metrics, in its order (asked of a one-step run, once)."""
-    if not _METRIC_NAMES:
-        base = sweep.base
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            res = base.run(duration=base.dt, log_interval=base.dt)
-        _METRIC_NAMES.extend(res.loop_metrics)
-    return _METRIC_NAMES
+def metric_names(sweep: Sweep | None = None) -> list[str]:
+    """Names of the simulator's per-run metrics, in its order: ``simulator.METRIC_NAMES``, the keys
+    of ``SimulationResult.loop_metrics`` (the same for every sweep; ``sweep`` is accepted for callers
+    that pass one)."""
+    return list(METRIC_NAMES)
 
 
 # -- parsing and validation ---------------------------------------------------------------------
