@@ -2,6 +2,7 @@
 refused, and a Dask LocalCluster giving the local table."""
 
 import ast
+import json
 import math
 import os
 import signal
@@ -388,3 +389,129 @@ def test_sweep_modules_import_each_other_without_a_cycle():
     for m in sorted(graph):
         visit(m)
     assert not os.path.exists(os.path.join(os.path.dirname(folder), "sweep_report.py"))
+
+
+# -- defects: each test below failed before its fix -----------------------------------------------
+
+
+def test_metric_names_are_the_simulators_without_running_it():
+    """metric_names(sweep) is simulator.METRIC_NAMES; a fresh process with Scenario.run disabled
+    still gets them (before: a one-step simulation was run to ask for them)."""
+    code = textwrap.dedent("""
+        import warnings
+        warnings.simplefilter("ignore")
+        from so3control import scenario as sc, simulator
+        from so3control import sweep as sw
+        def no_run(*args, **kwargs):
+            raise AssertionError("metric_names ran a simulation")
+        sc.Scenario.run = no_run
+        s = sw.loads('scenario = "paper"\\ntrials = 3')
+        assert sw.metric_names(s) == list(simulator.METRIC_NAMES), sw.metric_names(s)
+        assert [c for c, _ in s.schema()][-len(simulator.METRIC_NAMES) - 1:-1] == list(simulator.METRIC_NAMES)
+        print("ok")
+    """)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr[-2000:]
+
+
+def test_a_sweep_too_large_is_refused_in_one_line_before_any_work(tmp_path, capsys):
+    spec = write_spec(tmp_path, trials="1e12")
+    t0 = time.monotonic()
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--no-plots"]) == 2
+    assert time.monotonic() - t0 < 30
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("so3control: error:") and "`trials`" in err and "limits.max_trials" in err, err
+    assert not (tmp_path / "o").exists()  # nothing written
+
+
+def test_size_limits_are_read_from_the_spec_and_are_not_its_identity(tmp_path, quiet):
+    text = SMALL.format(trials=24, duration=2.0)
+    s = sw.loads(text)
+    few = sw.loads(text + "\n[limits]\nmax_trials = 10\n")
+    with pytest.raises(InputError, match=r"24 trials .*`limits.max_trials` = 10") as e:
+        sw.run(few, tmp_path / "a", workers=1, report=False)
+    assert "\n" not in str(e.value)
+    small_table = sw.loads(text + "\n[limits]\nmax_table_mb = 0.001\n")
+    with pytest.raises(InputError, match=r"`limits.max_table_mb` = 0.001"):
+        sw.run(small_table, tmp_path / "b", workers=1, report=False)
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    raised = sw.loads(text + "\n[limits]\nmax_trials = 5000000\nmax_table_mb = 8192\n")
+    assert raised.digest == s.digest  # raising a limit resumes the same sweep
+    assert raised.replace(trials=5).max_trials == 5000000  # replace() keeps the limits
+    with pytest.raises(InputError, match="unknown key `limits.max_trial`"):
+        sw.loads(text + "\n[limits]\nmax_trial = 5\n")
+
+
+def test_corrupt_and_foreign_chunks_are_recomputed_with_a_warning(reference, tmp_path):
+    import pyarrow as pa
+
+    spec, sweep, table = reference
+    out = tmp_path / "out"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", InputWarning)
+        sw.run(sweep, out, workers=1, chunk_size=4, report=False)
+    chunks = sorted((out / "chunks").glob("trials-*.parquet"))
+    data = chunks[1].read_bytes()
+    chunks[1].write_bytes(data[: len(data) // 2])  # truncated
+    chunks[2].write_bytes(b"")  # empty
+    t = pq.read_table(chunks[4])  # another sweep's seeds
+    seeds = pa.array([s ^ 1 for s in t.column("seed").to_pylist()], pa.int64())
+    pq.write_table(t.set_column(t.schema.get_field_index("seed"), "seed", seeds), chunks[4])
+    with pytest.warns(InputWarning) as record:
+        again = sw.run(sweep, out, workers=1, report=False)
+    text = " | ".join(str(w.message) for w in record)
+    for c in (chunks[1], chunks[2], chunks[4]):
+        assert c.name in text
+    assert "not this sweep's seeds" in text and "recomputing" in text, text
+    assert again["computed"] == 12
+    assert_tables_equal(pq.read_table(out / "trials.parquet"), table)
+
+
+def test_integer_and_float_numbers_are_the_same_spec(tmp_path, quiet):
+    a = sw.load(write_spec(tmp_path, name="a.toml", trials=4, duration=2))
+    b = sw.load(write_spec(tmp_path, name="b.toml", trials=4, duration=2.0))
+    assert a.base.duration == b.base.duration == 2.0
+    assert a.digest == b.digest
+    assert sw.run(a, tmp_path / "out", workers=1, report=False)["computed"] == 4
+    assert sw.run(b, tmp_path / "out", workers=1, report=False)["computed"] == 0  # resume accepted
+    assert sw.from_dict(a.normalized()).digest == a.digest
+
+
+def test_trial_alone_uses_its_own_disturbance_onset(tmp_path, quiet):
+    spec = write_spec(tmp_path, SMALL.format(trials=4, duration=2.0) + textwrap.dedent("""
+        [[param]]
+        key = "disturbance.0.onset"
+        dist = "uniform"
+        low = 0.3
+        high = 0.7
+    """))
+    assert main(["sweep", str(spec), "--trial", "2", "--out", str(tmp_path / "t"), "--no-plots"]) == 0
+    meta = json.loads((tmp_path / "t" / "metrics.json").read_text())
+    onset = meta["trial"]["disturbance.0.onset"]
+    assert 0.3 <= onset <= 0.7
+    assert meta["run"]["disturbance_onset"] == onset  # not the base scenario's 1.0
+
+
+@pytest.mark.parametrize("k, n, low, high", [(81, 263, 0.2553, 0.3662), (15, 148, 0.0624, 0.1605),
+                                             (0, 20, 0.0, 0.1611), (1, 29, 0.0061, 0.1718)])
+def test_wilson_interval_matches_newcombe_1998(k, n, low, high):
+    """Newcombe, Statistics in Medicine 17 (1998) 857-872, Table I, method 3 (Wilson score)."""
+    from so3control.sweep.report import wilson_interval
+
+    lo, hi = wilson_interval(k, n)
+    assert (round(lo, 4), round(hi, 4)) == (low, high)
+
+
+def test_report_does_not_select_a_matplotlib_backend(reference, tmp_path):
+    import matplotlib
+
+    spec, sweep, table = reference
+    before = matplotlib.get_backend()
+    matplotlib.use("svg")  # a user's choice, as a notebook or an application makes it
+    try:
+        sw.write_report(table, sweep, tmp_path, str(spec), plots=True)
+        assert matplotlib.get_backend() == "svg"
+    finally:
+        matplotlib.use(before)
+    assert (tmp_path / "figures" / "error_vs_angle.png").read_bytes()[:4] == b"\x89PNG"
+    assert "95 % interval" in (tmp_path / "report.md").read_text()
