@@ -147,10 +147,12 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
     """Run (or resume) the sweep into ``out``; returns a summary dict.
 
     workers: local processes (default all cores; 1 runs in this process). scheduler: a Dask
-    scheduler address (then ``workers`` is ignored). Raises KeyboardInterrupt after saving the
+    scheduler address (then ``workers`` is ignored). A sweep beyond its [limits] is refused
+    (``Sweep.check_size``) before anything is written. Raises KeyboardInterrupt after saving the
     finished chunks when interrupted."""
     from so3control._jit import _SOURCE_HASH
 
+    sweep.check_size()
     stream = sys.stderr if stream is None else stream
     spec_arg = spec_arg or sweep.name
     if workers is not None and workers < 1:

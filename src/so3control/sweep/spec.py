@@ -29,10 +29,16 @@ from so3control.sweep.sampling import AXES, GRID_ANGLE_KEY
 
 FORMAT = 1  # version of the normalized spec and of the results directory
 SPEC_KEYS = ("name", "description", "scenario", "scenario_overrides", "trials", "repeats", "seed",
-             "param", "grid", "success", "metrics")
+             "param", "grid", "success", "metrics", "limits")
 SUCCESS_KEYS = ("max_final_error_deg",)
 METRICS_KEYS = ("settle_threshold_deg",)
+LIMITS_KEYS = ("max_trials", "max_table_mb")
 DEFAULT_MAX_FINAL_ERROR_DEG = 1.0
+# The largest sweep run() accepts unless the spec's [limits] raise them: the finished table is
+# assembled in memory, and 10^6 trials of the paper's 20 s run take about 7 h on 2 cores.
+DEFAULT_MAX_TRIALS = 1_000_000
+DEFAULT_MAX_TABLE_MB = 1024.0
+STRING_BYTES = 36  # estimated bytes of one string cell in memory (4-byte offset + ~32 characters)
 ATTITUDE_KEYS = ("R", "quat_wxyz", "euler_zyx_deg")
 
 # Distributions: name -> (required args, optional args with defaults).
@@ -102,6 +108,8 @@ class Sweep:
     settle_threshold_deg: float | None
     name: str = "sweep"
     description: str = ""
+    max_trials: int = DEFAULT_MAX_TRIALS  # [limits]: not part of the identity (digest)
+    max_table_mb: float = DEFAULT_MAX_TABLE_MB
 
     # -- identity ---------------------------------------------------------------------------
 
@@ -138,11 +146,32 @@ class Sweep:
         """A copy with fields changed (e.g. ``trials=100``), validated again."""
         d = self.normalized()
         d["name"], d["description"] = self.name, self.description
+        d["limits"] = {"max_trials": self.max_trials, "max_table_mb": self.max_table_mb}
         for k, v in changes.items():
             if k == "trials" and self.grid:
                 raise InputError("this sweep has a [grid]: change `repeats`, not `trials`")
             d[k] = v
         return from_dict(d, source=f"{self.name} (changed)")
+
+    def check_size(self) -> None:
+        """Refuse, before any work, a sweep larger than its [limits]: the number of trials and the
+        estimated memory of its table (assembled in memory when the sweep ends)."""
+        n = self.n_trials
+        field = "grid points × `repeats`" if self.grid else "`trials`"
+        if n > self.max_trials:
+            raise InputError(f"this sweep has {n:,} trials ({field}), more than `limits.max_trials` = "
+                             f"{self.max_trials:,}; run fewer, or raise `max_trials` in the spec's [limits] table")
+        mb = n * self.row_bytes() / 2**20
+        if mb > self.max_table_mb:
+            raise InputError(f"the table of this sweep's {n:,} trials ({field}) would take about {mb:,.3g} MB of "
+                             f"memory ({self.row_bytes()} bytes a trial), more than `limits.max_table_mb` = "
+                             f"{self.max_table_mb:g}; run fewer trials, or raise `max_table_mb` in the spec's "
+                             "[limits] table")
+
+    def row_bytes(self) -> int:
+        """Estimated bytes of one row of the table in memory."""
+        size = {"int64": 8, "float64": 8, "bool": 1, "string": STRING_BYTES}
+        return sum(size[t] for _, t in self.schema())
 
     # -- table layout -----------------------------------------------------------------------
 
@@ -537,10 +566,16 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -
     settle = met.get("settle_threshold_deg")
     if settle is not None:
         settle = _number("metrics.settle_threshold_deg", settle, positive=True)
+    lim = raw.get("limits", {})
+    if not isinstance(lim, dict):
+        raise InputError("`limits` must be a table ([limits])")
+    check_keys("limits.", lim, LIMITS_KEYS)
+    max_trials = _number("limits.max_trials", lim.get("max_trials", DEFAULT_MAX_TRIALS), positive=True, integer=True)
+    max_table_mb = _number("limits.max_table_mb", lim.get("max_table_mb", DEFAULT_MAX_TABLE_MB), positive=True)
     name = str(raw.get("name", Path(source).stem if source.endswith(".toml") else source))
     return Sweep(base=base, params=params, grid=grid, trials=trials, repeats=repeats, seed=seed,
                  max_final_error_deg=thr, settle_threshold_deg=settle, name=name,
-                 description=str(raw.get("description", "")))
+                 description=str(raw.get("description", "")), max_trials=max_trials, max_table_mb=max_table_mb)
 
 
 def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> Sweep:
