@@ -27,7 +27,9 @@ from so3control.simulator import METRIC_NAMES
 from so3control.sweep import sampling
 from so3control.sweep.sampling import AXES, GRID_ANGLE_KEY
 
-FORMAT = 1  # version of the normalized spec and of the results directory
+# Version of the normalized spec and of the results directory. 2: the scenario's whole-valued
+# floats are written as integers (duration = 2.0 is duration = 2), which changed most digests.
+FORMAT = 2
 SPEC_KEYS = ("name", "description", "scenario", "scenario_overrides", "trials", "repeats", "seed",
              "param", "grid", "success", "metrics", "limits")
 SUCCESS_KEYS = ("max_final_error_deg",)
@@ -121,7 +123,7 @@ class Sweep:
 
     def normalized(self) -> dict:
         """The spec with defaults filled in and the scenario inlined: itself a valid spec."""
-        out = {"scenario": copy.deepcopy(self.base.raw), "seed": self.seed}
+        out = {"scenario": _whole_numbers_as_int(copy.deepcopy(self.base.raw)), "seed": self.seed}
         if self.grid:
             out["repeats"] = self.repeats
             out["grid"] = [{"key": k, "values": list(v)} for k, v in self.grid]
@@ -210,6 +212,20 @@ class Sweep:
     def prepare(self, k: int):
         """Trial k as (row so far, scenario, keyword arguments of ``Scenario.run``)."""
         return sampling.prepare(self, k)
+
+
+def _whole_numbers_as_int(x):
+    """The scenario with every whole-valued float written as an int (2.0 -> 2), so that numbers
+    that mean the same run give the same spec and digest. The scenario reads every float key with
+    float() and requires ints where it takes only ints (seeds, delay periods), so this changes no
+    run. (Grid and choice values are not the scenario's: their type is their column's type.)"""
+    if isinstance(x, dict):
+        return {k: _whole_numbers_as_int(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_whole_numbers_as_int(v) for v in x]
+    if isinstance(x, float) and x.is_integer() and abs(x) < 2.0**53:
+        return int(x)
+    return x
 
 
 def _value_type(values) -> str:

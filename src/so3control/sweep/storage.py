@@ -119,6 +119,8 @@ class ResultsDir:
                 raise InputError(f"{self.manifest_path} is unreadable ({e}); use a new --out directory") from None
             if old.get("digest") != digest:
                 what = []
+                if old.get("format") != FORMAT:
+                    what.append(f"it was written in results format {old.get('format')}, this is {FORMAT}")
                 if old.get("version") != __version__:
                     what.append(f"it was made by so3control {old.get('version')}, this is {__version__}")
                 diff = _first_difference(old.get("spec"), self.sweep.normalized())
