@@ -161,6 +161,7 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
     rd.open(spec_arg)
     client = None
     try:
+        rd.check_chunks()
         missing = rd.missing()
         if scheduler and missing:
             client = executors.dask_client(scheduler)

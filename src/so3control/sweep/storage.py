@@ -166,6 +166,43 @@ class ResultsDir:
                 out.append((int(m.group(1)), int(m.group(2))))
         return sorted(out)
 
+    def check_chunks(self) -> list[str]:
+        """Set aside every chunk file that is not this sweep's: unreadable (truncated, corrupt),
+        other columns, other trials than its name says, or seeds that are not this sweep's seeds.
+        Each is renamed to ``*.parquet.bad`` with a warning, so its trials are computed again.
+        Returns the names set aside."""
+        bad = []
+        for a, b in self.done_ranges():
+            path = self.chunk_path(a, b)
+            why = self._chunk_problem(path, a, b)
+            if why:
+                path.replace(path.with_name(path.name + ".bad"))
+                warn(f"{path.name} in {self.chunks} {why}; recomputing its {b - a} trial(s) "
+                     f"(the file is kept as {path.name}.bad)")
+                bad.append(path.name)
+        return bad
+
+    def _chunk_problem(self, path: Path, a: int, b: int) -> str | None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        if b > self.sweep.n_trials or a >= b:
+            return f"holds trials {a} .. {b - 1}, not all of this sweep's 0 .. {self.sweep.n_trials - 1}"
+        try:
+            table = pq.read_table(path)
+        except (OSError, pa.ArrowException) as e:
+            return f"cannot be read ({type(e).__name__}: {' '.join(str(e).split())[:120]})"
+        if not table.schema.equals(self.schema(), check_metadata=False):
+            return "has other columns than this sweep's table"
+        if table.column("trial").to_pylist() != list(range(a, b)):
+            return f"does not hold trials {a} .. {b - 1} in order"
+        if table.column("seed").to_pylist() != [self.sweep.trial_seed(k) for k in range(a, b)]:
+            return "holds trials with other seeds, not this sweep's seeds"
+        return None
+
+    def chunk_path(self, a: int, b: int) -> Path:
+        return self.chunks / f"trials-{a:07d}-{b:07d}.parquet"
+
     def missing(self) -> list[int]:
         """Trial indices without a chunk file."""
         have = np.zeros(self.sweep.n_trials, dtype=bool)
@@ -175,13 +212,19 @@ class ResultsDir:
 
     def write_chunk(self, result: dict) -> None:
         table = self.to_table(result["columns"])
-        atomic_write_table(self.chunks / f"trials-{result['start']:07d}-{result['stop']:07d}.parquet", table)
+        atomic_write_table(self.chunk_path(result["start"], result["stop"]), table)
+
+    def schema(self):
+        """The pyarrow schema of this sweep's table."""
+        import pyarrow as pa
+
+        types = {"int64": pa.int64(), "float64": pa.float64(), "string": pa.string(), "bool": pa.bool_()}
+        return pa.schema([(n, types[t]) for n, t in self.sweep.schema()])
 
     def to_table(self, columns: dict):
         import pyarrow as pa
 
-        types = {"int64": pa.int64(), "float64": pa.float64(), "string": pa.string(), "bool": pa.bool_()}
-        schema = pa.schema([(n, types[t]) for n, t in self.sweep.schema()])
+        schema = self.schema()
         return pa.table({n: pa.array(columns[n], type=schema.field(n).type) for n in schema.names}, schema=schema)
 
     def assemble(self):
@@ -189,7 +232,7 @@ class ResultsDir:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        tables = [pq.read_table(self.chunks / f"trials-{a:07d}-{b:07d}.parquet") for a, b in self.done_ranges()]
+        tables = [pq.read_table(self.chunk_path(a, b)) for a, b in self.done_ranges()]
         table = pa.concat_tables(tables).sort_by("trial")
         trial = table.column("trial").to_numpy()
         if not np.array_equal(trial, np.arange(self.sweep.n_trials)):
