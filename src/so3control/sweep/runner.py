@@ -235,13 +235,14 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
 def run_single(sweep: Sweep, k: int, out, plots: bool = True) -> tuple[dict, object]:
     """Rerun trial k alone with a full log: timeseries.csv, metrics.json, trial.parquet (the row)."""
     out = Path(out)
-    row, res, _ = run_trial(sweep, k, log_interval=sweep.base.log_interval)
+    row, res, scen = run_trial(sweep, k, log_interval=sweep.base.log_interval)
     out.mkdir(parents=True, exist_ok=True)
     rd = ResultsDir(out, sweep)
     atomic_write_table(out / "trial.parquet", rd.to_table({n: [row.get(n)] for n, _ in sweep.schema()}))
     if res is not None:
         res.to_csv(out / "timeseries.csv")
-        meta = {"trial": row, "run": res.summary(sweep.base.disturbance_onset)}
+        # the trial's own scenario: its onset may be one of the drawn values
+        meta = {"trial": row, "run": res.summary(scen.disturbance_onset)}
         if plots:
             from so3control.plotting import paper_figures
 
