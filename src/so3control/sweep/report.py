@@ -1,6 +1,6 @@
 """The report of a sweep: ``report.md`` and its figures, from the table of trials alone.
 
-Sections: the spec in brief, the success rate (with a 95 % Wilson interval), success against the
+Sections: the spec in brief, the success rate (with a 95 % Wilson score interval), success against the
 initial error angle, success per grid point, quantiles of the metrics, the worst trials with the
 command that reruns each, and figures: final error, settling time and success rate against the
 initial error angle; histograms of the settling time and of the peak error; the success map over
@@ -46,15 +46,14 @@ def _finite(f, x) -> float:
     return float(f(x)) if len(x) else math.nan
 
 
-def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of a binomial proportion k/n."""
+def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k/n (scipy's ``binomtest``); NaN for n = 0."""
     if n == 0:
         return math.nan, math.nan
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def _fmt(x, digits=3) -> str:
@@ -205,9 +204,8 @@ def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
 
 
 def _figures(table, sweep, fig_dir: Path, peak_name: str) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
+    # pyplot only here, and no backend chosen: fig.savefig writes a file on any backend (the CLI
+    # selects Agg; a notebook or an application keeps its own).
     import matplotlib.pyplot as plt
 
     fig_dir.mkdir(parents=True, exist_ok=True)
