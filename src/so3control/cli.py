@@ -100,6 +100,10 @@ def cmd_reproduce(args) -> int:
 def cmd_sweep(args) -> int:
     from so3control.sweep import command
 
+    if not args.no_plots:
+        import matplotlib
+
+        matplotlib.use("Agg")  # files, no window; the library itself never selects a backend
     return command(args.spec, out=args.out, trial=args.trial, workers=args.workers, scheduler=args.scheduler,
                    chunk_size=args.chunk_size, plots=not args.no_plots)
 
