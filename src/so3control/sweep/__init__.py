@@ -20,7 +20,7 @@ One module per concern, each importing only those before it:
     runner      ``run`` (resumable), ``run_single`` (``--trial K``), ``compute_chunk``, ``command``
 """
 
-from so3control.sweep.executors import cpu_count
+from so3control.sweep.executors import ClusterError, cpu_count
 from so3control.sweep.report import rerun_command, write_report
 from so3control.sweep.runner import (
     TrialRun,
@@ -37,7 +37,7 @@ from so3control.sweep.spec import Param, Sweep, builtin_names, from_dict, load, 
 from so3control.sweep.storage import ResultsDir
 
 __all__ = [
-    "Param", "ResultsDir", "Sweep", "TrialRun", "builtin_names", "command", "compute_chunk", "cpu_count",
-    "default_chunk_size", "from_dict", "load", "load_kernels", "loads", "metric_names", "plan_chunks",
-    "rerun_command", "run", "run_single", "run_trial", "write_report",
+    "ClusterError", "Param", "ResultsDir", "Sweep", "TrialRun", "builtin_names", "command", "compute_chunk",
+    "cpu_count", "default_chunk_size", "from_dict", "load", "load_kernels", "loads", "metric_names",
+    "plan_chunks", "rerun_command", "run", "run_single", "run_trial", "write_report",
 ]  # fmt: skip

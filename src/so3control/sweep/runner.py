@@ -143,13 +143,16 @@ def load_kernels(sweep: Sweep) -> None:
 
 def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None = None,
         chunk_size: int | None = None, spec_arg: str | None = None, report: bool = True,
-        plots: bool = True, stream=None) -> dict:
+        plots: bool = True, stream=None,
+        scheduler_timeout: float = executors.DEFAULT_SCHEDULER_TIMEOUT) -> dict:
     """Run (or resume) the sweep into ``out``; returns a summary dict.
 
     workers: local processes (default all cores; 1 runs in this process). scheduler: a Dask
-    scheduler address (then ``workers`` is ignored). A sweep beyond its [limits] is refused
-    (``Sweep.check_size``) before anything is written. Raises KeyboardInterrupt after saving the
-    finished chunks when interrupted."""
+    scheduler address (then ``workers`` is ignored); every wait on it is bounded by
+    ``scheduler_timeout`` [s], and a cluster that cannot be reached, does not answer, has no
+    workers or loses them raises ``ClusterError`` saying how many trials are saved. A sweep beyond
+    its [limits] or a malformed scheduler address is refused (InputError) before anything is
+    written. Raises KeyboardInterrupt after saving the finished chunks when interrupted."""
     from so3control._jit import _SOURCE_HASH
 
     sweep.check_size()
@@ -157,6 +160,10 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
     spec_arg = spec_arg or sweep.name
     if workers is not None and workers < 1:
         raise InputError(f"--workers must be ≥ 1, got {workers}")
+    if scheduler:
+        executors.check_address(scheduler)
+        if not (isinstance(scheduler_timeout, (int, float)) and scheduler_timeout > 0):
+            raise InputError(f"`scheduler_timeout` must be a positive number of seconds, got {scheduler_timeout!r}")
     rd = ResultsDir(out, sweep)
     rd.open(spec_arg)
     client = None
@@ -164,8 +171,11 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
         rd.check_chunks()
         missing = rd.missing()
         if scheduler and missing:
-            client = executors.dask_client(scheduler)
-            n_workers = executors.dask_threads(client)
+            try:
+                client = executors.dask_client(scheduler, scheduler_timeout)
+                n_workers = executors.dask_threads(client, scheduler, scheduler_timeout)
+            except executors.ClusterError as e:
+                raise _with_saved(e, rd) from None
         else:
             n_workers = workers or executors.cpu_count()
         size = chunk_size or default_chunk_size(len(missing), n_workers)
@@ -199,7 +209,7 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
             if not pieces:
                 pass
             elif client is not None:
-                executors.run_dask(client, compute_chunk, args, pieces, on_done)
+                executors.run_dask(client, compute_chunk, args, pieces, on_done, scheduler, scheduler_timeout)
             elif n_workers == 1 or len(pieces) == 1:
                 executors.run_serial(compute_chunk, args, pieces, on_done)
             else:
@@ -211,6 +221,10 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
             print(f"interrupted: {saved:,} of {sweep.n_trials:,} trials are saved in {rd.out}; "
                   "run the same command to resume", file=stream, flush=True)
             raise
+        except executors.ClusterError as e:
+            if progress:
+                progress.close()
+            raise _with_saved(e, rd) from None
         seconds = time.perf_counter() - t0
         if progress:
             progress.close()
@@ -228,8 +242,16 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
         return summary
     finally:
         if client is not None:
-            client.close()
+            executors.close_client(client, scheduler_timeout)
         rd.close()
+
+
+def _with_saved(e: Exception, rd: ResultsDir) -> executors.ClusterError:
+    """The cluster's error, with what is saved and how to resume."""
+    n = rd.sweep.n_trials
+    saved = n - len(rd.missing())
+    return executors.ClusterError(f"{e}; {saved:,} of {n:,} trials are saved in {rd.out}: run the same command to "
+                                  "resume (once the cluster works, or without --scheduler to run here)")
 
 
 def run_single(sweep: Sweep, k: int, out, plots: bool = True) -> tuple[dict, object]:
