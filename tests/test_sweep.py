@@ -1,5 +1,7 @@
 """Sweeps: the spec's errors, one trial alone, resume after kill -9 and Ctrl-C, a changed spec
-refused, and a Dask LocalCluster giving the local table."""
+refused, a Dask LocalCluster giving the local table, the package's modules without an import
+cycle, and one test per defect fixed (size limits, bad chunk files, 2 vs 2.0, --trial K's onset,
+the Wilson interval, the matplotlib backend). Cluster failures: test_sweep_cluster.py."""
 
 import ast
 import json

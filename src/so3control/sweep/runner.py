@@ -22,6 +22,7 @@ import numpy as np
 from so3control.exceptions import InputError
 from so3control.progress import Progress
 from so3control.sweep import executors
+from so3control.sweep.report import write_report
 from so3control.sweep.spec import Sweep, from_dict, load, metric_names
 from so3control.sweep.storage import ResultsDir, atomic_write_bytes, atomic_write_table
 
@@ -236,8 +237,6 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
                    "workers": n_workers, "success_rate": float(success.mean()),
                    "table": str(rd.out / "trials.parquet")}
         if report:
-            from so3control.sweep.report import write_report
-
             summary["report"] = str(write_report(table, sweep, rd.out, spec_arg, plots=plots))
         return summary
     finally:
