@@ -1,6 +1,6 @@
 """The report of a sweep: ``report.md`` and its figures, from the table of trials alone.
 
-Sections: the spec in brief, the success rate (with a 95 % Wilson interval), success against the
+Sections: the spec in brief, the success rate (with a 95 % Wilson score interval), success against the
 initial error angle, success per grid point, quantiles of the metrics, the worst trials with the
 command that reruns each, and figures: final error, settling time and success rate against the
 initial error angle; histograms of the settling time and of the peak error; the success map over
@@ -10,9 +10,13 @@ a 2-D grid. Angles in degrees, times in seconds.
 from __future__ import annotations
 
 import math
+import shlex
 from pathlib import Path
 
 import numpy as np
+
+from so3control.sweep.sampling import grid_point
+from so3control.sweep.storage import atomic_write_bytes
 
 QUANTILES = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
 METRICS = (  # column, label, shown only with a disturbance onset
@@ -42,15 +46,14 @@ def _finite(f, x) -> float:
     return float(f(x)) if len(x) else math.nan
 
 
-def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of a binomial proportion k/n."""
+def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k/n (scipy's ``binomtest``); NaN for n = 0."""
     if n == 0:
         return math.nan, math.nan
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def _fmt(x, digits=3) -> str:
@@ -90,10 +93,15 @@ def worst_trials(table, n: int = N_WORST) -> np.ndarray:
     return np.lexsort((second, first, rank))[:n]
 
 
+def rerun_command(spec_arg: str, k: int, out) -> str:
+    """The shell command that reruns trial k of a sweep."""
+    dest = shlex.quote(str(Path(out) / f"trial-{k}"))
+    return f"so3control sweep {shlex.quote(str(spec_arg))} --trial {k} --out {dest}"
+
+
 def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
     """Write ``out/report.md`` (and ``out/figures/*.png`` with ``plots``) for a finished sweep."""
     from so3control import __version__
-    from so3control.sweep import _atomic_write_bytes, _grid_point, rerun_command
 
     out = Path(out)
     base = sweep.base
@@ -151,7 +159,7 @@ def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
               "|" + "---|" * len(keys) + "---:|---:|---:|"]
         for g in range(int(gp.max()) + 1 if n else 0):
             m = gp == g
-            vals = " | ".join(_fmt(v) for v in _grid_point(sweep.grid, g))
+            vals = " | ".join(_fmt(v) for v in grid_point(sweep.grid, g))
             L.append(f"| {vals} | {int(m.sum())} | {100 * success[m].mean():.0f} % | "
                      f"{_fmt(_finite(np.median, settle[m]))} |")
         L.append("")
@@ -191,14 +199,13 @@ def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
         L += ["## Figures", ""] + [f"![{p.stem}](figures/{p.name})" for p in figs] + [""]
 
     path = out / "report.md"
-    _atomic_write_bytes(path, "\n".join(L).encode())
+    atomic_write_bytes(path, "\n".join(L).encode())
     return path
 
 
 def _figures(table, sweep, fig_dir: Path, peak_name: str) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
+    # pyplot only here, and no backend chosen: fig.savefig writes a file on any backend (the CLI
+    # selects Agg; a notebook or an application keeps its own).
     import matplotlib.pyplot as plt
 
     fig_dir.mkdir(parents=True, exist_ok=True)
