@@ -101,14 +101,10 @@ def test_summarize_with_a_disturbance_from_the_start_settles_over_the_whole_run(
     assert np.isnan(M.summarize(_result(t, 0 * t + 5.0), disturbance_onset=0.0)["settling_time"])
 
 
-@pytest.mark.xfail(strict=True, reason="simulator._derived_metrics (not this module's) reports a run shorter "
-                   "than the onset as settled at its end and its peak after the onset as 0.0, and "
-                   "SimulationResult.summary() lets those loop metrics overwrite summarize's; remove this "
-                   "mark when the simulator reports NaN")
 def test_summary_of_a_run_shorter_than_the_onset(quiet):
     from so3control import scenario as sc
 
     s = sc.load("paper").with_overrides({"controller.preset": "levant", "simulation.duration": 0.3,
                                          "simulation.dt": 1e-3})
-    m = s.run().summary(s.disturbance_onset)
+    m = s.run().summary()
     assert np.isnan(m["settling_time"]) and np.isnan(m["peak_error_after_onset_deg"])

@@ -169,11 +169,15 @@ class SimulationResult:
         """Write the log as Parquet (``write_log``)."""
         return self.write_log(path, "parquet")
 
-    def plot(self, ax=None, quantity: str = "error_angle_deg"):
-        """Draw one quantity against t into ``ax`` (a new figure when None) and return the axes."""
-        from so3control.plotting import plot_result
+    def plot(self, quantity: str = "error_angle_deg", ax=None):
+        """Draw ``quantity`` against t into ``ax`` (a new figure when None) and return the axes: the
+        error angle on a log scale, or the x, y, z components of a vector quantity ("e_R", "tau",
+        "tau_applied", "dtau", "d", "dhat", "Omega", ...)."""
+        from so3control import plotting
 
-        return plot_result(self, ax=ax, quantity=quantity)
+        if quantity == "error_angle_deg":
+            return plotting.plot_error_angle(self, ax=ax)
+        return plotting.plot_components(self, quantity, ax=ax)
 
     # -- metrics -------------------------------------------------------------------------------
 

@@ -69,8 +69,8 @@ from so3control.controllers.base import J_REF
 from so3control.exceptions import InputError, check_keys, finite_array, positive, rotation_matrix, spd_matrix, suggest
 from so3control.references import ConstantAttitude, EulerZYXProfile, SineTerm
 from so3control.sensors import Sensors
-from so3control.settings import Settings, check_budget
-from so3control.simulator import simulate
+from so3control.settings import Settings
+from so3control.simulator import run_budget, simulate
 from so3control.so3 import R_from_euler_zyx, R_from_quat_wxyz
 
 TOP_KEYS = {"name", "description", "plant", "initial", "reference", "disturbance", "controller", "simulation",
@@ -312,7 +312,7 @@ class Scenario:
         changed = {k: overrides[k] for k in settings.as_dict() if k in overrides}
         if changed:
             settings = Settings.check(**{**settings.as_dict(), **changed})
-            _check_budget(settings, self.sensors, self.disturbance)
+            run_budget(settings, self.sensors, self.disturbance)
         kw = dict(J=self._parts.J, R0=self._parts.R0, Omega0=self._parts.Omega0, **settings.as_dict(),
                   actuator=self.actuator, sensors=self.sensors, seed=self.seed)
         kw.update(overrides)
@@ -603,20 +603,9 @@ def _build(raw: dict) -> _Parts:
     if not sensors.ideal and not settings.sampled:
         raise InputError("`[sensors]` noise, bias and delay need `simulation.control = 'sampled'` "
                          "with `control_rate_hz`")
-    _check_budget(settings, sensors, disturbance)
+    run_budget(settings, sensors, disturbance)
     return _Parts(J=J, R0=R0, Omega0=Omega0, reference=reference, disturbance=disturbance, controller=controller,
                   settings=settings, actuator=actuator, sensors=sensors, seed=seed)
-
-
-def _check_budget(settings: Settings, sensors: Sensors, disturbance) -> int:
-    """``check_budget`` with the sizes of what this run would allocate (see ``simulator.simulate``)."""
-    t_end = settings.n_steps * settings.dt
-    gust = 0
-    for term in disturbance:
-        if isinstance(term, dist.Gust):  # Gust.samples: one sample per spacing from the onset, + 2
-            gust += max(2, math.ceil(max(t_end - term.onset, 0.0) / term.spacing) + 2)
-    return check_budget(settings.n_steps, settings.log_rows, sensors.delay_periods, gust,
-                        0 if sensors.ideal else settings.control_samples)
 
 
 def _actuator(sec: dict):

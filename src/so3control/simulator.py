@@ -51,8 +51,7 @@ COLUMNS = (
     "dtau_x", "dtau_y", "dtau_z", "d_x", "d_y", "d_z", "dhat_x", "dhat_y", "dhat_z",  # [N·m/s], d, d̄ [N·m]
     "psi",  # Ψ (4) [-]
 )  # fmt: skip
-METHODS = {"rk4": 0, "euler": 1}
-CONTROL_MODES = ("continuous", "sampled")
+METHODS = {"rk4": 0, "euler": 1}  # settings.METHODS, numbered for the loop
 LOOP_METRICS = (
     "max_dtau_jump",  # max over steps of max_i |dtau_i(t_k+1) − dtau_i(t_k)| [N·m/s]
     "max_tau_jump",  # max over steps of max_i |tau_i(t_k+1) − tau_i(t_k)| [N·m]
@@ -80,13 +79,19 @@ def _deg_of_psi(psi: float) -> float:
 # -- Python front -----------------------------------------------------------------------------
 
 
-def _whole_steps(name: str, interval: float, dt: float) -> int:
-    n = interval / dt
-    k = int(round(n))
-    if k < 1 or abs(n - k) > 1e-9 * max(1.0, n):
-        raise InputError(f"`{name}` = {interval:g} s is not a whole number of steps of dt = {dt:g} s "
-                         f"({n:.6g} steps); choose a multiple of dt")
-    return k
+def run_budget(settings, sensors, disturbance) -> int:
+    """``settings.check_budget`` with the sizes of what ``simulate`` allocates for this run: the
+    log, the delay buffer, the pre-drawn gust samples and sensor noise. Its memory [bytes], or an
+    InputError before any work."""
+    from so3control.settings import check_budget
+
+    t_end = settings.n_steps * settings.dt
+    gust = 0
+    for term in dist_mod.as_terms(disturbance):
+        if isinstance(term, dist_mod.Gust):  # Gust.samples: one sample per spacing from the onset, + 2
+            gust += max(2, math.ceil(max(t_end - term.onset, 0.0) / term.spacing) + 2)
+    return check_budget(settings.n_steps, settings.log_rows, sensors.delay_periods, gust,
+                        0 if sensors.ideal else settings.control_samples)
 
 
 def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None, dt=1e-4,
@@ -118,28 +123,18 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     from so3control.exceptions import rotation_matrix, spd_matrix
     from so3control.results import DIVERGED, SUCCESS, SimulationResult
     from so3control.sensors import Sensors
+    from so3control.settings import Settings
 
     if not isinstance(controller, Controller):
         raise InputError(f"`controller` must be a so3control Controller, got {type(controller).__name__}")
     J = spd_matrix("J", J)
-    dt = positive("dt", dt)
-    duration = positive("duration", duration)
-    if method not in METHODS:
-        raise InputError(f"`method` must be one of {', '.join(METHODS)}, got {method!r}")
-    if control not in CONTROL_MODES:
-        raise InputError(f"`control` must be one of {', '.join(CONTROL_MODES)}, got {control!r}")
+    settings = Settings.check(dt, duration, method, control, control_rate, log_interval)
+    dt, n_steps, log_every = settings.dt, settings.n_steps, settings.log_every
+    sampled = settings.sampled
+    sample_every = settings.sample_every if sampled else 1
+    T_ctrl = settings.control_period if sampled else dt
     R0 = np.eye(3) if R0 is None else rotation_matrix("R0", R0)
     Omega0 = np.zeros(3) if Omega0 is None else finite_array("Omega0", Omega0, (3,))
-    n_steps = max(1, int(round(duration / dt)))
-    log_every = _whole_steps("log_interval", positive("log_interval", log_interval), dt)
-    sampled = control == "sampled"
-    sample_every, T_ctrl = 1, dt
-    if sampled:
-        if control_rate is None:
-            raise InputError("`control_rate` [Hz] is required with control = 'sampled'")
-        T_ctrl = 1.0 / positive("control_rate", control_rate)
-        sample_every = _whole_steps("control period (1/control_rate)", T_ctrl, dt)
-        T_ctrl = sample_every * dt
     actuator = actuator or IdealActuator()
     if not isinstance(actuator, Actuator):
         raise InputError(f"`actuator` must be a so3control Actuator, got {type(actuator).__name__}")
@@ -155,6 +150,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         raise InputError("`disturbance` may hold at most one user callable; sum them in one function")
     user_d = calls[0] if calls else None
     terms = dist_mod.as_terms([x for x in items if x is not None and x not in calls])
+    run_budget(settings, sensors, terms)
     builtin = [x for x in terms if isinstance(x, dist_mod.Term)]
     compiled = [x for x in terms if not isinstance(x, dist_mod.Term)]
     for term in compiled:
@@ -186,7 +182,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     threshold = positive("settle_threshold_deg", settle_threshold_deg)
     onsets = [float(getattr(term, "onset", 0.0)) for term in terms]
     onset = min(onsets) if onsets else math.inf
-    cfg = k.LoopConfig(method=METHODS[method], sampled=int(sampled), sample_every=sample_every, T_ctrl=T_ctrl,
+    cfg = k.LoopConfig(method=METHODS[settings.method], sampled=int(sampled), sample_every=sample_every, T_ctrl=T_ctrl,
                        nc=nc, na=na, torque_state=controller.torque_state_index, alpha=controller.alpha,
                        delay=sensors.delay_periods, log_every=log_every, onset=onset,
                        psi_threshold=1.0 - math.cos(math.radians(threshold)), omega_limit=OMEGA_LIMIT)
@@ -216,7 +212,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         step += n
     diverged = status != 0
     message = "completed" if not diverged else f"diverged at t = {t_end:.6g} s"
-    info = {"dt": dt, "duration": n_steps * dt, "steps": n_steps, "method": method, "control": control,
+    info = {"dt": dt, "duration": n_steps * dt, "steps": n_steps, "method": settings.method, "control": settings.control,
             "kernel": k.__name__}
     if sampled:
         info["control_period"] = T_ctrl
