@@ -5,10 +5,13 @@ dtau/dt), exactly as corrected in EQUATIONS.md, beside the baselines engineers f
 fixed-step simulator.
 """
 
-from so3control.actuators import QuadXMixer, TorqueSaturation
+from so3control._jit import jit
+from so3control.actuators import Actuator, QuadXMixer, TorqueSaturation
 from so3control.controllers import (
                                     CONTROLLERS,
                                     ContinuousSMC,
+                                    Controller,
+                                    Gains,
                                     GeometricPD,
                                     GeometricPID,
                                     OpenLoop,
@@ -17,10 +20,10 @@ from so3control.controllers import (
                                     SuperTwisting,
                                     make_controller,
 )
-from so3control.disturbances import Constant, Gust, Impulse, Ramp, Sinusoid
+from so3control.disturbances import Constant, Disturbance, Gust, Impulse, Ramp, Sinusoid
 from so3control.exceptions import InputError, InputWarning
 from so3control.plant import RigidBody
-from so3control.references import ConstantAttitude, EulerZYXProfile, SineTerm
+from so3control.references import ConstantAttitude, EulerZYXProfile, Reference, SineTerm
 from so3control.results import SimulationResult
 from so3control.sensors import Sensors
 from so3control.simulator import simulate
@@ -28,8 +31,9 @@ from so3control.simulator import simulate
 __version__ = "0.1.0"
 
 __all__ = [
-    "CONTROLLERS", "Constant", "ConstantAttitude", "ContinuousSMC", "EulerZYXProfile", "GeometricPD",
-    "GeometricPID", "Gust", "Impulse", "InputError", "InputWarning", "OpenLoop", "PX4Cascade", "QuadXMixer",
-    "Ramp", "RigidBody", "Sensors", "SimulationResult", "SineTerm", "Sinusoid", "SlidingMode", "SuperTwisting",
-    "TorqueSaturation", "make_controller", "simulate",
+    "CONTROLLERS", "Actuator", "Constant", "ConstantAttitude", "ContinuousSMC", "Controller", "Disturbance",
+    "EulerZYXProfile", "Gains", "GeometricPD", "GeometricPID", "Gust", "Impulse", "InputError", "InputWarning",
+    "OpenLoop", "PX4Cascade", "QuadXMixer", "Ramp", "Reference", "RigidBody", "Sensors", "SimulationResult",
+    "SineTerm", "Sinusoid", "SlidingMode", "SuperTwisting", "TorqueSaturation", "jit", "make_controller",
+    "simulate",
 ]  # fmt: skip

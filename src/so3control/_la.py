@@ -16,11 +16,6 @@ from so3control._jit import jit
 # -- conversion -------------------------------------------------------------------------------
 
 
-@jit
-def vec(a):
-    """3-tuple from the first three entries of a 1-D array."""
-    return (a[0], a[1], a[2])
-
 
 @jit
 def vec_at(a, i):
@@ -94,10 +89,6 @@ def cross(a, b):
 # -- matrices ---------------------------------------------------------------------------------
 
 
-@jit
-def eye():
-    return (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-
 
 @jit
 def matvec(M, v):
@@ -108,15 +99,6 @@ def matvec(M, v):
         M[6] * v[0] + M[7] * v[1] + M[8] * v[2],
     )
 
-
-@jit
-def matTvec(M, v):
-    """Mᵀ v."""
-    return (
-        M[0] * v[0] + M[3] * v[1] + M[6] * v[2],
-        M[1] * v[0] + M[4] * v[1] + M[7] * v[2],
-        M[2] * v[0] + M[5] * v[1] + M[8] * v[2],
-    )
 
 
 @jit
@@ -196,26 +178,6 @@ def vee(M):
     """Inverse of hat, applied to the skew part of M: vee(hat(v)) = v."""
     return (0.5 * (M[7] - M[5]), 0.5 * (M[2] - M[6]), 0.5 * (M[3] - M[1]))
 
-
-@jit
-def inv(A):
-    """Inverse of a 3x3 matrix by cofactors (used once per run on J, never in the loop)."""
-    c00 = A[4] * A[8] - A[5] * A[7]
-    c01 = A[5] * A[6] - A[3] * A[8]
-    c02 = A[3] * A[7] - A[4] * A[6]
-    det = A[0] * c00 + A[1] * c01 + A[2] * c02
-    r = 1.0 / det
-    return (
-        r * c00,
-        r * (A[2] * A[7] - A[1] * A[8]),
-        r * (A[1] * A[5] - A[2] * A[4]),
-        r * c01,
-        r * (A[0] * A[8] - A[2] * A[6]),
-        r * (A[2] * A[3] - A[0] * A[5]),
-        r * c02,
-        r * (A[1] * A[6] - A[0] * A[7]),
-        r * (A[0] * A[4] - A[1] * A[3]),
-    )
 
 
 # -- scalar helpers ---------------------------------------------------------------------------
