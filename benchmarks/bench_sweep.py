@@ -7,7 +7,8 @@ dt = 1e-3 for 20 s = 20,000 steps a trial, controller in continuous time, random
 up to 180°) cut to ``--trials`` trials (``--full``: all 10,000), twice into temporary directories:
 once with N worker processes (default all cores) and once in this process alone, each the whole
 ``sweep.run`` (chunk files, the assembled table; no report). Prints RK4 trial-steps per second of
-each and their ratio. Target (issue 4): ≥ 600,000 trial-steps/s on the 2-core machine.
+each and their ratio, then the OpenMP C batch of ``shared/limit`` (the same closed loop, 20 s at
+dt = 1e-3, on every core) and the ratio to it. Target (issue 9): ≥ 0.85 of the C batch.
 
 The one-core run comes first, so the compiled kernels are loaded (or compiled) before either
 timing starts; the N-core run forks its workers from this process, so they import nothing.
@@ -21,6 +22,8 @@ import sys
 import tempfile
 import time
 import warnings
+
+import _climit
 
 
 def timed_run(sweep, workers: int) -> dict:
@@ -55,7 +58,10 @@ def main() -> None:
           f"continuous-time controller); success {100 * many['success_rate']:.1f} %")
     print(f"{workers} workers: {rn:12,.0f} trial-steps/s  ({many['wall']:.1f} s)")
     print(f"1 core:    {r1:12,.0f} trial-steps/s  ({one['wall']:.1f} s)")
-    print(f"ratio:     {rn / r1:12.2f} x  (target ≥ 600,000 trial-steps/s with {workers} workers)")
+    print(f"ratio:     {rn / r1:12.2f} x  (all cores against one)")
+    c_rate = _climit.batch(trials=min(sweep.n_trials, 1000), duration=20.0, dt=1e-3)
+    print(f"C (csmc_omp batch, {workers} threads): {c_rate:12,.0f} trial-steps/s")
+    print(f"ratio to C: {rn / c_rate:11.2f}  (target >= 0.85)")
     sys.stdout.flush()
 
 

@@ -108,6 +108,7 @@ def test_a_users_controller_in_its_own_file_matches_the_builtin_pd(quiet):
 def test_gains_are_read_by_name_not_by_position():
     a, b = run(GeometricPD(J, k_R=5.0, k_Omega=3.0)), run(ReversedPD(J, k_R=5.0, k_Omega=3.0))
     assert ReversedPD.Params._fields[2:4] == ("k_Omega", "k_R")
+    assert a.info["kernel"] != b.info["kernel"]  # its Params class is its own: numba caches it apart
     assert np.array_equal(a.data, b.data, equal_nan=True)
 
 

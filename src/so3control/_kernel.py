@@ -71,9 +71,23 @@ def kernels_dir() -> Path:
     return cache_dir() / "kernels"
 
 
-def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_law):
-    """The module whose ``run_chunk`` runs the loop with these components (memoised, on disk)."""
-    key = (controller_law, reference_law, tuple(disturbance_laws), applied_law, rates_law)
+def _classes(value) -> tuple[str, ...]:
+    """Qualified names of the named-tuple classes in a parameter value (nested tuples included)."""
+    if isinstance(value, tuple):
+        own = (f"{type(value).__module__}.{type(value).__qualname__}",) if hasattr(value, "_fields") else ()
+        return own + tuple(name for v in value for name in _classes(v))
+    return ()
+
+
+def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_law, params=()):
+    """The module whose ``run_chunk`` runs the loop with these components (memoised, on disk).
+
+    ``params``: the run's parameter values (the controller's ``Params`` ...). The named-tuple
+    classes among them are part of the kernel's identity: numba's cache index of a kernel names
+    the classes of every signature compiled into it, so a class that only one program can import
+    (a test's, a script's) must not share a kernel with the others."""
+    classes = _classes(tuple(params))
+    key = (controller_law, reference_law, tuple(disturbance_laws), applied_law, rates_law, classes)
     found = _KERNELS.get(key)
     if found is not None:
         return found
@@ -83,7 +97,7 @@ def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_l
                   "rates_law": _qualified(rates_law, "the actuator's rates_law")}
     for i, law in enumerate(disturbance_laws):
         components[f"disturbance_law_{i}"] = _qualified(law, "a disturbance's law")
-    text = _source(components, len(disturbance_laws))
+    text = _source(components, len(disturbance_laws)) + "".join(f"# parameters: {c}\n" for c in classes)
     modules = {m for m, _ in components.values()} | {_loop.__name__}
     digest = hashlib.sha256(text.encode() + source_digest(*modules).encode()).hexdigest()[:24]
     name = f"so3control_kernel_{digest}"

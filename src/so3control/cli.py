@@ -94,9 +94,10 @@ def cmd_run(args) -> int:
           f"{scen.duration:g} s at dt = {scen.dt:g} s ...")
     res = scen.run()
     out.mkdir(parents=True, exist_ok=True)
-    res.to_csv(out / "timeseries.csv")
+    log = f"timeseries.{args.format}"
+    res.write_log(out / log, args.format)
     res.write_metrics(out / "metrics.json")
-    written = ["timeseries.csv", "metrics.json"]
+    written = [log, "metrics.json"]
     if not args.no_plots:
         from so3control.plotting import paper_figures
 
@@ -163,6 +164,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, help="override the duration [s]")
     s.add_argument("--dt", type=float, help="override the integration step [s]")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    s.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                   help="format of the log timeseries.* (default csv)")
     s.set_defaults(func=cmd_run)
 
     s = sub.add_parser("compare", help="run a comparison suite (built-in: standard)")

@@ -163,7 +163,9 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     tabulated = not ref_mod.is_compiled(reference)
     ref_law = ref_mod.table_law if tabulated else type(reference).law
     rp = None if tabulated else reference.params()
-    k = kernel(type(controller).law, ref_law, laws, type(actuator).applied_law, type(actuator).rates_law)
+    ap = actuator.params()
+    k = kernel(type(controller).law, ref_law, laws, type(actuator).applied_law, type(actuator).rates_law,
+               (controller.params, rp, dp, ap))
 
     ref0 = reference.evaluate(0.0)
     nc, na = controller.state_size, actuator.state_size
@@ -204,7 +206,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         if user_d is not None:  # copies: the callable cannot reach the plant's state
             d_extra = tuple(float(v) for v in finite_array(
                 "disturbance(t, R, Omega)", user_d(t0, y[:9].reshape(3, 3).copy(), y[9:12].copy()), (3,)))
-        status, t_end, log_i = k.run_chunk(y, t0, dt, n, step, cfg, controller.params, rp, dp, actuator.params(),
+        status, t_end, log_i = k.run_chunk(y, t0, dt, n, step, cfg, controller.params, rp, dp, ap,
                                            J_t, Jinv_t, d_extra, noise, meas, log, log_i, step + n == n_steps,
                                            tau_hold, aux, metrics, prev)
         if status != 0:
