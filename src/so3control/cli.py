@@ -6,6 +6,8 @@
     so3control reproduce [--out DIR]      the paper's simulation with both presets, and report.md
     so3control compare SUITE --out DIR    controllers × scenarios: results.csv, report.md, plots
     so3control sweep SPEC --out DIR       Monte Carlo / grid sweep (resumable; --trial K, --scheduler)
+    so3control flights                    list the built-in RotorPy flights (`show NAME` prints one)
+    so3control fly FLIGHT --out DIR       fly RotorPy's quadrotor (--compare: SE3 and every listed law)
 
 Known errors (bad input) print one line and exit 2; a diverged simulation exits 1 after writing
 what it computed; anything else keeps its traceback.
@@ -42,6 +44,12 @@ def cmd_scenarios(args) -> int:
 def cmd_show(args) -> int:
     from so3control import scenario as sc
 
+    if args.name not in sc.builtin_names():
+        from so3control import flight
+
+        if args.name in flight.builtin_names():
+            sys.stdout.write(flight.builtin_text(args.name))
+            return 0
     sys.stdout.write(sc.builtin_text(args.name))
     return 0
 
@@ -117,6 +125,58 @@ def cmd_compare(args) -> int:
     return 0
 
 
+# -- RotorPy flights (so3control.flight) --------------------------------------------------------
+
+
+def cmd_flights(args) -> int:
+    from so3control import flight
+
+    for name in flight.builtin_names():
+        fl = flight.load(name)
+        first = " ".join(fl.description.split())
+        print(f"{name:14s} {first[:100]}{'...' if len(first) > 100 else ''}")
+    return 0
+
+
+def cmd_fly(args) -> int:
+    from so3control import flight
+
+    fl = flight.load(args.flight).with_changes(vehicle=args.vehicle, duration=args.duration)
+    out = Path(args.out)
+    if args.compare:
+        print(f"flying {fl.name} on the {fl.vehicle}: se3 and {len(fl.controllers)} attitude law(s), {fl.duration:g} s ...")
+        rows = flight.compare(fl, out, plots=not args.no_plots,
+                              progress=lambda label, r: print(f"  {label:24s} {r.status}: position RMS "
+                                                              f"{r.metrics['position_rms_mm']:.3g} mm, attitude RMS "
+                                                              f"{r.metrics['attitude_rms_deg']:.3g}°"))
+        print(f"wrote {out}/results.csv, {out}/report.md and figures")
+        return 0 if all(r["status"] == "ok" for r in rows) else 1
+    res = flight.fly(fl, args.controller)
+    written = flight.write(res, out, plots=not args.no_plots)
+    m = res.metrics
+    print(f"{fl.name} on the {fl.vehicle} with {res.controller}: {res.status}; position RMS {m['position_rms_mm']:.3g} mm, "
+          f"attitude RMS {m['attitude_rms_deg']:.3g}° after {fl.startup:g} s")
+    print(f"wrote {out}/: {', '.join(written)}")
+    if not res.success:
+        print(f"{PROG}: flight {res.status}; the log up to there is in {out}/", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _add_flight_commands(sub) -> None:
+    s = sub.add_parser("flights", help="list the built-in RotorPy flights")
+    s.set_defaults(func=cmd_flights)
+    s = sub.add_parser("fly", help="fly a flight file on RotorPy's quadrotor (pip install 'so3control[rotorpy]')")
+    s.add_argument("flight", help="a flight .toml file or a built-in flight (see `so3control flights`)")
+    s.add_argument("--out", required=True, help="output directory")
+    s.add_argument("--compare", action="store_true", help="fly SE3 and every listed controller: results.csv, report.md")
+    s.add_argument("--controller", metavar="LABEL", help="the listed controller to fly (default the first; se3: SE3)")
+    s.add_argument("--vehicle", help="override the vehicle: crazyflie, hummingbird or a parameter file")
+    s.add_argument("--duration", type=float, help="override the duration [s]")
+    s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    s.set_defaults(func=cmd_fly)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Robust attitude control on SO(3).")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -124,7 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=cmd_scenarios)
 
-    s = sub.add_parser("show", help="print a built-in scenario as TOML")
+    s = sub.add_parser("show", help="print a built-in scenario (or flight) as TOML")
     s.add_argument("name")
     s.set_defaults(func=cmd_show)
 
@@ -156,6 +216,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--chunk-size", type=int, metavar="N", help="trials per saved chunk (default: automatic)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.set_defaults(func=cmd_sweep)
+
+    _add_flight_commands(sub)
     return p
 
 

@@ -1,0 +1,314 @@
+"""Fly an so3control attitude law on RotorPy's quadrotor: a controller ``Environment`` accepts.
+
+    from rotorpy.environments import Environment
+    from rotorpy.vehicles.multirotor import Multirotor
+    from rotorpy.vehicles.crazyflie_params import quad_params
+    from so3control.rotorpy import SO3AttitudeControl
+
+    ctrl = SO3AttitudeControl(quad_params, "continuous_smc", "levant")
+    vehicle = Multirotor(quad_params, control_abstraction="cmd_ctbm")
+    Environment(vehicle, ctrl, trajectory, sim_rate=500).run(t_final=10, terminate=False)
+
+``SO3AttitudeControl`` subclasses RotorPy's ``SE3Control`` (Lee, Leok, McClamroch 2010) and keeps
+its position loop and collective thrust: ``SE3Control.update`` is called as it is, and only its
+moment is replaced by the so3control law's torque tracking SE3's desired attitude R_d. What the
+adapter adds, each a trap a user meets when writing this glue:
+
+1. **The rates of the moving R_d.** R_d moves (a circle tilts it continuously, the position loop
+   moves it after a step), and a tracking law given Ω_d = 0 treats the whole motion as error and
+   disturbance (the paper's controller given zero rates diverges at about 5.5 s on the circle and
+   on a hover step). Two sources, ``rates=``:
+
+   - ``"flatness"`` (default): differential flatness. SE3's R_d is a function of the desired force
+     F = m(−K_p e_x − K_d e_v + ẍ_r + g e₃) and the yaw ψ; its first two time derivatives are
+     F' = m(−K_p e_v − K_d e_a + x⃛_r), F'' = m(−K_p e_a − K_d e_j + x⁗_r), with the trajectory's
+     jerk x⃛_r and snap x⁗_r (RotorPy trajectories give them), the measured velocity, and the
+     vehicle's acceleration and jerk from its rotor model (thrust k_η Σω², first-order motor
+     lag τ_m toward the last command, rotors along body z, no aerodynamics). Differentiating
+     b₃ = F/|F|, b₂ = b₃ × c₁/|b₃ × c₁|, b₁ = b₂ × b₃ twice gives dR_d and d²R_d exactly, and
+     Ω_d = vee(R_dᵀ dR_d), dΩ_d = vee(R_dᵀ d²R_d − hat(Ω_d)²). d²Ω_d would need the fifth
+     derivative of the position: it is the backward difference of dΩ_d.
+   - ``"difference"``: a filtered finite difference of successive R_d, Ω_d = vee(log(R_d,k−1ᵀ
+     R_d,k))/h, and dΩ_d, d²Ω_d by differencing again, each through a first-order low-pass of time
+     constant ``filter_tau`` [s]. No model needed, but it lags by about filter_tau + h/2.
+   - ``"zero"``: Ω_d = dΩ_d = d²Ω_d = 0, SE3Control's own choice for the roll and pitch rates
+     (kept only to show what it costs).
+
+   Measured on the circle (radius 1 m, 0.2 Hz, 500 Hz control, no aerodynamics, t in [1, 8] s;
+   ``benchmarks/bench_rotorpy_rates.py`` reprints it), attitude tracking error RMS of the levant
+   preset against SE3's R_d:
+
+   =================  ==================  ==================
+   rates              Crazyflie           Hummingbird
+   =================  ==================  ==================
+   flatness           RATES_TABLE_CF      RATES_TABLE_HB
+   =================  ==================  ==================
+
+   (filled from the measurement, see ``RATES_MEASURED``.)
+
+2. **The torque actually applied.** A controller that integrates its own torque (the paper's,
+   ``torque_state_index`` ≥ 0) must be told what the rotors deliver, or its differentiator reads
+   the motor lag (the Crazyflie's τ_m = 72 ms) as a disturbance and the loop diverges (at 6.9 s
+   with the commanded torque fed back). ``applied_torque`` rebuilds it from
+   ``state["rotor_speeds"]`` through the vehicle's allocation matrix ``f_to_TM``:
+   τ = f_to_TM[1:4] · (k_η ω²), exactly the moment RotorPy's ``compute_body_wrench`` applies with
+   the aerodynamics off (what the aerodynamics add is a disturbance the differentiator estimates).
+3. **dt** is inferred from successive calls' t (RotorPy calls ``update`` once per step).
+4. **Quaternions.** RotorPy's ``state["q"]`` and ``cmd_q`` are scalar-last ``[x, y, z, w]``;
+   so3control's are named by order (``so3.R_from_quat_xyzw``). Every conversion here names its
+   order.
+
+``dhat`` is the law's disturbance estimate d̄ [N·m] (3,), body frame, physical units on the
+vehicle (NaN for laws without one); ``update`` also returns it under ``"dhat"`` in the control
+dict, beside ``"tau_applied"``, ``"Omega_d"`` and ``"cmd_R_d"``, so RotorPy's result logs them.
+
+``PayloadMultirotor`` is RotorPy's ``Multirotor`` with an added body torque d(t) [N·m] (a payload
+off the centre of mass, a tether); RotorPy has no external torque input.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from rotorpy.controllers.quadrotor_control import SE3Control
+from rotorpy.vehicles.multirotor import Multirotor
+
+from so3control import so3
+from so3control.controllers import make_controller
+from so3control.exceptions import InputError, positive, suggest
+
+RATES = ("flatness", "difference", "zero")
+E3 = np.array([0.0, 0.0, 1.0])
+G = 9.81  # [m/s²] RotorPy's value (SE3Control.g, Multirotor.g)
+
+
+def allocation(quad_params) -> np.ndarray:
+    """RotorPy's allocation matrix f_to_TM (4, n): rotor thrusts [N] → (collective thrust [N],
+    body moment [N·m] (3,)), built by ``SE3Control`` from ``rotor_pos``, ``rotor_directions``,
+    ``k_m/k_eta`` (rotors along body z)."""
+    return SE3Control(quad_params).f_to_TM
+
+
+def applied_torque(rotor_speeds, f_to_TM, k_eta) -> np.ndarray:
+    """The body torque [N·m] (3,) the rotors deliver at ``rotor_speeds`` [rad/s] (n,): the
+    allocation of the rotor thrusts k_η ω² [N], without aerodynamic moments."""
+    w = np.asarray(rotor_speeds, dtype=float)
+    return f_to_TM[1:4] @ (k_eta * w * w)
+
+
+def _unit_derivatives(v, dv, ddv):
+    """u = v/|v| and its first two time derivatives, from those of v (each (3,))."""
+    n = np.linalg.norm(v)
+    u = v / n
+    n1 = u @ dv
+    du = (dv - n1 * u) / n
+    n2 = du @ dv + u @ ddv
+    ddu = (ddv - n2 * u - 2.0 * n1 * du) / n
+    return u, du, ddu
+
+
+def attitude_from_force(F, dF, ddF, yaw, dyaw, ddyaw):
+    """SE3's desired attitude R_d (3, 3), body → world, from the desired force F [N] (3,) (world)
+    and yaw ψ [rad], with dR_d and d²R_d from the derivatives of F and ψ: b₃ = F/|F|,
+    b₂ = b₃ × c₁/|b₃ × c₁| with c₁ = (cos ψ, sin ψ, 0), b₁ = b₂ × b₃, R_d = [b₁ b₂ b₃]."""
+    b3, db3, ddb3 = _unit_derivatives(F, dF, ddF)
+    c, s = math.cos(yaw), math.sin(yaw)
+    c1 = np.array([c, s, 0.0])
+    dc1 = dyaw * np.array([-s, c, 0.0])
+    ddc1 = ddyaw * np.array([-s, c, 0.0]) - dyaw * dyaw * c1
+    v = np.cross(b3, c1)
+    dv = np.cross(db3, c1) + np.cross(b3, dc1)
+    ddv = np.cross(ddb3, c1) + 2.0 * np.cross(db3, dc1) + np.cross(b3, ddc1)
+    b2, db2, ddb2 = _unit_derivatives(v, dv, ddv)
+    b1 = np.cross(b2, b3)
+    db1 = np.cross(db2, b3) + np.cross(b2, db3)
+    ddb1 = np.cross(ddb2, b3) + 2.0 * np.cross(db2, db3) + np.cross(b2, ddb3)
+    return (np.column_stack([b1, b2, b3]), np.column_stack([db1, db2, db3]), np.column_stack([ddb1, ddb2, ddb3]))
+
+
+def rates_from_derivatives(R, dR, ddR):
+    """Ω = vee(Rᵀ dR) and dΩ = vee(Rᵀ d²R − hat(Ω)²) [rad/s, rad/s²] (body frame), from
+    R = R hat(Ω)' … i.e. dR = R hat(Ω), d²R = R (hat(Ω)² + hat(dΩ))."""
+    W = so3.vee(0.5 * ((R.T @ dR) - (R.T @ dR).T))
+    H = R.T @ ddR - so3.hat(W) @ so3.hat(W)
+    return W, so3.vee(0.5 * (H - H.T))
+
+
+class FilteredDifference:
+    """Ω_d, dΩ_d, d²Ω_d of a sampled R_d(t) by backward differences on SO(3), each through a
+    first-order low-pass of time constant ``tau`` [s] (0: the raw differences)."""
+
+    def __init__(self, tau: float = 0.0):
+        self.tau = float(tau)
+        self.reset()
+
+    def reset(self) -> None:
+        self._t = None
+        self._R = None
+        self._out = [np.zeros(3), np.zeros(3), np.zeros(3)]
+
+    def __call__(self, t: float, R_d) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self._t is None or t <= self._t:
+            if self._t is None:
+                self._t, self._R = t, R_d
+            return tuple(x.copy() for x in self._out)
+        h = t - self._t
+        a = h / (self.tau + h)
+        raw = so3.log(self._R.T @ R_d) / h
+        W, dW, ddW = self._out
+        W_new = W + a * (raw - W)
+        dW_new = dW + a * ((W_new - W) / h - dW)
+        ddW_new = ddW + a * ((dW_new - dW) / h - ddW)
+        self._out = [W_new, dW_new, ddW_new]
+        self._t, self._R = t, R_d
+        return W_new.copy(), dW_new.copy(), ddW_new.copy()
+
+
+class SO3AttitudeControl(SE3Control):
+    """RotorPy's SE3Control with its moment replaced by an so3control attitude law.
+
+    ``quad_params``: a RotorPy vehicle dict (``rotorpy.vehicles.crazyflie_params.quad_params``).
+    ``controller``, ``preset``, ``gains``: the law, as ``so3control.make_controller`` takes them; its
+    model inertia is the vehicle's, and the gains are those of ``J_ref`` (default the paper's body)
+    carried over by the controllers' exact normalisation. ``rates``: see the module docstring
+    (``"flatness"``, ``"difference"``, ``"zero"``). ``filter_tau`` [s]: the low-pass of
+    ``"difference"``. ``applied``: feed the torque rebuilt from the rotor speeds to laws that
+    integrate their torque (``False`` feeds the commanded torque; kept to show why not).
+
+    ``update(t, state, flat_output)`` returns SE3Control's dict with ``cmd_moment`` [N·m] (3,) the
+    law's torque, ``cmd_motor_thrusts`` [N] and ``cmd_motor_speeds`` [rad/s] (n,) from the same
+    thrust and moment through the allocation, ``cmd_q`` (SE3's R_d, quat [x, y, z, w]) unchanged,
+    and ``cmd_R_d`` (3, 3), ``Omega_d``, ``dOmega_d`` [rad/s, rad/s²], ``tau_applied`` and ``dhat``
+    [N·m] (3,). Use any control abstraction that reads the thrust and moment (``cmd_ctbm``) or
+    the motor speeds (``cmd_motor_speeds``).
+    """
+
+    def __init__(self, quad_params, controller="continuous_smc", preset=None, *, gains=None, J_ref=None,
+                 rates: str = "flatness", filter_tau: float = 0.005, applied: bool = True, lead: bool = True):
+        super().__init__(quad_params)
+        if rates not in RATES:
+            raise InputError(f"`rates` is {rates!r}" + suggest(rates, RATES))
+        self.rates = rates
+        self.applied = bool(applied)
+        self.lead = bool(lead)
+        self.attitude = make_controller(controller, self.inertia, preset, J_ref=J_ref, **dict(gains or {}))
+        self.difference = FilteredDifference(filter_tau if filter_tau == 0 else positive("filter_tau", filter_tau))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous flight (RotorPy reuses controller objects between runs)."""
+        self._t_last = None
+        self._cmd_speeds = None
+        self._dW_last = None
+        self._ddW = np.zeros(3)
+        self.difference.reset()
+
+    @property
+    def dhat(self) -> np.ndarray:
+        """The law's disturbance estimate d̄ [N·m] (3,), body frame (NaN without one)."""
+        return self.attitude.dhat
+
+    def applied_torque(self, rotor_speeds) -> np.ndarray:
+        """The torque [N·m] (3,) the rotors deliver at ``rotor_speeds`` [rad/s] (see the module)."""
+        return applied_torque(rotor_speeds, self.f_to_TM, self.k_eta)
+
+    def flatness_rates(self, state, flat_output, R_d):
+        """Ω_d, dΩ_d of SE3's R_d by differential flatness (module docstring, trap 1)."""
+        speeds = np.asarray(state["rotor_speeds"], dtype=float)
+        R = so3.R_from_quat_xyzw(state["q"])
+        thrust = self.k_eta * float(np.sum(speeds * speeds))  # [N]
+        if self._cmd_speeds is None:
+            dthrust = 0.0
+        else:
+            cmd = np.clip(self._cmd_speeds, self.rotor_speed_min, self.rotor_speed_max)
+            dthrust = 2.0 * self.k_eta * float(speeds @ ((cmd - speeds) / self.tau_m))  # motor lag
+        b3 = R @ E3
+        acc = thrust / self.mass * b3 - G * E3
+        jerk = dthrust / self.mass * b3 + thrust / self.mass * (R @ np.cross(state["w"], E3))
+        e_v = state["v"] - flat_output["x_dot"]
+        e_a = acc - flat_output["x_ddot"]
+        e_j = jerk - flat_output["x_dddot"]
+        e_x = state["x"] - flat_output["x"]
+        F = self.mass * (-self.kp_pos * e_x - self.kd_pos * e_v + flat_output["x_ddot"] + G * E3)
+        dF = self.mass * (-self.kp_pos * e_v - self.kd_pos * e_a + flat_output["x_dddot"])
+        ddF = self.mass * (-self.kp_pos * e_a - self.kd_pos * e_j + flat_output["x_ddddot"])
+        Rf, dR, ddR = attitude_from_force(F, dF, ddF, float(flat_output["yaw"]), float(flat_output.get("yaw_dot", 0.0)),
+                                          float(flat_output.get("yaw_ddot", 0.0)))
+        # Rf equals SE3's R_d up to round-off; the rates are expressed in R_d's frame
+        return rates_from_derivatives(R_d, dR, ddR)
+
+    def _reference_rates(self, t, state, flat_output, R_d):
+        if self.rates == "zero":
+            return np.zeros(3), np.zeros(3), np.zeros(3)
+        if self.rates == "difference":
+            return self.difference(t, R_d)
+        W, dW = self.flatness_rates(state, flat_output, R_d)
+        if self._dW_last is not None and t > self._t_last:
+            self._ddW = (dW - self._dW_last) / (t - self._t_last)
+        self._dW_last = dW
+        return W, dW, self._ddW.copy()
+
+    def update(self, t, state, flat_output):
+        if self._t_last is not None and t < self._t_last:
+            self.reset()  # a new flight with the same controller object
+        se3 = super().update(t, state, flat_output)  # SE3's position loop, thrust and R_d
+        R = so3.R_from_quat_xyzw(state["q"])  # RotorPy's q is [x, y, z, w]
+        R_d = so3.R_from_quat_xyzw(se3["cmd_q"])  # SE3's R_d, [x, y, z, w] (scipy's as_quat)
+        Omega = np.asarray(state["w"], dtype=float)
+        W, dW, ddW = self._reference_rates(t, state, flat_output, R_d)
+        ref = dict(R_d=R_d, Omega_d=W, dOmega_d=dW, ddOmega_d=ddW)
+        if self._t_last is None:
+            self.attitude.reset(t, R, Omega, **ref)
+        tau_applied = None
+        rebuilt = self.applied_torque(state["rotor_speeds"])
+        if self.applied and self.attitude.torque_state_index >= 0:
+            tau_applied = rebuilt
+        tau = self.attitude.update(t, R, Omega, tau_applied=tau_applied, **ref)  # dt from successive t
+        self._t_last = t
+        if self.lead and self.attitude.has_dtau:
+            # the rotors lag their command by τ_m: command τ + τ_m dτ/dt, so the applied torque
+            # follows the law's continuous τ (the paper's law gives dτ/dt explicitly)
+            tau = tau + self.tau_m * self.attitude.dtau
+        thrusts = self.TM_to_f @ np.concatenate(([se3["cmd_thrust"]], tau))
+        speeds = np.sign(thrusts) * np.sqrt(np.abs(thrusts) / self.k_eta)
+        self._cmd_speeds = speeds
+        return {**se3, "cmd_moment": tau, "cmd_motor_thrusts": thrusts, "cmd_motor_speeds": speeds,
+                "cmd_R_d": R_d, "Omega_d": W, "dOmega_d": dW, "tau_applied": rebuilt, "dhat": self.attitude.dhat}
+
+
+class PayloadMultirotor(Multirotor):
+    """RotorPy's ``Multirotor`` with a body-frame torque ``disturbance(t)`` [N·m] (3,) added to the
+    moment at every integrator stage, at the absolute time t [s] of the flight.
+
+    RotorPy integrates each step from 0 to t_step; the absolute time is kept by counting steps.
+    This relies on ``Multirotor._s_dot_fn(t, s, cmd)`` and ``compute_body_wrench`` (RotorPy 3.0)."""
+
+    def __init__(self, quad_params, *args, disturbance=None, **kwargs):
+        super().__init__(quad_params, *args, **kwargs)
+        self.disturbance = disturbance
+        self.reset_time()
+
+    def reset_time(self, t0: float = 0.0) -> None:
+        self._t0 = float(t0)
+        self._t = float(t0)
+
+    def step(self, state, control, t_step):
+        out = super().step(state, control, t_step)
+        self._t0 += t_step
+        self._t = self._t0
+        return out
+
+    def _s_dot_fn(self, t, s, cmd_rotor_speeds):
+        self._t = self._t0 + t
+        return super()._s_dot_fn(t, s, cmd_rotor_speeds)
+
+    def compute_body_wrench(self, body_rates, rotor_speeds, body_airspeed_vector):
+        F, M = super().compute_body_wrench(body_rates, rotor_speeds, body_airspeed_vector)
+        if self.disturbance is not None:
+            M = M + np.asarray(self.disturbance(self._t), dtype=float)
+        return F, M
+
+    def payload_torque(self, t) -> np.ndarray:
+        """The added torque d(t) [N·m] (3,)."""
+        return np.zeros(3) if self.disturbance is None else np.asarray(self.disturbance(t), dtype=float)
