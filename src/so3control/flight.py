@@ -27,6 +27,8 @@ A flight file (TOML, SI units):
     gains = { k_o = 8.0 }         # optional
     label = "levant"              # optional (default type/preset)
     rates = "flatness"            # optional: flatness, difference, zero (see so3control.rotorpy)
+    filter_tau = 0.005            # optional [s]: the low-pass of rates = "difference"
+    lead = true                   # optional: command τ + τ_m dτ/dt where the law gives dτ/dt
     [simulation]
     control_rate_hz = 500         # RotorPy's sim_rate: the controller runs once per step
     duration = 10.0               # [s]
@@ -89,7 +91,7 @@ WIND_KEYS = {
     "dryden": {"mean": [0.0, 0.0, 0.0], "std": [1.0, 1.0, 1.0], "altitude": 2.0},
     "dryden_lp": {"mean": [0.0, 0.0, 0.0], "std": [1.0, 1.0, 1.0], "altitude": 2.0, "tau": 0.1},
 }
-CONTROLLER_KEYS = {"label", "type", "preset", "gains", "rates", "lead"}
+CONTROLLER_KEYS = {"label", "type", "preset", "gains", "rates", "filter_tau", "lead"}
 SIMULATION_DEFAULTS = {"control_rate_hz": 500.0, "duration": 10.0, "startup": 2.0, "seed": 0}
 QUAD_PARAM_KEYS = ("mass", "Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz", "num_rotors", "rotor_pos", "rotor_directions",
                    "rotor_speed_min", "rotor_speed_max", "k_eta", "k_m", "tau_m")
@@ -113,6 +115,7 @@ class ControllerSpec:
     preset: str | None = None
     gains: dict = field(default_factory=dict)
     rates: str = "flatness"
+    filter_tau: float = 0.005  # [s] the low-pass of rates = "difference"
     lead: bool = True
 
 
@@ -158,8 +161,10 @@ class Flight:
         if vehicle is not None:
             raw["vehicle"] = {k: v for k, v in raw.get("vehicle", {}).items() if k == "aero"}
             raw["vehicle"]["params" if vehicle.endswith((".py", ".toml")) else "name"] = vehicle
-        if duration is not None:
-            raw.setdefault("simulation", {})["duration"] = positive("--duration", duration)
+        if duration is not None:  # a shorter flight keeps at least half of it after the start-up
+            sim = raw.setdefault("simulation", {})
+            sim["duration"] = positive("--duration", duration)
+            sim["startup"] = min(self.startup, 0.5 * sim["duration"])
         return from_dict(raw, self.source)
 
 
@@ -352,7 +357,13 @@ def _controllers(items) -> list[ControllerSpec]:
         if rates not in RATES:
             raise InputError(f"`controller[{i}].rates` is {rates!r}" + suggest(rates, RATES))
         label = c.get("label") or "/".join(x for x in (kind, c.get("preset")) if x)
-        spec = ControllerSpec(label, kind, c.get("preset"), dict(c.get("gains", {})), rates, bool(c.get("lead", True)))
+        tau = float(finite_array(f"controller[{i}].filter_tau", c.get("filter_tau", 0.005), ()))
+        if tau < 0:
+            raise InputError(f"`controller[{i}].filter_tau` must be ≥ 0 [s], got {tau:g}")
+        lead = c.get("lead", True)
+        if not isinstance(lead, bool):
+            raise InputError(f"`controller[{i}].lead` must be true or false, got {lead!r}")
+        spec = ControllerSpec(label, kind, c.get("preset"), dict(c.get("gains", {})), rates, tau, lead)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             CONTROLLERS[kind](J_REF, spec.preset, **spec.gains)  # validate preset and gains now
@@ -494,7 +505,7 @@ def make_controller(flight: Flight, spec: ControllerSpec | None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the printed preset's k_c ≤ 1 is the point of that preset
         return SO3AttitudeControl(flight.quad_params, spec.type, spec.preset, gains=spec.gains, rates=spec.rates,
-                                  lead=spec.lead)
+                                  filter_tau=spec.filter_tau, lead=spec.lead)
 
 
 def fly(flight: Flight, controller: str | None = None) -> FlightResult:
@@ -561,6 +572,7 @@ def fly(flight: Flight, controller: str | None = None) -> FlightResult:
     add("quat_xyzw", st["q"], "xyzw")
     add("quat_d_xyzw", quat_d, "xyzw")
     add("Omega", st["w"])
+    add("Omega_d", cmd["Omega_d"] if "Omega_d" in cmd else np.full((n, 3), np.nan))
     add("attitude_error", att[:, None], ("deg",))
     add("position_error", np.linalg.norm(e_x, axis=1)[:, None], ("m",))
     add("tau_cmd", cmd["cmd_moment"])
@@ -573,7 +585,7 @@ def fly(flight: Flight, controller: str | None = None) -> FlightResult:
     add("rotor_speed_cmd", speeds_cmd, rotors)
     data = np.hstack(blocks)
     exit_ok = r["exit"].name in ("TIMEOUT", "COMPLETE")
-    finite = bool(np.isfinite(data[:, 1:columns.index("dhat_x")]).all())
+    finite = all(bool(np.isfinite(np.asarray(st[k], dtype=float)).all()) for k in ("x", "v", "q", "w", "rotor_speeds"))
     status = "ok" if exit_ok and finite and t[-1] >= flight.duration - 1.5 / flight.control_rate_hz else (
         f"diverged at t = {t[-1]:.3g} s: {r['exit'].value}" if not exit_ok else f"diverged (non-finite) by t = {t[-1]:.3g} s")
     res = FlightResult(flight.name, flight.vehicle, label, tuple(columns), data, {}, status,

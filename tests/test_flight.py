@@ -1,0 +1,118 @@
+"""Flight files and `so3control fly`: both vehicles fly, outputs are written, bad files get one line."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rotorpy")
+
+from so3control import flight as F  # noqa: E402
+from so3control.cli import main  # noqa: E402
+from so3control.exceptions import InputError  # noqa: E402
+
+LEVANT = [{"type": "continuous_smc", "preset": "levant", "label": "levant"}]
+
+
+def test_every_builtin_flight_loads_on_both_vehicles():
+    names = F.builtin_names()
+    assert {"circle", "circle_wind", "circle_drag", "step", "hover_payload", "lissajous"} <= set(names)
+    for name in names:
+        for vehicle in ("crazyflie", "hummingbird"):
+            fl = F.load(name).with_changes(vehicle=vehicle)
+            assert fl.vehicle == vehicle and fl.controllers[0].preset == "levant"
+
+
+@pytest.mark.parametrize("vehicle", ["crazyflie", "hummingbird"])
+def test_both_vehicles_fly_the_circle_with_the_levant_preset(vehicle):
+    """2.5 s of the circle (1 s start-up): the levant law tracks SE3's R_d far tighter than SE3."""
+    fl = F.load("circle").with_changes(vehicle=vehicle, duration=2.5)
+    lev = F.fly(fl, "levant")
+    se3 = F.fly(fl, "se3")
+    assert lev.success and se3.success
+    assert lev.metrics["attitude_rms_deg"] < 0.01
+    assert lev.metrics["attitude_rms_deg"] < 0.01 * se3.metrics["attitude_rms_deg"]
+    assert lev.metrics["position_rms_mm"] < 5.0
+    assert lev.metrics["saturation_time_s"] == 0.0
+
+
+def test_payload_torque_estimated_and_rejected_on_the_hummingbird():
+    fl = F.from_dict({
+        "vehicle": {"name": "hummingbird"}, "trajectory": {"type": "hover"},
+        "disturbance": [{"type": "constant", "value": [0.5, -0.3, 0.2], "onset": 0.3, "scale": "inertia"}],
+        "controller": LEVANT, "simulation": {"duration": 3.0, "startup": 2.2}})
+    lev, se3 = F.fly(fl), F.fly(fl, "se3")
+    assert lev.success and se3.success
+    alpha = np.trace(fl.J) / 0.35
+    np.testing.assert_allclose(lev.vec("d")[-1], alpha * np.array([0.5, -0.3, 0.2]), rtol=1e-12)
+    assert lev.metrics["dhat_error_rms"] < 0.05 * lev.metrics["disturbance_rms"]
+    assert lev.metrics["attitude_rms_deg"] < 0.1 * se3.metrics["attitude_rms_deg"]
+
+
+def test_cli_fly_writes_log_metrics_and_figures(tmp_path):
+    out = tmp_path / "fly"
+    assert main(["fly", "hover_payload", "--out", str(out), "--duration", "1.0", "--vehicle", "hummingbird"]) == 0
+    for f in ("timeseries.parquet", "metrics.json", "path3d.png", "errors.png", "rotor_speeds.png", "dhat.png"):
+        assert (out / f).is_file(), f
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "ok" and m["vehicle"] == "hummingbird" and m["controller"] == "levant"
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(out / "timeseries.parquet")
+    assert {"t", "e_x_x", "attitude_error_deg", "quat_xyzw_w", "rotor_speed_1", "dhat_x", "d_x"} <= set(table.column_names)
+
+
+def test_cli_fly_compare_writes_one_table(tmp_path):
+    flight = tmp_path / "f.toml"
+    flight.write_text('[vehicle]\nname = "hummingbird"\n[trajectory]\ntype = "circle"\n'
+                      '[[controller]]\ntype = "continuous_smc"\npreset = "levant"\n'
+                      '[simulation]\nduration = 1.0\nstartup = 0.5\n')
+    out = tmp_path / "cmp"
+    assert main(["fly", str(flight), "--compare", "--out", str(out), "--no-plots"]) == 0
+    rows = (out / "results.csv").read_text().splitlines()
+    assert rows[0].startswith("flight,vehicle,controller,status,position_rms_mm")
+    assert [r.split(",")[2] for r in rows[1:]] == ["se3", "continuous_smc/levant"]
+    report = (out / "report.md").read_text()
+    assert "| se3 | ok |" in report and "Where SE3 is better" in report
+
+
+def test_cli_lists_and_shows_flights(capsys):
+    assert main(["flights"]) == 0
+    assert "circle_drag" in capsys.readouterr().out
+    assert main(["show", "circle"]) == 0
+    assert 'type = "circle"' in capsys.readouterr().out
+    assert main(["show", "paper"]) == 0  # scenarios still show
+    assert "[plant]" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[vehicle]\naeroo = true\n', "unknown key `vehicle.aeroo`; did you mean `aero`?"),
+    ('[trajectory]\ntype = "circel"\n', "did you mean 'circle'?"),
+    ('[trajectory]\ntype = "circle"\nradius = 1.0\nfreq = 0.2\n', "did you mean `freq_hz`?"),
+    ('[vehicle]\nname = "crazyflie"\n[wind]\ntype = "constant"\nvelocity = [1, 0, 0]\n', "set `vehicle.aero = true`"),
+    ('[vehicle]\nname = "crazyfly"\n', "did you mean 'crazyflie'?"),
+    ('[[controller]]\ntype = "continuous_smc"\npreset = "levnt"\n', "unknown preset 'levnt'"),
+    ('[[controller]]\ntype = "continuous_smc"\ngains = { k_0 = 1.0 }\n', "did you mean 'k_o'?"),
+    ('[[controller]]\ntype = "continuous_smc"\nrate = "flatness"\n', "did you mean `rates`?"),
+    ('[[disturbance]]\ntype = "constant"\nvalue = [1, 0, 0]\nscale = "mass"\n', "`disturbance[0].scale`"),
+    ('[simulation]\nduraton = 3.0\n', "did you mean `duration`?"),
+    ('[simulation]\nduration = 2.0\nstartup = 3.0\n', "`simulation.startup` must lie in [0, duration"),
+    ('name = "x"\n[trajectory\n', "is not valid TOML"),
+])
+def test_bad_flight_files_get_one_line(tmp_path, capsys, text, message):
+    body = text if "[[controller]]" in text else text + '\n[[controller]]\ntype = "continuous_smc"\n'
+    path = tmp_path / "bad.toml"
+    path.write_text(body)
+    with pytest.raises(InputError, match=None) as e:
+        F.load(str(path))
+    assert message in str(e.value)
+    assert main(["fly", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("so3control: error:") and "\n" not in err and message in err
+
+
+def test_unknown_controller_label_and_missing_flight(tmp_path, capsys):
+    assert main(["fly", "circle", "--out", str(tmp_path), "--controller", "levnt"]) == 2
+    assert "did you mean 'levant'?" in capsys.readouterr().err
+    assert main(["fly", "circel", "--out", str(tmp_path)]) == 2
+    assert "did you mean 'circle'?" in capsys.readouterr().err
