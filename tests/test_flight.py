@@ -111,6 +111,29 @@ def test_bad_flight_files_get_one_line(tmp_path, capsys, text, message):
     assert err.startswith("so3control: error:") and "\n" not in err and message in err
 
 
+def test_dryden_wind_without_torch_names_the_fix():
+    """RotorPy 3.0's Dryden module imports torch at the top; without it, one line says so."""
+    try:
+        import torch  # noqa: F401
+
+        pytest.skip("torch is installed: the Dryden wind flies")
+    except ImportError:
+        pass
+    with pytest.raises(InputError, match="pip install torch"):
+        F.from_dict({"vehicle": {"aero": True}, "wind": {"type": "dryden"}, "controller": LEVANT})
+
+
+def test_any_rotorpy_trajectory_by_module_and_class():
+    fl = F.from_dict({"trajectory": {"type": "rotorpy.trajectories.hover_traj:HoverTraj",
+                                     "params": {"x0": [0.1, 0.0, 0.2]}},
+                      "controller": LEVANT, "simulation": {"duration": 0.2, "startup": 0.1}})
+    res = F.fly(fl)
+    assert res.success
+    np.testing.assert_allclose(res.vec("x_ref")[-1], [0.1, 0.0, 0.2])
+    with pytest.raises(InputError, match="cannot load"):
+        F.from_dict({"trajectory": {"type": "rotorpy.trajectories.hover_traj:Nope"}, "controller": LEVANT})
+
+
 def test_unknown_controller_label_and_missing_flight(tmp_path, capsys):
     assert main(["fly", "circle", "--out", str(tmp_path), "--controller", "levnt"]) == 2
     assert "did you mean 'levant'?" in capsys.readouterr().err

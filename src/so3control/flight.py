@@ -231,7 +231,8 @@ def _trajectory(sec: dict) -> dict:
             raise InputError(f"`trajectory.type`: cannot load {kind!r} ({e}); e.g. "
                              "'rotorpy.trajectories.speed_traj:ConstantSpeed'") from None
         params = sec.get("params", {})
-        check_keys("trajectory.params.", params, set(params))  # a table
+        if not isinstance(params, dict):
+            raise InputError(f"`trajectory.params` must be a table of {cls}'s keyword arguments, got {params!r}")
         return {"type": kind, "class": obj, "params": dict(params)}
     if kind not in TRAJECTORY_KEYS:
         raise InputError(f"`trajectory.type` is {kind!r}" + suggest(kind, TRAJECTORY_KEYS)
@@ -289,10 +290,22 @@ def _wind(sec: dict, aero: bool) -> dict:
             out[k] = _vec3(f"wind.{k}", v)
         else:
             out[k] = positive(f"wind.{k}", v)
+    if kind.startswith("dryden"):
+        _dryden()  # fail at load time, not mid-flight
     if kind != "none" and not aero:
         raise InputError("`wind` acts on RotorPy's vehicle only through the aerodynamics; set `vehicle.aero = true` "
                          "or `wind.type = \"none\"`")
     return out
+
+
+def _dryden():
+    try:
+        from rotorpy.wind.dryden_winds import DrydenGust, DrydenGustLP
+    except ImportError as e:
+        raise InputError(f"RotorPy's Dryden wind needs {e.name!r} (rotorpy/wind/dryden_utils.py imports torch at "
+                         "the top although the model is numpy); `pip install torch`, or use wind type sinusoid, "
+                         "ladder or constant") from None
+    return DrydenGust, DrydenGustLP
 
 
 def make_wind(spec: dict, dt: float):
@@ -308,12 +321,7 @@ def make_wind(spec: dict, dt: float):
         return W.SinusoidWind(spec["amplitude"], spec["frequency_hz"], spec["phase"])
     if kind == "ladder":
         return W.LadderWind(spec["min"], spec["max"], spec["duration"], spec["steps"].astype(int), spec["random"])
-    try:
-        from rotorpy.wind.dryden_winds import DrydenGust, DrydenGustLP
-    except ImportError as e:
-        raise InputError(f"RotorPy's Dryden wind needs {e.name!r} (rotorpy/wind/dryden_utils.py imports torch at "
-                         "the top although the model is numpy); `pip install torch`, or use wind type sinusoid, "
-                         "ladder or constant") from None
+    DrydenGust, DrydenGustLP = _dryden()
     if kind == "dryden":
         return DrydenGust(dt, spec["mean"], spec["std"], spec["altitude"])
     return DrydenGustLP(dt, spec["mean"], spec["std"], spec["altitude"], spec["tau"])
@@ -505,7 +513,7 @@ def make_controller(flight: Flight, spec: ControllerSpec | None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the printed preset's k_c ≤ 1 is the point of that preset
         return SO3AttitudeControl(flight.quad_params, spec.type, spec.preset, gains=spec.gains, rates=spec.rates,
-                                  filter_tau=spec.filter_tau, lead=spec.lead)
+                                  filter_tau=spec.filter_tau, lead=spec.lead, aero=flight.aero)
 
 
 def fly(flight: Flight, controller: str | None = None) -> FlightResult:
@@ -716,7 +724,8 @@ def compare(flight: Flight, out, plots: bool = True, progress=None) -> list[dict
     for label in labels:
         res = fly(flight, label)
         results[label] = res
-        rows.append({"flight": flight.name, "vehicle": flight.vehicle, "controller": label, **res.metrics})
+        rows.append({"flight": flight.name, "vehicle": flight.vehicle, "controller": label, **res.metrics,
+                     "error_components_mm": error_components(res, flight.startup)})
         if progress:
             progress(label, res)
     cols = ["flight", "vehicle", "controller", "status"] + [m[0] for m in METRICS] + ["disturbance_rms"]
@@ -729,6 +738,22 @@ def compare(flight: Flight, out, plots: bool = True, progress=None) -> list[dict
         figures(results, out, f"({flight.name}, {flight.vehicle})")
     (out / "report.md").write_text(report(flight, rows))
     return rows
+
+
+def error_components(res: FlightResult, startup: float):
+    """Mean position error [mm] (3,) after the start-up along the velocity (+: ahead), across it
+    (horizontal, +: left of travel) and vertically (+: above); None when the vehicle hardly moves."""
+    m = res.t >= startup
+    v = res.vec("v")[m]
+    speed = np.linalg.norm(v, axis=1)
+    if not m.any() or float(np.median(speed)) < 0.1:
+        return None
+    e = res.vec("e_x")[m]
+    along = v / speed[:, None]
+    left = np.cross([0.0, 0.0, 1.0], along)
+    left /= np.maximum(np.linalg.norm(left, axis=1), 1e-12)[:, None]
+    return [float(1e3 * np.mean(np.sum(e * along, axis=1))), float(1e3 * np.mean(np.sum(e * left, axis=1))),
+            float(1e3 * np.mean(e[:, 2]))]
 
 
 def _fmt(v) -> str:
@@ -771,13 +796,23 @@ def report(flight: Flight, rows: list[dict]) -> str:
             lines.append(f"- `{c}`: SE3's {_fmt(se3[c])} beats {others}.")
     if not said:
         lines.append("- Nowhere in position or attitude error on this flight.")
-    lines += ["", "Why: the position error of every row comes from the same position loop (SE3's PD, no integral "
-              "action). An attitude law only decides how closely the body follows the R_d that loop asks for. With "
-              "the aerodynamics on, rotor drag (the H-force, ∝ rotor speed × airspeed) and parasitic drag are "
-              "*forces*: no attitude law removes them, and the position loop leaves an error proportional to them. "
-              "The disturbance-estimating law also rejects the *moments* of the rotor drag and of the inflow "
-              "(d̄ above), so its body tracks R_d exactly, while SE3's looser attitude loop lags R_d in a way "
-              "that can happen to tilt the thrust against part of the drag; tighter attitude tracking does not "
-              "imply a smaller position error when a force the position loop does not model acts. The fix is in "
-              "the position loop (an integral term, or feeding forward the drag), not in the attitude law."]
+    comps = [(r["controller"], r.get("error_components_mm")) for r in ok]
+    if any(c is not None for _, c in comps):
+        lines += ["", "Mean position error after the start-up [mm], in the frame of travel:", "",
+                  "| controller | along the velocity (+ ahead) | across (+ left) | vertical (+ up) |", "|---|---|---|---|"]
+        lines += [f"| {k} | {c[0]:.3g} | {c[1]:.3g} | {c[2]:.3g} |" for k, c in comps if c is not None]
+    lines += ["", "Every row flies the same position loop (SE3's PD on position, without integral action); an "
+              "attitude law only decides how closely the body follows the R_d that loop asks for, so SE3 can be "
+              "better only in position, never by tracking R_d more closely."]
+    if flight.aero:
+        lines += ["", "With the aerodynamics on, parasitic drag and rotor drag (the H-force, ∝ rotor speed × "
+                  "airspeed) are *forces* against the airspeed. No attitude law removes a force, and a PD position "
+                  "loop leaves an error proportional to it: the rows that track R_d closely all show about the "
+                  "same position error, behind the reference (the table above). SE3's own attitude loop lags R_d "
+                  "(its attitude RMS above); on a turning path that lag alone displaces the vehicle (it is all of "
+                  "SE3's position error on the drag-free circle), and when the two displacements point in roughly "
+                  "opposite directions they partly cancel, so SE3 can end up nearer the path while tracking R_d "
+                  "worse. That is two errors cancelling, not drag rejection: the cure is in the position loop "
+                  "(an integral term, or the drag model fed forward), which no attitude law replaces. What the "
+                  "disturbance-estimating law does reject are the aerodynamic *moments* (d̄ against d above)."]
     return "\n".join(lines) + "\n"

@@ -23,11 +23,16 @@ adapter adds, each a trap a user meets when writing this glue:
      F = m(−K_p e_x − K_d e_v + ẍ_r + g e₃) and the yaw ψ; its first two time derivatives are
      F' = m(−K_p e_v − K_d e_a + x⃛_r), F'' = m(−K_p e_a − K_d e_j + x⁗_r), with the trajectory's
      jerk x⃛_r and snap x⁗_r (RotorPy trajectories give them), the measured velocity, and the
-     vehicle's acceleration and jerk from its rotor model (thrust k_η Σω², first-order motor
-     lag τ_m toward the last command, rotors along body z, no aerodynamics). Differentiating
+     vehicle's acceleration and jerk from its rotor model (thrust k_η Σω² along body z, first-order
+     motor lag τ_m toward the last command); with ``aero=True`` (the vehicle's aerodynamics on)
+     the acceleration adds the aerodynamic force of RotorPy's own ``compute_body_wrench`` at the
+     state's airspeed, and the jerk its backward difference. Differentiating
      b₃ = F/|F|, b₂ = b₃ × c₁/|b₃ × c₁|, b₁ = b₂ × b₃ twice gives dR_d and d²R_d exactly, and
      Ω_d = vee(R_dᵀ dR_d), dΩ_d = vee(R_dᵀ d²R_d − hat(Ω_d)²). d²Ω_d would need the fifth
-     derivative of the position: it is the backward difference of dΩ_d.
+     derivative of the position: it is the backward difference of dΩ_d. RotorPy 3.0's legacy
+     ``yaw_bool=True`` yaw profiles (circular and Lissajous) return a yaw_ddot that is not the
+     derivative of their yaw_dot, and ``ForwardYaw`` returns yaw_ddot = 0: flatness takes them as
+     given (the difference does not read them).
    - ``"difference"``: a filtered finite difference of successive R_d, Ω_d = vee(log(R_d,k−1ᵀ
      R_d,k))/h, and dΩ_d, d²Ω_d by differencing again, each through a first-order low-pass of time
      constant ``filter_tau`` [s]. No model needed, but it lags by about filter_tau + h/2.
@@ -185,8 +190,10 @@ class SO3AttitudeControl(SE3Control):
     """
 
     def __init__(self, quad_params, controller="continuous_smc", preset=None, *, gains=None, J_ref=None,
-                 rates: str = "flatness", filter_tau: float = 0.005, applied: bool = True, lead: bool = True):
+                 rates: str = "flatness", filter_tau: float = 0.005, applied: bool = True, lead: bool = True,
+                 aero: bool = False):
         super().__init__(quad_params)
+        self.body = Multirotor(quad_params, aero=bool(aero))  # RotorPy's wrench model, for the flatness rates
         if rates not in RATES:
             raise InputError(f"`rates` is {rates!r}" + suggest(rates, RATES))
         self.rates = rates
@@ -202,6 +209,8 @@ class SO3AttitudeControl(SE3Control):
         self._cmd_speeds = None
         self._dW_last = None
         self._ddW = np.zeros(3)
+        self._acc_aero = None
+        self._t_prev_rates = self._t_now = None
         self.difference.reset()
 
     @property
@@ -226,6 +235,14 @@ class SO3AttitudeControl(SE3Control):
         b3 = R @ E3
         acc = thrust / self.mass * b3 - G * E3
         jerk = dthrust / self.mass * b3 + thrust / self.mass * (R @ np.cross(state["w"], E3))
+        if self.body.aero:  # the aerodynamic force from RotorPy's own model; its rate by a backward difference
+            airspeed = R.T @ (np.asarray(state["v"], dtype=float) - np.asarray(state["wind"], dtype=float))
+            F_body, _ = self.body.compute_body_wrench(np.asarray(state["w"], dtype=float), speeds, airspeed)
+            acc_aero = (R @ F_body) / self.mass - G * E3 - acc
+            if self._acc_aero is not None and self._t_prev_rates is not None and self._t_now > self._t_prev_rates:
+                jerk = jerk + (acc_aero - self._acc_aero) / (self._t_now - self._t_prev_rates)
+            self._acc_aero = acc_aero
+            acc = acc + acc_aero
         e_v = state["v"] - flat_output["x_dot"]
         e_a = acc - flat_output["x_ddot"]
         e_j = jerk - flat_output["x_dddot"]
@@ -239,6 +256,7 @@ class SO3AttitudeControl(SE3Control):
         return rates_from_derivatives(R_d, dR, ddR)
 
     def _reference_rates(self, t, state, flat_output, R_d):
+        self._t_prev_rates, self._t_now = self._t_last, t
         if self.rates == "zero":
             return np.zeros(3), np.zeros(3), np.zeros(3)
         if self.rates == "difference":
