@@ -3,7 +3,8 @@
     python benchmarks/bench_rotorpy_rates.py [--duration 6] [--flights circle,circle_wind]
 
 Flies built-in flights (default the circle: radius 1 m, 0.2 Hz, 500 Hz control, without
-aerodynamics, and the same circle with the aerodynamics on in gusty wind) with the levant preset on the Crazyflie and the hummingbird, once per source of
+aerodynamics, and the same circle with the aerodynamics on in gusty wind) with the levant preset
+on the Crazyflie and the hummingbird, once per source of
 Ω_d, dΩ_d, d²Ω_d (``so3control.rotorpy``: ``flatness``, ``difference`` with several low-pass time
 constants, ``zero``), and prints the attitude error against SE3's R_d (RMS and peak after the
 start-up) and the position error RMS. SE3Control itself is the baseline row. The numbers in the

@@ -59,7 +59,8 @@ def test_cli_fly_writes_log_metrics_and_figures(tmp_path):
     import pyarrow.parquet as pq
 
     table = pq.read_table(out / "timeseries.parquet")
-    assert {"t", "e_x_x", "attitude_error_deg", "quat_xyzw_w", "rotor_speed_1", "dhat_x", "d_x"} <= set(table.column_names)
+    want = {"t", "e_x_x", "attitude_error_deg", "quat_xyzw_w", "rotor_speed_1", "dhat_x", "d_x", "Omega_d_x"}
+    assert want <= set(table.column_names)
 
 
 def test_cli_fly_compare_writes_one_table(tmp_path):

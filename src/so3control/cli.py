@@ -144,7 +144,8 @@ def cmd_fly(args) -> int:
     fl = flight.load(args.flight).with_changes(vehicle=args.vehicle, duration=args.duration)
     out = Path(args.out)
     if args.compare:
-        print(f"flying {fl.name} on the {fl.vehicle}: se3 and {len(fl.controllers)} attitude law(s), {fl.duration:g} s ...")
+        print(f"flying {fl.name} on the {fl.vehicle}: se3 and {len(fl.controllers)} attitude law(s), "
+              f"{fl.duration:g} s ...")
         rows = flight.compare(fl, out, plots=not args.no_plots,
                               progress=lambda label, r: print(f"  {label:24s} {r.status}: position RMS "
                                                               f"{r.metrics['position_rms_mm']:.3g} mm, attitude RMS "
@@ -154,7 +155,8 @@ def cmd_fly(args) -> int:
     res = flight.fly(fl, args.controller)
     written = flight.write(res, out, plots=not args.no_plots)
     m = res.metrics
-    print(f"{fl.name} on the {fl.vehicle} with {res.controller}: {res.status}; position RMS {m['position_rms_mm']:.3g} mm, "
+    print(f"{fl.name} on the {fl.vehicle} with {res.controller}: {res.status}; "
+          f"position RMS {m['position_rms_mm']:.3g} mm, "
           f"attitude RMS {m['attitude_rms_deg']:.3g}° after {fl.startup:g} s")
     print(f"wrote {out}/: {', '.join(written)}")
     if not res.success:

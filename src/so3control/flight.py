@@ -63,14 +63,13 @@ from pathlib import Path
 
 import numpy as np
 
-from so3control import _files
-from so3control import disturbances as dist
-from so3control import so3
+from so3control import _files, so3
 from so3control.controllers import CONTROLLERS
 from so3control.controllers.base import J_REF
 from so3control.exceptions import InputError, check_keys, finite_array, positive, suggest
 
 PACKAGE = "so3control.flights"
+LOST_DEG = 90.0  # [deg] an attitude error above this is a lost vehicle, whatever RotorPy's exit status
 SE3_LABEL = "se3"
 FLIGHT_KEYS = {"name", "description", "vehicle", "trajectory", "wind", "disturbance", "controller", "simulation"}
 VEHICLE_KEYS = {"name", "params", "aero"}
@@ -142,7 +141,8 @@ class Flight:
     @property
     def J(self) -> np.ndarray:
         q = self.quad_params
-        return np.array([[q["Ixx"], q["Ixy"], q["Ixz"]], [q["Ixy"], q["Iyy"], q["Iyz"]], [q["Ixz"], q["Iyz"], q["Izz"]]])
+        return np.array([[q["Ixx"], q["Ixy"], q["Ixz"]], [q["Ixy"], q["Iyy"], q["Iyz"]],
+                         [q["Ixz"], q["Iyz"], q["Izz"]]])
 
     def controller(self, label: str | None = None) -> ControllerSpec | None:
         """The listed controller of this label (default the first); None for SE3."""
@@ -594,8 +594,15 @@ def fly(flight: Flight, controller: str | None = None) -> FlightResult:
     data = np.hstack(blocks)
     exit_ok = r["exit"].name in ("TIMEOUT", "COMPLETE")
     finite = all(bool(np.isfinite(np.asarray(st[k], dtype=float)).all()) for k in ("x", "v", "q", "w", "rotor_speeds"))
-    status = "ok" if exit_ok and finite and t[-1] >= flight.duration - 1.5 / flight.control_rate_hz else (
-        f"diverged at t = {t[-1]:.3g} s: {r['exit'].value}" if not exit_ok else f"diverged (non-finite) by t = {t[-1]:.3g} s")
+    lost = np.flatnonzero(att > LOST_DEG)
+    if lost.size:
+        status = f"diverged: attitude error above {LOST_DEG:g}° at t = {t[lost[0]]:.3g} s"
+    elif exit_ok and finite and t[-1] >= flight.duration - 1.5 / flight.control_rate_hz:
+        status = "ok"
+    elif not exit_ok:
+        status = f"diverged at t = {t[-1]:.3g} s: {r['exit'].value}"
+    else:
+        status = f"diverged (non-finite) by t = {t[-1]:.3g} s"
     res = FlightResult(flight.name, flight.vehicle, label, tuple(columns), data, {}, status,
                        has_dhat=bool(np.isfinite(dhat).any()))
     res.metrics = measure(res, flight, sat, wall)
@@ -711,7 +718,8 @@ def write(res: FlightResult, out, plots: bool = True) -> list[str]:
     (out / "metrics.json").write_text(json.dumps(info, indent=2, allow_nan=True) + "\n")
     written = ["timeseries.parquet", "metrics.json"]
     if plots:
-        written += [p.name for p in figures({res.controller: res}, out, f"({res.flight}, {res.vehicle}, {res.controller})")]
+        title = f"({res.flight}, {res.vehicle}, {res.controller})"
+        written += [p.name for p in figures({res.controller: res}, out, title)]
     return written
 
 
@@ -799,7 +807,8 @@ def report(flight: Flight, rows: list[dict]) -> str:
     comps = [(r["controller"], r.get("error_components_mm")) for r in ok]
     if any(c is not None for _, c in comps):
         lines += ["", "Mean position error after the start-up [mm], in the frame of travel:", "",
-                  "| controller | along the velocity (+ ahead) | across (+ left) | vertical (+ up) |", "|---|---|---|---|"]
+                  "| controller | along the velocity (+ ahead) | across (+ left) | vertical (+ up) |",
+                  "|---|---|---|---|"]
         lines += [f"| {k} | {c[0]:.3g} | {c[1]:.3g} | {c[2]:.3g} |" for k, c in comps if c is not None]
     lines += ["", "Every row flies the same position loop (SE3's PD on position, without integral action); an "
               "attitude law only decides how closely the body follows the R_d that loop asks for, so SE3 can be "
