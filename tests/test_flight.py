@@ -135,6 +135,30 @@ def test_any_rotorpy_trajectory_by_module_and_class():
         F.from_dict({"trajectory": {"type": "rotorpy.trajectories.hover_traj:Nope"}, "controller": LEVANT})
 
 
+def test_vehicle_from_a_parameter_file(tmp_path):
+    """A .toml with RotorPy's quad_params keys (here the Crazyflie's, 20 % heavier) flies."""
+    from rotorpy.vehicles.crazyflie_params import quad_params
+
+    lines = []
+    for k, v in quad_params.items():
+        if k == "rotor_pos":
+            continue
+        lines.append(f"{k} = {list(map(float, v)) if isinstance(v, np.ndarray) else v!r}")
+    lines.append("[rotor_pos]")
+    lines += [f"{k} = {list(map(float, v))}" for k, v in quad_params["rotor_pos"].items()]
+    path = tmp_path / "heavy_cf.toml"
+    path.write_text("\n".join(lines).replace(f"mass = {quad_params['mass']!r}", f"mass = {1.2 * quad_params['mass']!r}")
+                    + "\n")
+    fl = F.from_dict({"vehicle": {"params": str(path)}, "controller": LEVANT,
+                      "simulation": {"duration": 0.3, "startup": 0.1}})
+    assert fl.vehicle == "heavy_cf" and fl.quad_params["mass"] == pytest.approx(0.036)
+    res = F.fly(fl)
+    assert res.success and res.metrics["position_peak_mm"] < 1.0
+    path.write_text("mass = 0.03\n")
+    with pytest.raises(InputError, match="the parameters lack"):
+        F.from_dict({"vehicle": {"params": str(path)}, "controller": LEVANT})
+
+
 def test_unknown_controller_label_and_missing_flight(tmp_path, capsys):
     assert main(["fly", "circle", "--out", str(tmp_path), "--controller", "levnt"]) == 2
     assert "did you mean 'levant'?" in capsys.readouterr().err
