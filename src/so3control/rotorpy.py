@@ -39,25 +39,41 @@ adapter adds, each a trap a user meets when writing this glue:
    - ``"zero"``: Ω_d = dΩ_d = d²Ω_d = 0, SE3Control's own choice for the roll and pitch rates
      (kept only to show what it costs).
 
-   Measured on the circle (radius 1 m, 0.2 Hz, 500 Hz control, no aerodynamics, t in [1, 8] s;
-   ``benchmarks/bench_rotorpy_rates.py`` reprints it), attitude tracking error RMS of the levant
-   preset against SE3's R_d:
+   Measured (``benchmarks/bench_rotorpy_rates.py``: the built-in circle, radius 1 m at 0.2 Hz,
+   500 Hz control, 6 s, t ≥ 2 s; ``circle_wind`` is the same with the aerodynamics on in gusty
+   wind): attitude error RMS [deg] of the levant preset against SE3's R_d, and SE3Control's own:
 
-   =================  ==================  ==================
-   rates              Crazyflie           Hummingbird
-   =================  ==================  ==================
-   flatness           RATES_TABLE_CF      RATES_TABLE_HB
-   =================  ==================  ==================
+   ======================  ===========  ===========  ===========  ===========
+   rates                   circle, CF   circle, HB   wind, CF     wind, HB
+   ======================  ===========  ===========  ===========  ===========
+   flatness (default)      6.7e-6       2.4e-5       1.05e-3      2.0e-3
+   difference, τ = 0       1.06e-3      1.09e-3      1.45e-3      2.0e-3
+   difference, τ = 2 ms    3.2e-3       3.3e-3       4.3e-3       5.9e-3
+   difference, τ = 5 ms    6.3e-3       6.5e-3       8.6e-3       1.2e-2
+   difference, τ = 20 ms   2.2e-2       2.2e-2       2.9e-2       4.0e-2
+   zero (peak)             63 (180)     47 (92)      38 (82)      35 (74)
+   SE3Control              2.18         1.00         2.70         1.44
+   ======================  ===========  ===========  ===========  ===========
 
-   (filled from the measurement, see ``RATES_MEASURED``.)
+   (CF: Crazyflie, HB: hummingbird.) Flatness is the default: 40-160× tighter than any
+   difference without aerodynamics, where its model is exact, and as tight as the unfiltered
+   difference in wind, where the aerodynamic force's rate comes from a backward difference too.
+   The difference lags by its filter; unfiltered it passes every step-to-step jump of R_d.
+   Without aerodynamics the position RMS is 0.03-0.5 mm for every choice but ``zero`` (SE3Control
+   25-54 mm); in wind it is 44-82 mm for every choice (SE3Control 40-67 mm): the drag force sets
+   it, not the rates.
 
 2. **The torque actually applied.** A controller that integrates its own torque (the paper's,
    ``torque_state_index`` ≥ 0) must be told what the rotors deliver, or its differentiator reads
-   the motor lag (the Crazyflie's τ_m = 72 ms) as a disturbance and the loop diverges (at 6.9 s
-   with the commanded torque fed back). ``applied_torque`` rebuilds it from
+   the motor lag (the Crazyflie's τ_m = 72 ms) as a disturbance (a user's glue that fed back the
+   commanded torque diverged at 6.9 s). ``applied_torque`` rebuilds it from
    ``state["rotor_speeds"]`` through the vehicle's allocation matrix ``f_to_TM``:
    τ = f_to_TM[1:4] · (k_η ω²), exactly the moment RotorPy's ``compute_body_wrench`` applies with
    the aerodynamics off (what the aerodynamics add is a disturbance the differentiator estimates).
+   With ``lead=True`` (default) a law that gives dτ/dt (the paper's) commands τ + τ_m dτ/dt, the
+   inverse of the first-order lag to first order, so the applied torque follows the law's τ: on
+   the Crazyflie's circle the attitude RMS drops from 2.8° (bounded, applied torque fed back, no
+   lead) to 7e-6°.
 3. **dt** is inferred from successive calls' t (RotorPy calls ``update`` once per step).
 4. **Quaternions.** RotorPy's ``state["q"]`` and ``cmd_q`` are scalar-last ``[x, y, z, w]``;
    so3control's are named by order (``so3.R_from_quat_xyzw``). Every conversion here names its
