@@ -5,8 +5,8 @@
     from rotorpy.vehicles.crazyflie_params import quad_params
     from so3control.rotorpy import SO3AttitudeControl
 
-    ctrl = SO3AttitudeControl(quad_params, "continuous_smc", "levant")
-    vehicle = Multirotor(quad_params, control_abstraction="cmd_ctbm")
+    vehicle = Multirotor(quad_params, control_abstraction="cmd_ctbm", aero=True)
+    ctrl = SO3AttitudeControl(quad_params, "continuous_smc", "levant", aero=vehicle.aero)
     Environment(vehicle, ctrl, trajectory, sim_rate=500).run(t_final=10, terminate=False)
 
 ``SO3AttitudeControl`` subclasses RotorPy's ``SE3Control`` (Lee, Leok, McClamroch 2010) and keeps
@@ -195,7 +195,9 @@ class SO3AttitudeControl(SE3Control):
     carried over by the controllers' exact normalisation. ``rates``: see the module docstring
     (``"flatness"``, ``"difference"``, ``"zero"``). ``filter_tau`` [s]: the low-pass of
     ``"difference"``. ``applied``: feed the torque rebuilt from the rotor speeds to laws that
-    integrate their torque (``False`` feeds the commanded torque; kept to show why not).
+    integrate their torque (``False`` feeds the commanded torque; kept to show why not). ``lead``:
+    command τ + τ_m dτ/dt where the law gives dτ/dt. ``aero``: the vehicle's aerodynamics switch
+    (``Multirotor(..., aero=...)``), for the acceleration model of the flatness rates.
 
     ``update(t, state, flat_output)`` returns SE3Control's dict with ``cmd_moment`` [N·m] (3,) the
     law's torque, ``cmd_motor_thrusts`` [N] and ``cmd_motor_speeds`` [rad/s] (n,) from the same
