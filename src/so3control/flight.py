@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import csv
 import importlib
+import importlib.util
 import json
 import math
 import runpy
@@ -384,6 +385,8 @@ def _controllers(items) -> list[ControllerSpec]:
 
 def from_dict(raw: dict, source: str = "<dict>") -> Flight:
     """Validate a parsed flight file and build its parts."""
+    if importlib.util.find_spec("rotorpy") is None:
+        raise InputError("flights need RotorPy: pip install 'so3control[rotorpy]' (or pip install rotorpy)")
     check_keys("", raw, FLIGHT_KEYS)
     veh = raw.get("vehicle", {})
     check_keys("vehicle.", veh, VEHICLE_KEYS)
