@@ -302,10 +302,11 @@ class SO3AttitudeControl(SE3Control):
             tau_applied = rebuilt
         tau = self.attitude.update(t, R, Omega, tau_applied=tau_applied, **ref)  # dt from successive t
         self._t_last = t
-        if self.lead and self.attitude.has_dtau:
+        dtau = self.attitude.dtau
+        if self.lead and np.isfinite(dtau).all():  # a law that gives its dτ/dt
             # the rotors lag their command by τ_m: command τ + τ_m dτ/dt, so the applied torque
             # follows the law's continuous τ (the paper's law gives dτ/dt explicitly)
-            tau = tau + self.tau_m * self.attitude.dtau
+            tau = tau + self.tau_m * dtau
         thrusts = self.TM_to_f @ np.concatenate(([se3["cmd_thrust"]], tau))
         speeds = np.sign(thrusts) * np.sqrt(np.abs(thrusts) / self.k_eta)
         self._cmd_speeds = speeds
