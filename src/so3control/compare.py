@@ -164,7 +164,8 @@ def measure(res, scen: sc.Scenario) -> dict:
     onset = scen.disturbance_onset
     span = res.info["duration"]
     row = {
-        "status": "ok" if res.success else res.message,
+        "status": res.status,
+        "message": res.message,
         "settling_time": lm["settling_time"],
         "final_error_deg": lm["final_error_deg"],
         "rms_error_deg": lm["rms_error_deg"],

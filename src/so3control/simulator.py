@@ -182,7 +182,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     if settle_threshold_deg is None:
         settle_threshold_deg = 0.02 * theta0 if theta0 > 5.0 else 0.1
     threshold = positive("settle_threshold_deg", settle_threshold_deg)
-    onsets = [float(getattr(term, "onset", 0.0)) for term in terms]
+    onsets = [float(term.onset) for term in terms]
     onset = min(onsets) if onsets else math.inf
     cfg = k.LoopConfig(method=METHODS[settings.method], sampled=int(sampled), sample_every=sample_every, T_ctrl=T_ctrl,
                        nc=nc, na=na, torque_state=controller.torque_state_index, alpha=controller.alpha,

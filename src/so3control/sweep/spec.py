@@ -327,7 +327,7 @@ def _scalar_keys(base: sc.Scenario) -> list[str]:
     for i, _ in enumerate(ref.get("terms", [])):
         keys += [f"reference.terms.{i}.{k}" for k in ("amplitude_deg", "frequency_hz", "phase_deg")]
     act = base.raw.get("actuators", {})
-    act_keys = getattr(sc, "ACTUATOR_KEYS", {}).get(act.get("type", "ideal"), ())
+    act_keys = sc.ACTUATOR_KEYS.get(act.get("type", "ideal"), ())
     keys += [f"actuators.{k}" for k in sorted(act_keys) if k != "type"]
     return keys
 
