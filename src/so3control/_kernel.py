@@ -119,7 +119,7 @@ def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_l
             if os.path.exists(tmp):
                 os.unlink(tmp)
     if str(folder) not in sys.path:
-        sys.path.insert(0, str(folder))
+        sys.path.append(str(folder))  # last: its generated names shadow nothing
     importlib.invalidate_caches()
     module = importlib.import_module(name)
     _KERNELS[key] = module
