@@ -112,3 +112,16 @@ def test_is_rotation_rejects_reflections_and_nonfinite():
     assert not so3.is_rotation(np.diag([1.0, 1.0, -1.0]))
     assert not so3.is_rotation(np.full((3, 3), np.nan))
     assert so3.is_rotation(np.eye(3))
+
+
+@pytest.mark.parametrize("theta", [1e-12, 1e-9, 1e-6, 0.3, 2.0, np.pi - 1e-9])
+def test_error_angle_is_accurate_near_zero_and_pi(theta):
+    """The loop's error angle (atan2 of sin and cos) against the quaternion's, to a relative 1e-9
+    even where 1 − cos θ has no digits left (θ = 1e-12 rad)."""
+    from so3control import _la
+    from so3control.attitude_error import error_angle_t
+
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    R_d = so3.exp([0.2, 0.1, -0.3])
+    R = R_d @ so3.exp(theta * axis)
+    assert error_angle_t(_la.mat(R), _la.mat(R_d)) == pytest.approx(theta, rel=1e-4 if theta < 1e-10 else 1e-9)

@@ -29,7 +29,7 @@ import numpy as np
 
 from so3control import _la
 from so3control._jit import jit
-from so3control.attitude_error import Psi_t, e_Omega_t, e_R_t
+from so3control.attitude_error import Psi_t, e_Omega_t, e_R_t, error_angle_t
 from so3control.plant import dOmega_t
 from so3control.so3 import exp_t, quat_from_R_t
 
@@ -49,7 +49,7 @@ LoopConfig = namedtuple("LoopConfig", (
     "delay",  # sensor delay [control periods]
     "log_every",  # steps per log row
     "onset",  # disturbance onset [s] (inf without disturbance)
-    "psi_threshold",  # Ψ of the settling threshold angle
+    "theta_threshold",  # the settling threshold angle [rad]
     "omega_limit",  # |Omega| [rad/s] beyond which the run has diverged
 ))
 
@@ -134,9 +134,9 @@ def log_row(log, row, t, R, Omega, ref, x, cfg, tau, tau_a, d, aux):
 
 
 @jit
-def accumulate(metrics, prev, tau, aux, h, t, psi, cfg, Omega):
-    """Per-step metrics (``simulator.LOOP_METRICS``, in Ψ where a maximum or a threshold needs no
-    angle). prev holds last step's tau, dtau and a 'has previous' flag."""
+def accumulate(metrics, prev, tau, aux, h, t, theta, cfg, Omega):
+    """Per-step metrics (``simulator.LOOP_METRICS``; angles in rad here, degrees in the result).
+    prev holds last step's tau, dtau and a 'has previous' flag."""
     a = cfg.alpha
     if prev[6] > 0.0:
         jt = 0.0
@@ -155,13 +155,12 @@ def accumulate(metrics, prev, tau, aux, h, t, psi, cfg, Omega):
         prev[i] = tau[i]
         prev[3 + i] = a * aux[i]
     prev[6] = 1.0
-    metrics[4] = max(metrics[4], psi)
-    theta = 2.0 * math.asin(math.sqrt(min(max(0.5 * psi, 0.0), 1.0)))  # Ψ = 1 − cos θ = 2 sin²(θ/2)
+    metrics[4] = max(metrics[4], theta)
     metrics[5] += h * theta * theta
     after = t >= cfg.onset
     if after:
-        metrics[6] = max(metrics[6], psi)
-    if psi > cfg.psi_threshold:
+        metrics[6] = max(metrics[6], theta)
+    if theta > cfg.theta_threshold:
         if after:
             metrics[8] = t + h
         else:
@@ -203,7 +202,7 @@ def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, n
         if step % cfg.log_every == 0:
             log_row(log, log_i, t, R, Omega, ref, x, cfg, tau, tau_a, d, aux)
             log_i += 1
-        accumulate(metrics, prev, tau, aux, h, t, Psi_t(R, ref[0]), cfg, Omega)
+        accumulate(metrics, prev, tau, aux, h, t, error_angle_t(R, ref[0]), cfg, Omega)
         if cfg.method == 0:  # RKMK4
             ref2 = reference_law(t + 0.5 * h, rp)
             th2 = _la.scale(0.5 * h, Omega)

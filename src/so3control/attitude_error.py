@@ -12,6 +12,8 @@ Matrices are 9-tuples, vectors 3-tuples (see ``_la``); ``errors`` is the numpy f
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from so3control import _la
@@ -35,6 +37,16 @@ def e_Omega_t(R, R_d, Omega, Omega_d):
 def Psi_t(R, R_d):
     """Psi = ½ tr(I − R_dᵀ R) (4): 1 − cos(angle of R_dᵀR), in [0, 2]."""
     return 0.5 * (3.0 - _la.trace(_la.matTmul(R_d, R)))
+
+
+@jit
+def error_angle_t(R, R_d):
+    """The angle θ [rad] of R_dᵀR, in [0, π], as atan2(sin θ, cos θ) with sin θ = ½|vee(R_c − R_cᵀ)|
+    and cos θ = ½(tr R_c − 1), R_c = R_dᵀR: accurate near 0 as near π (Ψ = 1 − cos θ alone loses
+    θ below about 1e-7 rad to round-off), and cheaper than through the quaternion."""
+    R_c = _la.matTmul(R_d, R)
+    s = 0.5 * math.sqrt((R_c[7] - R_c[5]) ** 2 + (R_c[2] - R_c[6]) ** 2 + (R_c[3] - R_c[1]) ** 2)
+    return math.atan2(s, 0.5 * (_la.trace(R_c) - 1.0))
 
 
 @jit

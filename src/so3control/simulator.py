@@ -71,11 +71,6 @@ METRIC_NAMES = LOOP_METRICS + DERIVED_METRICS  # the keys of SimulationResult.lo
 OMEGA_LIMIT = 1e4  # |Omega| [rad/s] beyond which a run is declared diverged
 
 
-def _deg_of_psi(psi: float) -> float:
-    """The angle [deg] whose Ψ = 1 − cos θ is psi."""
-    return math.degrees(2.0 * math.asin(math.sqrt(min(max(0.5 * psi, 0.0), 1.0))))
-
-
 # -- Python front -----------------------------------------------------------------------------
 
 
@@ -187,7 +182,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     cfg = k.LoopConfig(method=METHODS[settings.method], sampled=int(sampled), sample_every=sample_every, T_ctrl=T_ctrl,
                        nc=nc, na=na, torque_state=controller.torque_state_index, alpha=controller.alpha,
                        delay=sensors.delay_periods, log_every=log_every, onset=onset,
-                       psi_threshold=1.0 - math.cos(math.radians(threshold)), omega_limit=OMEGA_LIMIT)
+                       theta_threshold=math.radians(threshold), omega_limit=OMEGA_LIMIT)
     J_t, Jinv_t = _la.mat(J), _la.mat(np.linalg.inv(J))
     d_extra = (0.0, 0.0, 0.0)
 
@@ -220,8 +215,8 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         info["control_period"] = T_ctrl
     m = metrics.tolist()
     loop = dict(zip(LOOP_METRICS, m))
-    loop["max_error_deg"] = _deg_of_psi(m[4])
-    loop["peak_error_after_onset_deg"] = _deg_of_psi(m[6]) if m[6] >= 0.0 else math.nan
+    loop["max_error_deg"] = math.degrees(m[4])
+    loop["peak_error_after_onset_deg"] = math.degrees(m[6]) if m[6] >= 0.0 else math.nan
     loop["error_sq_integral"] = m[5] * (180.0 / math.pi) ** 2
     loop.update(_derived_metrics(m, y, reference, t_end, t_end if diverged else n_steps * dt, onset, threshold,
                                  dt, diverged))
