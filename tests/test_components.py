@@ -250,3 +250,44 @@ def test_unknown_gain_keywords_list_the_valid_gains():
         make_controller("geometric_pd", J, k_RR=1.0)
     with pytest.raises(InputError, match="unknown preset"):
         make_controller("geometric_pd", J, {"a": 1})
+
+
+def test_a_users_controller_runs_in_a_sweep_and_a_comparison(tmp_path, quiet):
+    from so3control import sweep as sw
+    from so3control.compare import load_suite, run_suite
+
+    path = f"{EXAMPLES / 'my_pd.py'}:MyPD"
+    spec = sw.loads(f"""
+        scenario = "paper"
+        trials = 6
+        [scenario_overrides]
+        "controller.type" = "{path}"
+        "controller.preset" = "default"
+        "simulation.dt" = 1e-3
+        "simulation.duration" = 2.0
+        [[param]]
+        key = "initial.attitude"
+        dist = "bounded_angle"
+        max_deg = 90
+        [success]
+        max_final_error_deg = 5.0
+    """, source="mine")
+    summary = sw.run(spec, tmp_path / "sweep", workers=2, report=False, stream=open(__import__("os").devnull, "w"))
+    assert summary["success_rate"] == 1.0
+    suite = tmp_path / "suite.toml"
+    suite.write_text(f"""
+        name = "mine"
+        [[controller]]
+        label = "mine"
+        type = "{path}"
+        [[controller]]
+        label = "builtin"
+        type = "geometric_pd"
+        [[scenario]]
+        name = "paper"
+        overrides = {{ "simulation.duration" = 2.0, "simulation.dt" = 1e-3 }}
+    """)
+    rows = run_suite(load_suite(suite), tmp_path / "cmp", progress=False)
+    mine, builtin = (next(r for r in rows if r["controller"] == label) for label in ("mine", "builtin"))
+    assert mine["status"] == builtin["status"] == "ok"
+    assert mine["settling_time"] == pytest.approx(builtin["settling_time"], rel=1e-9)

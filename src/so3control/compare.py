@@ -34,7 +34,7 @@ from pathlib import Path
 
 from so3control import _files
 from so3control import scenario as sc
-from so3control.controllers import CONTROLLERS
+from so3control.controllers import controller_class
 from so3control.exceptions import InputError, check_keys, suggest
 from so3control.progress import Progress
 
@@ -93,8 +93,10 @@ def suite_from_dict(raw: dict, base_dir: Path, source: str) -> Suite:
     specs = []
     for i, c in enumerate(ctrls):
         check_keys(f"controller[{i}].", c, CONTROLLER_KEYS)
-        if c.get("type") not in CONTROLLERS:
-            raise InputError(f"`controller[{i}].type` is {c.get('type')!r}" + suggest(c.get("type"), CONTROLLERS))
+        try:
+            controller_class(c.get("type"))  # a registry name, 'module:Class' or 'file.py:Class'
+        except InputError as e:
+            raise InputError(f"`controller[{i}].type`: {e}") from None
         label = c.get("label") or "/".join(x for x in (c["type"], c.get("preset")) if x)
         only = c.get("only")
         specs.append(ControllerSpec(label, c["type"], c.get("preset"), dict(c.get("gains", {})),
@@ -270,7 +272,7 @@ def _report(suite: Suite, rows: list[dict], elapsed: float) -> str:
             lines.append(f"- {r['controller']}: {_fmt(r['settling_time'])} s ({_fmt(ratio)} × the paper's controller)")
     lines += ["", "Sources of the defaults:", ""]
     for c in suite.controllers:
-        cls = CONTROLLERS[c.type]
+        cls = controller_class(c.type)
         extra = f"; here with {', '.join(f'{k} = {v:g}' for k, v in c.gains.items())}" if c.gains else ""
         lines.append(f"- {c.label} (`{c.type}`, preset `{c.preset or cls.DEFAULT_PRESET}`): {cls.GAINS_SOURCE}{extra}.")
     lines += ["", "Notes:", "",
