@@ -74,7 +74,8 @@ def main() -> None:
     print(f"ratio:        {fast['rate'] / c_rate:12.2f}  (target >= 0.85)")
     print(f"user PD (examples/my_pd.py): {u_rate:12,.0f} steps/s; built-in geometric_pd {b_rate:12,.0f}; "
           f"ratio {u_rate / b_rate:.3f} (target within 5 %)")
-    print(f"uncompiled (same source): {slow['rate']:10,.0f} steps/s; compiled/uncompiled {fast['rate'] / slow['rate']:,.0f} x")
+    print(f"uncompiled (same source): {slow['rate']:10,.0f} steps/s; "
+          f"compiled/uncompiled {fast['rate'] / slow['rate']:,.0f} x")
     print(f"fresh process, kernel on disk: import {fast['import']:.2f} s, first call {fast['first_call']:.2f} s "
           f"(target < 1 s)")
 

@@ -11,8 +11,7 @@ R maps body to inertial, Omega is the body rate [rad/s], the torque is in N·m, 
 
 import dataclasses
 
-from so3control import jit
-from so3control import la
+from so3control import jit, la
 from so3control.controllers import Controller, Gains
 
 

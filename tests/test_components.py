@@ -11,11 +11,20 @@ import numpy as np
 import pytest
 
 from so3control import (
-    ConstantAttitude, Disturbance, EulerZYXProfile, GeometricPD, Reference, SineTerm, Sinusoid, jit, la,
-    make_controller, simulate,
+    ConstantAttitude,
+    Disturbance,
+    EulerZYXProfile,
+    GeometricPD,
+    Reference,
+    SineTerm,
+    Sinusoid,
+    jit,
+    la,
+    make_controller,
+    simulate,
 )
 from so3control import scenario as sc
-from so3control.controllers import CONTROLLERS, Controller, Gains, controller_class
+from so3control.controllers import CONTROLLERS, Gains, controller_class
 from so3control.exceptions import InputError
 from so3control.so3 import R_from_euler_zyx, exp
 
@@ -82,7 +91,10 @@ class ReversedPD(GeometricPD):
     GainsType = ReversedPDGains
 
 
-def run(controller, reference=ConstantAttitude(R_from_euler_zyx(np.radians([30, 10, -20])))):
+TARGET = ConstantAttitude(R_from_euler_zyx(np.radians([30, 10, -20])))
+
+
+def run(controller, reference=TARGET):
     return simulate(controller, reference, Sinusoid(0.1, 0.5, onset=1.0), J=J, R0=R0, Omega0=[0.2, -0.1, 0.3],
                     dt=1e-3, duration=3.0, log_interval=1e-2)
 

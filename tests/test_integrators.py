@@ -1,11 +1,10 @@
 """The integrators' measured convergence order matches the declared one; R stays on SO(3)."""
 
 import numpy as np
-
-from so3control.simulator import COLUMNS
 import pytest
 
 from so3control import ConstantAttitude, EulerZYXProfile, GeometricPD, SineTerm, Sinusoid, simulate, so3
+from so3control.simulator import COLUMNS
 
 J = np.array([[0.1, 0.01, 0.0], [0.01, 0.12, 0.005], [0.0, 0.005, 0.15]])  # not diagonal on purpose
 REF = EulerZYXProfile([0.3, 0.1, -0.2], [0.5, 0.0, 0.2],

@@ -10,7 +10,15 @@ import pyarrow.parquet as pq
 import pytest
 
 from so3control import (
-    ConstantAttitude, Constant, GeometricPD, GeometricPID, OpenLoop, QuadXMixer, Sinusoid, make_controller, simulate,
+    Constant,
+    ConstantAttitude,
+    GeometricPD,
+    GeometricPID,
+    OpenLoop,
+    QuadXMixer,
+    Sinusoid,
+    make_controller,
+    simulate,
 )
 from so3control.metrics import log_metrics
 from so3control.results import STATUSES

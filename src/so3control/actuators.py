@@ -107,7 +107,7 @@ class Actuator:
     def params(self):
         return 0.0
 
-    def initial_state(self, tau0=np.zeros(3)) -> np.ndarray:
+    def initial_state(self, tau0=(0.0, 0.0, 0.0)) -> np.ndarray:
         return np.zeros(self.state_size)
 
     def applied(self, tau_cmd, w=None) -> np.ndarray:
@@ -132,7 +132,8 @@ class TorqueSaturation(Actuator):
         a = finite_array("actuators.tau_max", self.tau_max)
         a = np.full(3, float(a)) if a.shape == () else a
         if a.shape != (3,) or np.any(a <= 0):
-            raise InputError(f"`actuators.tau_max` must be a positive number or 3 positive numbers [N·m], got {self.tau_max!r}")
+            raise InputError("`actuators.tau_max` must be a positive number or 3 positive numbers [N·m], "
+                             f"got {self.tau_max!r}")
         object.__setattr__(self, "tau_max", a)
 
     def params(self):
@@ -192,7 +193,7 @@ class QuadXMixer(Actuator):
                                [self.collective_thrust, self.thrust_min, self.thrust_max,
                                 self.thrust_coefficient, self.motor_time_constant]])
 
-    def initial_state(self, tau0=np.zeros(3)) -> np.ndarray:
+    def initial_state(self, tau0=(0.0, 0.0, 0.0)) -> np.ndarray:
         """Rotor speeds [rad/s] settled at the command (F, tau0)."""
         if self.state_size == 0:
             return np.zeros(0)

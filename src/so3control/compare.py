@@ -35,7 +35,7 @@ from pathlib import Path
 from so3control import _files
 from so3control import scenario as sc
 from so3control.controllers import controller_class
-from so3control.exceptions import InputError, check_keys, suggest
+from so3control.exceptions import InputError, check_keys
 from so3control.progress import Progress
 
 SUITE_KEYS = {"name", "description", "controller", "scenario"}

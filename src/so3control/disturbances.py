@@ -266,7 +266,8 @@ class Gust(Term):
         return x
 
     def row(self):
-        return np.array([GUST, self.onset, *self.std, self.spacing, 0.0, 0.0, self.cutoff, 0.0, 0.0, 0.0])  # 6, 7: offset, n
+        # columns 6, 7: the offset and number of its samples in the series, set by pack()
+        return np.array([GUST, self.onset, *self.std, self.spacing, 0.0, 0.0, self.cutoff, 0.0, 0.0, 0.0])
 
 
 @dataclass(frozen=True)

@@ -209,8 +209,8 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         step += n
     diverged = status != 0
     message = "completed" if not diverged else f"diverged at t = {t_end:.6g} s"
-    info = {"dt": dt, "duration": n_steps * dt, "steps": n_steps, "method": settings.method, "control": settings.control,
-            "kernel": k.__name__}
+    info = {"dt": dt, "duration": n_steps * dt, "steps": n_steps, "method": settings.method,
+            "control": settings.control, "kernel": k.__name__}
     if sampled:
         info["control_period"] = T_ctrl
     m = metrics.tolist()

@@ -21,7 +21,6 @@ from so3control.controllers.super_twisting import SuperTwisting
 from so3control.exceptions import InputError, suggest
 
 
-
 def _discover() -> dict[str, type[Controller]]:
     found = {}
     for info in pkgutil.iter_modules(__path__):

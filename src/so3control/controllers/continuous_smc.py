@@ -37,7 +37,6 @@ from so3control.differentiator import levant, levant_constants
 from so3control.exceptions import InputError, warn
 
 
-
 @jit
 def f_s_t(R, Omega, R_d, Omega_d, dOmega_d, J, k1):
     """f_s = (k1/2) Ξ e_Omega − Omega × J Omega + J (hat(Omega) R_c Omega_d − R_c dOmega_d) (11)."""

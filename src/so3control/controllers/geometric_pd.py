@@ -18,7 +18,6 @@ from so3control.attitude_error import e_Omega_t, e_R_t, feedforward_t
 from so3control.controllers.base import Controller, Gains
 
 
-
 @jit
 def pd_torque_t(R, Omega, R_d, Omega_d, dOmega_d, J, k_R, k_Omega):
     """The PD law above [N·m]."""

@@ -33,7 +33,6 @@ from so3control.controllers import geometric_pd
 from so3control.controllers.base import Controller, Gains
 
 
-
 @jit
 def clamp(x, bound):
     """x clamped to [−bound, bound]."""

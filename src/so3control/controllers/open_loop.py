@@ -13,7 +13,6 @@ from so3control._jit import jit
 from so3control.controllers.base import Controller, Gains
 
 
-
 @jit
 def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
     return (p.tau_x, p.tau_y, p.tau_z)

@@ -35,7 +35,6 @@ from so3control.controllers.base import Controller, Gains
 from so3control.exceptions import InputError
 
 
-
 @jit
 def sliding_variable_t(R, Omega, R_d, Omega_d, lam):
     """s = e_Omega + lam e_R [rad/s], and e_Omega (needed for de_R/dt)."""

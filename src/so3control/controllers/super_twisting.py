@@ -28,7 +28,6 @@ from so3control.controllers.base import Controller, Gains
 from so3control.controllers.sliding_mode import equivalent_torque_t, sliding_variable_t
 
 
-
 @jit
 def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
     """Torque [N·m]; dv/dt into dc[0:3]; d̄ = −J v into aux[3:6] (no dtau/dt: sig(s, ½) has no
