@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tomllib
 from importlib import resources
 from pathlib import Path
 
@@ -32,3 +33,11 @@ def read(path_or_name, package: str, what: str) -> tuple[str, str, Path | None]:
         raise InputError(f"{what} file {str(p)!r} not found; built-in: {', '.join(builtin_names(package))}") from None
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(f"cannot read {what} file {str(p)!r}: {e}") from None
+
+
+def parse_toml(text: str, source: str) -> dict:
+    """The TOML ``text`` as a dict, or an InputError naming ``source`` and where the syntax breaks."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{source} is not valid TOML: {e}") from None

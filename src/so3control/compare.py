@@ -27,7 +27,6 @@ from __future__ import annotations
 import csv
 import math
 import time
-import tomllib
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -137,10 +136,7 @@ def builtin_suites() -> list[str]:
 def load_suite(path_or_name) -> Suite:
     """A suite from a TOML file, or a built-in suite by name."""
     text, source, folder = _files.read(path_or_name, "so3control.suites", "suite")
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{source} is not valid TOML: {e}") from None
+    raw = _files.parse_toml(text, source)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # scenario warnings are shown when the scenario runs
         return suite_from_dict(raw, folder or Path("."), source)

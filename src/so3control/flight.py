@@ -422,10 +422,7 @@ def builtin_text(name: str) -> str:
 
 
 def loads(text: str, source: str = "<string>") -> Flight:
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{source} is not valid TOML: {e}") from None
+    raw = _files.parse_toml(text, source)
     return from_dict(raw, source)
 
 

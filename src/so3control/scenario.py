@@ -53,7 +53,6 @@ from __future__ import annotations
 import copy
 import json
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -623,10 +622,7 @@ def _actuator(sec: dict):
 
 
 def loads(text: str, source: str = "<string>") -> Scenario:
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{source} is not valid TOML: {e}") from None
+    raw = _files.parse_toml(text, source)
     return from_dict(raw, source)
 
 

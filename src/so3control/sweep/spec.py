@@ -14,7 +14,6 @@ import difflib
 import hashlib
 import json
 import math
-import tomllib
 import warnings
 from pathlib import Path
 
@@ -595,10 +594,7 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -
 
 
 def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> Sweep:
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{source} is not valid TOML: {e}") from None
+    raw = _files.parse_toml(text, source)
     return from_dict(raw, source, base_dir)
 
 
