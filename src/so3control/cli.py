@@ -6,6 +6,7 @@
     so3control reproduce [--out DIR]      the paper's simulation with both presets, and report.md
     so3control compare SUITE --out DIR    controllers × scenarios: results.csv, report.md, plots
     so3control sweep SPEC --out DIR       Monte Carlo / grid sweep (resumable; --trial K, --scheduler)
+    so3control tune SPEC --out DIR        tune a controller's gains (resumable; --trials, --workers, --scheduler)
 
 Known errors (bad input) print one line and exit 2; a diverged simulation exits 1 after writing
 what it computed; anything else keeps its traceback.
@@ -134,14 +135,29 @@ def cmd_sweep(args) -> int:
                    chunk_size=args.chunk_size, plots=not args.no_plots)
 
 
+def cmd_tune(args) -> int:
+    from so3control.tune import command
+
+    writable_out(args.out)
+    return command(args.spec, out=args.out, trials=args.trials, workers=args.workers, scheduler=args.scheduler,
+                   plots=not args.no_plots)
+
+
 def cmd_compare(args) -> int:
     from so3control.compare import load_suite, run_suite
 
     suite = load_suite(args.suite)
+    tuned = None
+    if args.tuned:
+        from so3control.tune import apply_tuned
+
+        suite, labels = apply_tuned(suite, args.tuned)
+        tuned = (str(args.tuned), labels)
+        print(f"gains tuned in {args.tuned}: {', '.join(labels)}")
     out = writable_out(args.out)
     n = len(list(suite.runs()))
     print(f"suite {suite.name}: {len(suite.controllers)} controllers × {len(suite.scenarios)} scenarios, {n} runs")
-    rows = run_suite(suite, out, progress=not args.no_progress)
+    rows = run_suite(suite, out, progress=not args.no_progress, tuned=tuned)
     bad = [r for r in rows if r["status"] != "ok"]
     print(f"wrote {out}/results.csv, {out}/report.md and plots" + (f"; {len(bad)} run(s) diverged" if bad else ""))
     return 0
@@ -172,6 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("suite", help="a suite .toml file or a built-in suite name")
     s.add_argument("--out", required=True, help="output directory")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument("--tuned", metavar="DIR", help="use the gains of a `so3control tune` output directory")
     s.set_defaults(func=cmd_compare)
 
     s = sub.add_parser("reproduce", help="reproduce the paper's simulation and test its claims")
@@ -188,6 +205,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--chunk-size", type=int, metavar="N", help="trials per saved chunk (default: automatic)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.set_defaults(func=cmd_sweep)
+
+    s = sub.add_parser("tune", help="tune a controller's gains on scenarios with robustness draws (resumable)")
+    s.add_argument("spec", help="a tuning .toml file or a built-in spec name (e.g. paper_differentiator)")
+    s.add_argument("--out", required=True, help="results directory (rerun the same command to resume)")
+    s.add_argument("--trials", type=int, metavar="N", help="candidates per controller (default: the spec's)")
+    s.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: all cores)")
+    s.add_argument("--scheduler", metavar="ADDRESS", help="evaluate the candidates on this Dask scheduler")
+    s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    s.set_defaults(func=cmd_tune)
     return p
 
 

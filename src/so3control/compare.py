@@ -179,8 +179,10 @@ def measure(res, scen: sc.Scenario) -> dict:
     return row
 
 
-def run_suite(suite: Suite, out_dir, progress=True) -> list[dict]:
-    """Run every controller × scenario; write results.csv, report.md and plots into out_dir."""
+def run_suite(suite: Suite, out_dir, progress=True, tuned=None) -> list[dict]:
+    """Run every controller × scenario; write results.csv, report.md and plots into out_dir.
+
+    tuned: (tuning directory, labels of the controllers whose gains come from it), for the report."""
     from so3control.plotting import overlay
 
     out = Path(out_dir)
@@ -207,7 +209,7 @@ def run_suite(suite: Suite, out_dir, progress=True) -> list[dict]:
         overlay(results, out / f"{label}_error.png", title=f"{label}: attitude error angle")
         overlay(results, out / f"{label}_torque.png", quantity="tau", ylabel="|τ| [N·m]", log=False,
                 title=f"{label}: commanded torque")
-    (out / "report.md").write_text(_report(suite, rows, elapsed))
+    (out / "report.md").write_text(_report(suite, rows, elapsed, tuned))
     return rows
 
 
@@ -231,7 +233,7 @@ def _fmt(v) -> str:
     return f"{v:.3g}" if 1e-3 <= abs(v) < 1e5 else f"{v:.2e}"
 
 
-def _report(suite: Suite, rows: list[dict], elapsed: float) -> str:
+def _report(suite: Suite, rows: list[dict], elapsed: float, tuned=None) -> str:
     lines = [f"# Comparison suite `{suite.name}`", "", " ".join(suite.description.split()), "",
              f"{len(rows)} runs in {elapsed:.1f} s. Every metric is better when smaller; the best value of each "
              "column in a scenario is in **bold** (— : not defined for that controller or scenario).", ""]
@@ -257,10 +259,15 @@ def _report(suite: Suite, rows: list[dict], elapsed: float) -> str:
                 cells.append(f"**{txt}**" if best[col] is not None and r[col] == best[col] else txt)
             lines.append(f"| {r['controller']} | {r['status']} | " + " | ".join(cells) + " |")
         lines.append(f"\n![{s.label} error]({s.label}_error.png) ![{s.label} torque]({s.label}_torque.png)")
-    lines += ["", "## How the gains were chosen", "",
-              "Every controller runs with its default gains, the same in every scenario (no per-scenario tuning). "
-              "Defaults were set so that each settles the paper's 38.2° step in a comparable time; where a "
-              "scenario named `paper` is in the suite, its settling times are:", ""]
+    lines += ["", "## How the gains were chosen", ""]
+    if tuned:
+        lines += [f"**Tuned gains**: the gains of {', '.join(tuned[1])} come from `so3control tune` in `{tuned[0]}` "
+                  f"(its `best.toml`, `report.md`: one objective and one budget for every controller tuned); the "
+                  "others keep their defaults. The gains are the same in every scenario.", ""]
+    else:
+        lines += ["Every controller runs with its default gains, the same in every scenario (no per-scenario "
+                  "tuning). Defaults were set so that each settles the paper's 38.2° step in a comparable time."]
+    lines += ["Where a scenario named `paper` is in the suite, its settling times are:", ""]
     ref = [r for r in rows if r["scenario"] == "paper"]
     if ref:
         base = next((r["settling_time"] for r in ref if r["controller"].startswith("paper")), ref[0]["settling_time"])

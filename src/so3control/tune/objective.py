@@ -1,0 +1,195 @@
+"""What a candidate is scored by: metrics per sample, aggregated over the samples by a statistic,
+and the constraints it must meet.
+
+Metrics are the simulator's per-run metrics (``simulator.METRIC_NAMES``) and three computed here
+from a decimated log (run only when a spec asks for them):
+
+    dhat_error_rms             RMS(d̄ − d) after the onset + 2 s [N·m] (the estimate's settled error)
+    dhat_error_ratio           dhat_error_rms / RMS(d) over the same window [-] (claim 4's measure)
+    rotor_saturation_fraction  share of the logged commanded torques that a quadrotor mixer cannot
+                               give without clipping a rotor [-] (0 for other actuators)
+
+Statistics over the samples (``STATISTICS``): mean, median, max, min, std, and quantiles written
+``q90`` (the 0.90 quantile) or ``q99.5``. A sample on which a metric is undefined (NaN: a run that
+never settled, a diverged one) makes every statistic of it undefined: the candidate is infeasible.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+
+import numpy as np
+
+from so3control.exceptions import InputError, check_keys, suggest
+from so3control.simulator import METRIC_NAMES
+
+LOG_METRICS = ("dhat_error_rms", "dhat_error_ratio", "rotor_saturation_fraction")
+ALL_METRICS = tuple(METRIC_NAMES) + LOG_METRICS
+ESTIMATE_DELAY = 2.0  # [s] after the onset before the estimate is scored (claim 4 uses 12 s = onset + 2 s)
+STATISTICS = ("mean", "median", "max", "min", "std", "qNN")
+_Q = re.compile(r"^q(\d+(\.\d+)?)$")
+DIRECTIONS = ("minimize", "maximize")
+OBJECTIVE_KEYS = ("metric", "statistic", "direction")
+CONSTRAINT_KEYS = ("metric", "statistic", "max", "min")
+CONSTRAINTS_KEYS = ("no_divergence", "max_peak_torque", "max_settling_time", "no_rotor_saturation")
+
+
+def check_statistic(where: str, name) -> str:
+    if not isinstance(name, str):
+        raise InputError(f"`{where}` must be a statistic name ({', '.join(STATISTICS)}), got {name!r}")
+    m = _Q.match(name)
+    if m:
+        if not 0.0 <= float(m.group(1)) <= 100.0:
+            raise InputError(f"`{where}` = {name!r}: a quantile qNN needs 0 ≤ NN ≤ 100 (e.g. q90)")
+        return name
+    if name not in STATISTICS[:-1]:
+        raise InputError(f"`{where}` = {name!r} is not a statistic" + suggest(name, STATISTICS[:-1] + ("q90",)))
+    return name
+
+
+def check_metric(where: str, name) -> str:
+    if not isinstance(name, str) or name not in ALL_METRICS:
+        raise InputError(f"`{where}` = {name!r} is not a metric" + suggest(name, ALL_METRICS))
+    return name
+
+
+def aggregate(values, statistic: str) -> float:
+    """The statistic of a metric's values over the samples; NaN when any value is NaN."""
+    x = np.asarray(values, float)
+    if x.size == 0 or not np.all(np.isfinite(x)):
+        return math.nan
+    m = _Q.match(statistic)
+    if m:
+        return float(np.quantile(x, float(m.group(1)) / 100.0))
+    return float({"mean": np.mean, "median": np.median, "max": np.max, "min": np.min, "std": np.std}[statistic](x))
+
+
+@dataclasses.dataclass(frozen=True)
+class Objective:
+    metric: str
+    statistic: str = "mean"
+    direction: str = "minimize"
+
+    @property
+    def label(self) -> str:
+        return f"{self.statistic}({self.metric})"
+
+
+@dataclasses.dataclass(frozen=True)
+class Constraint:
+    """statistic(metric) ≤ upper (or ≥ lower)."""
+
+    metric: str
+    statistic: str
+    upper: float = math.inf
+    lower: float = -math.inf
+    name: str = ""
+
+    @property
+    def label(self) -> str:
+        bound = f"≤ {self.upper:g}" if math.isfinite(self.upper) else f"≥ {self.lower:g}"
+        return self.name or f"{self.statistic}({self.metric}) {bound}"
+
+    def violation(self, value: float) -> float:
+        """0 when met, else how far it is violated (inf when undefined)."""
+        if not math.isfinite(value):
+            return math.inf
+        return max(0.0, value - self.upper, self.lower - value)
+
+
+def parse_objectives(raw) -> tuple[Objective, ...]:
+    if raw is None:
+        raise InputError("the spec needs an [[objective]] (metric = ..., statistic = \"mean\")")
+    if isinstance(raw, dict):
+        raw = [raw]
+    if not isinstance(raw, list) or not raw:
+        raise InputError("`objective` must be a table or a list of tables ([[objective]])")
+    out = []
+    for i, o in enumerate(raw):
+        w = f"objective[{i}]"
+        check_keys(f"{w}.", o, OBJECTIVE_KEYS)
+        if "metric" not in o:
+            raise InputError(f"`{w}` needs `metric` (e.g. \"rms_error_deg\")")
+        d = o.get("direction", "minimize")
+        if d not in DIRECTIONS:
+            raise InputError(f"`{w}.direction` = {d!r}" + suggest(d, DIRECTIONS))
+        out.append(Objective(check_metric(f"{w}.metric", o["metric"]),
+                             check_statistic(f"{w}.statistic", o.get("statistic", "mean")), d))
+    labels = [o.label for o in out]
+    if len(set(labels)) != len(labels):
+        raise InputError(f"objectives repeat: {labels}; give each once")
+    return tuple(out)
+
+
+def parse_constraints(named: dict, general) -> tuple[bool, tuple[Constraint, ...]]:
+    """(no_divergence, constraints) from ``[constraints]`` and ``[[constraint]]``."""
+    check_keys("constraints.", named, CONSTRAINTS_KEYS)
+    no_div = named.get("no_divergence", True)
+    if not isinstance(no_div, bool):
+        raise InputError(f"`constraints.no_divergence` must be true or false, got {no_div!r}")
+    out = []
+
+    def bound(where, v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise InputError(f"`{where}` must be a positive number, got {v!r}")
+        return float(v)
+
+    if "max_peak_torque" in named:
+        out.append(Constraint("max_abs_tau", "max", bound("constraints.max_peak_torque", named["max_peak_torque"]),
+                              name=f"peak torque ≤ {named['max_peak_torque']:g} N·m on every sample"))
+    if "max_settling_time" in named:
+        out.append(Constraint("settling_time", "max",
+                              bound("constraints.max_settling_time", named["max_settling_time"]),
+                              name=f"settling time ≤ {named['max_settling_time']:g} s on every sample"))
+    sat = named.get("no_rotor_saturation", False)
+    if not isinstance(sat, bool):
+        raise InputError(f"`constraints.no_rotor_saturation` must be true or false, got {sat!r}")
+    if sat:
+        out.append(Constraint("rotor_saturation_fraction", "max", 0.0, name="no rotor saturation on any sample"))
+    if isinstance(general, dict):
+        general = [general]
+    for i, c in enumerate(general or []):
+        w = f"constraint[{i}]"
+        check_keys(f"{w}.", c, CONSTRAINT_KEYS)
+        if "metric" not in c or ("max" in c) == ("min" in c):
+            raise InputError(f"`{w}` needs `metric` and one of `max`, `min`")
+        metric = check_metric(f"{w}.metric", c["metric"])
+        stat = check_statistic(f"{w}.statistic", c.get("statistic", "max"))
+        v = c.get("max", c.get("min"))
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise InputError(f"`{w}` bound must be a finite number, got {v!r}")
+        out.append(Constraint(metric, stat, upper=float(v)) if "max" in c else Constraint(metric, stat, lower=float(v)))
+    return no_div, tuple(out)
+
+
+# -- metrics from a decimated log ---------------------------------------------------------------
+
+
+def log_metrics(res, scen) -> dict[str, float]:
+    """``LOG_METRICS`` of one run with a log (see the module docstring)."""
+    from so3control import metrics as M
+    from so3control.actuators import QuadXMixer
+
+    out = {m: math.nan for m in LOG_METRICS}
+    onset = scen.disturbance_onset
+    if onset is not None and res.success:
+        window = (onset + ESTIMATE_DELAY, None)
+        if res.t[-1] > window[0]:
+            err = M.estimation_error_rms(res.t, res.d, res.dhat, window)
+            d_rms = M.rms(res.t, res.d, window)
+            out["dhat_error_rms"] = float(err)
+            out["dhat_error_ratio"] = float(err / d_rms) if d_rms > 0 else math.nan
+    act = scen.actuator
+    if isinstance(act, QuadXMixer):
+        Minv = np.linalg.inv(act.mixer_matrix)
+        tau = np.asarray(res.tau, float)
+        ok = np.all(np.isfinite(tau), axis=1)
+        u = np.column_stack([np.full(len(tau), act.collective_thrust), tau])
+        f = u[ok] @ Minv.T
+        clipped = np.any((f < act.thrust_min - 1e-12) | (f > act.thrust_max + 1e-12), axis=1)
+        out["rotor_saturation_fraction"] = float(clipped.mean()) if len(clipped) else math.nan
+    else:
+        out["rotor_saturation_fraction"] = 0.0
+    return out

@@ -1,0 +1,185 @@
+"""The results directory of a tuning run and the Optuna studies in it.
+
+    DIR/tune.json       the normalized spec and its digest; a different spec is refused
+    DIR/.lock           held by the one process that runs the study
+    DIR/study.db        the Optuna studies (SQLite), one per tuned controller, named by its label
+
+Every candidate is told to its study as soon as its batch is scored (SQLite commits each write),
+so a run killed at any moment (kill -9 included) loses at most the batch being evaluated. Its
+candidates were asked already; they are found RUNNING when the same command starts again and are
+evaluated first, with the parameters they were asked with.
+
+The sampler is made afresh, seeded by ``SeedSequence(seed, spawn_key=(n,))``, before trial n is
+asked (the first ``search.startup_trials`` are random draws keyed by trial and gain, whatever the
+order of asking): every proposal is a function of the spec and of the trials told before it, so a resumed
+study proposes what the uninterrupted one would have, and the study does not depend on how many
+workers evaluate the candidates (a fixed batch is asked, its results are told in ask order).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+
+from so3control.exceptions import InputError, warn
+from so3control.sweep.sampling import trial_seed
+from so3control.sweep.storage import _first_difference, atomic_write_bytes
+from so3control.tune.spec import FORMAT, StudySpec, Tune
+
+PENALTY = 1e9  # the value told for a candidate that is infeasible, diverged or invalid
+
+
+def keyed_random_sampler(seed: int, number: int):
+    """A random sampler whose draw for (trial ``number``, parameter name) depends on nothing else,
+    not on the order in which the parameters are asked: a trial whose asking was cut short by a
+    kill is completed on resume with the values the uninterrupted run gave it."""
+    import zlib
+
+    import numpy as np
+    import optuna
+    from optuna.distributions import FloatDistribution, IntDistribution
+
+    class KeyedRandomSampler(optuna.samplers.BaseSampler):
+        def infer_relative_search_space(self, study, trial):
+            return {}
+
+        def sample_relative(self, study, trial, search_space):
+            return {}
+
+        def sample_independent(self, study, trial, name, dist):
+            u = np.random.default_rng([seed, number, zlib.crc32(name.encode())]).random()
+            if isinstance(dist, IntDistribution):
+                if dist.log:
+                    v = math.exp(math.log(dist.low - 0.5 + 1e-9) + u * (math.log(dist.high + 0.5) - math.log(dist.low - 0.5 + 1e-9)))
+                    return int(min(max(round(v), dist.low), dist.high))
+                return int(dist.low + min(int(u * (dist.high - dist.low + 1)), dist.high - dist.low))
+            if isinstance(dist, FloatDistribution):
+                if dist.log:
+                    return float(math.exp(math.log(dist.low) + u * (math.log(dist.high) - math.log(dist.low))))
+                return float(dist.low + u * (dist.high - dist.low))
+            raise TypeError(f"unsupported distribution {dist!r}")
+
+    return KeyedRandomSampler()
+
+
+def sampler_for(tune: Tune, number: int, start: dict | None):
+    """The sampler that proposes trial ``number``: keyed random draws for the first
+    ``search.startup_trials``, then the spec's sampler, seeded by the trial number."""
+    import optuna
+
+    seed = trial_seed(tune.seed, number) % 2**32
+    if number < tune.startup_trials or tune.sampler == "random":
+        return keyed_random_sampler(tune.seed, number)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # experimental-feature notices (multivariate TPE)
+        if tune.sampler == "tpe":
+            return optuna.samplers.TPESampler(seed=seed, n_startup_trials=1, multivariate=True)
+        if tune.sampler == "motpe":
+            return optuna.samplers.TPESampler(seed=seed, n_startup_trials=1)
+        if tune.sampler == "cmaes":
+            return optuna.samplers.CmaEsSampler(seed=seed, n_startup_trials=0, x0=start,
+                                                popsize=max(tune.batch, 4))
+        if tune.sampler == "nsga2":
+            return optuna.samplers.NSGAIISampler(seed=seed, population_size=max(2 * tune.batch, 4))
+    raise AssertionError(tune.sampler)
+
+
+class TuneDir:
+    """DIR of one tuning run: the manifest, the lock and the studies."""
+
+    def __init__(self, out, tune: Tune):
+        self.out = Path(out)
+        self.tune = tune
+        self.manifest_path = self.out / "tune.json"
+        self.db_path = self.out / "study.db"
+        self._lock = None
+
+    @property
+    def storage_url(self) -> str:
+        return f"sqlite:///{self.db_path.resolve()}"
+
+    def open(self, spec_arg: str) -> bool:
+        """Create or check DIR (refusing another spec's study) and lock it. True when resuming."""
+        from so3control import __version__
+        from so3control._jit import _SOURCE_HASH
+
+        if self.out.exists() and not self.out.is_dir():
+            raise InputError(f"--out {str(self.out)!r} is a file; give a directory")
+        if self.out.is_dir() and any(self.out.iterdir()) and not self.manifest_path.exists():
+            raise InputError(f"--out {str(self.out)!r} exists and is not a tuning directory (no tune.json); "
+                             "give a new or empty directory")
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._acquire_lock()
+        digest = self.tune.digest
+        if self.manifest_path.exists():
+            try:
+                old = json.loads(self.manifest_path.read_text())
+            except (OSError, ValueError) as e:
+                raise InputError(f"{self.manifest_path} is unreadable ({e}); use a new --out directory") from None
+            if old.get("digest") != digest:
+                what = []
+                if old.get("format") != FORMAT:
+                    what.append(f"it was written in format {old.get('format')}, this is {FORMAT}")
+                if old.get("version") != __version__:
+                    what.append(f"it was made by so3control {old.get('version')}, this is {__version__}")
+                diff = _first_difference(old.get("spec"), json.loads(json.dumps(self.tune.normalized(), default=str)))
+                if diff:
+                    what.append(f"the spec differs at `{diff}`")
+                self.close()
+                raise InputError(
+                    f"{self.out} holds the study of a different tuning spec ({'; '.join(what) or 'digest differs'}); "
+                    f"refusing to resume it: use a new --out directory, or delete {self.out} to start over")
+            if old.get("source_hash") != _SOURCE_HASH.hex():
+                warn(f"the package's source changed since this study started in {self.out}; "
+                     "the remaining candidates run the current code")
+            return True
+        manifest = {"format": FORMAT, "digest": digest, "version": __version__, "source_hash": _SOURCE_HASH.hex(),
+                    "name": self.tune.name, "spec_arg": spec_arg, "spec": self.tune.normalized()}
+        atomic_write_bytes(self.manifest_path, (json.dumps(manifest, indent=1, default=str) + "\n").encode())
+        return False
+
+    def _acquire_lock(self) -> None:
+        import fcntl
+
+        f = open(self.out / ".lock", "a+")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            raise InputError(f"{self.out} is in use by another running tuning; wait for it or use another --out") \
+                from None
+        self._lock = f
+
+    def close(self) -> None:
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
+
+    def study(self, st: StudySpec, create: bool = True):
+        """The Optuna study of one controller (created, with the starting point enqueued first, when new)."""
+        import optuna
+
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        directions = [o.direction for o in self.tune.objectives]
+        storage = optuna.storages.RDBStorage(self.storage_url, engine_kwargs={"connect_args": {"timeout": 60}})
+        names = optuna.get_all_study_names(storage)
+        if st.label in names:
+            return optuna.load_study(study_name=st.label, storage=storage)
+        if not create:
+            return None
+        study = optuna.create_study(study_name=st.label, storage=storage, directions=directions)
+        study.set_user_attr("digest", self.tune.digest)
+        start = st.space.start_params()
+        if start is not None:
+            study.enqueue_trial(start, user_attrs={"start": True})
+        return study
+
+
+def told(study) -> list:
+    """The trials told (complete or failed), by number."""
+    from optuna.trial import TrialState
+
+    return [t for t in study.get_trials(deepcopy=False) if t.state in (TrialState.COMPLETE, TrialState.FAIL)]
+

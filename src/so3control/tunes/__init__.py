@@ -1,0 +1,1 @@
+"""Built-in tuning specs (``so3control tune NAME``); the format is described in ``so3control.tune``."""
