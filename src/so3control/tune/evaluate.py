@@ -18,7 +18,8 @@ from so3control.simulator import METRIC_NAMES
 from so3control.tune.objective import ALL_METRICS, LOG_METRICS, aggregate, log_metrics
 from so3control.tune.spec import Tune, digest_of, from_normalized
 
-AGG_STATS = ("mean", "max")  # every metric's aggregates kept in the table, besides the objectives'
+AGG_STATS = ("mean", "max")
+LOG_INTERVAL = 0.01  # [s] of the decimated log the log metrics are computed from  # every metric's aggregates kept in the table, besides the objectives'
 
 # -- one run ------------------------------------------------------------------------------------
 
@@ -53,7 +54,8 @@ def run_sample(tune: Tune, digest: str, s: int, c: int, k: int, gains: dict) -> 
             warnings.simplefilter("ignore")
             scen = scen.with_overrides({f"controller.gains.{g}": v for g, v in gains.items()})
             n_steps = max(1, int(round(scen.duration / scen.dt)))
-            log_interval = scen.log_interval if tune.needs_log else n_steps * scen.dt
+            # the log metrics need a log, not a fine one: 100 Hz resolves the estimate's error
+            log_interval = scen.dt * max(1, round(LOG_INTERVAL / scen.dt)) if tune.needs_log else n_steps * scen.dt
             res = scen.run(log_interval=log_interval, **kw)
     except InputError as e:
         return {**row, "status": "invalid", "message": str(e)}
