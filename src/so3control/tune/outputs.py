@@ -184,7 +184,10 @@ def write_all(tune: Tune, rd, studies, evaluate, spec_arg: str, plots: bool = Tr
                                    "start": claims(tune, st, start_table)}
             o = tune.objectives[0]
             v = entry["validation"]
-            msg = f"{st.label}: best {o.label} = {best['objective'][0]:.4g} (candidate {best['number']})"
+            word = f"chosen ({len(front)}-point Pareto front)" if tune.multi else "best"
+            msg = (f"{st.label}: {word} " + ", ".join(f"{x.label} = {v:.4g}" for x, v in zip(tune.objectives,
+                                                                                          best["objective"]))
+                   + f" (candidate {best['number']})")
             if v:
                 msg += (f"; validation on {v['samples']} fresh samples: {_num(v['tuned']['objective'][0])} tuned vs "
                         f"{_num(v['start']['objective'][0])} start")

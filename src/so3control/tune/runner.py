@@ -205,11 +205,10 @@ def run(tune: Tune, out, *, workers: int | None = None, scheduler: str | None = 
         else:
             n_workers = workers or executors.cpu_count()
         where = f"Dask at {scheduler}" if scheduler else f"{n_workers} local worker(s)"
-        runs_per = sum(len(st.cases) for st in tune.studies) * tune.samples
+        n_scen = len({c.label for st in tune.studies for c in st.cases})
         print(f"tune {tune.name}: {len(tune.studies)} controller(s), {tune.trials} candidates each, "
-              f"{tune.samples} sample(s) × {runs_per // max(1, len(tune.studies) * tune.samples)} scenario(s) a "
-              f"candidate, batches of {tune.batch}, {tune.sampler}, on {where}" + (" (resuming)" if resumed else ""),
-              file=stream, flush=True)
+              f"{tune.samples} sample(s) of {n_scen} scenario(s) a candidate, batches of {tune.batch}, "
+              f"{tune.sampler}, on {where}" + (" (resuming)" if resumed else ""), file=stream, flush=True)
         evaluate = Evaluator(tune, n_workers, client, scheduler or "", scheduler_timeout)
         if client is None:
             ev.preload(tune)
@@ -223,6 +222,10 @@ def run(tune: Tune, out, *, workers: int | None = None, scheduler: str | None = 
             print(f"interrupted: the candidates told so far are saved in {rd.db_path}; run the same command to "
                   "resume", file=stream, flush=True)
             raise
+        except executors.ClusterError as e:
+            raise executors.ClusterError(f"{e}; the candidates told so far are saved in {rd.db_path}: run the same "
+                                         "command to resume (once the cluster works, or without --scheduler to run "
+                                         "here)") from None
         seconds = time.perf_counter() - t0
         summary = {"out": str(rd.out), "seconds": seconds, "runs": evaluate.runs,
                    "runs_per_s": evaluate.runs / evaluate.seconds if evaluate.seconds > 0 else math.nan,
