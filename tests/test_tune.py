@@ -228,3 +228,29 @@ def test_compare_tuned_uses_the_tuned_gains(tmp_path):
     pd = next(c for c in suite.controllers if c.label == "geometric PD")
     assert pd.gains["k_R"] == pytest.approx(s["results"][0]["best"]["gains"]["k_R"])
     assert not math.isnan(pd.gains["k_Omega"])
+
+
+@pytest.mark.parametrize("name", ["paper_differentiator", "crazyflie_attitude", "fair_standard"])
+def test_builtin_specs_load(name):
+    t = tune.load(name)
+    assert name in tune.builtin_names()
+    for st in t.studies:
+        assert st.space.start_params() is not None or st.space.preset == "paper"  # the printed k_c is outside
+
+
+def test_two_objectives_give_a_pareto_front(tmp_path):
+    text = SMALL.format(samples=2, metric="rms_error_deg", statistic="mean", trials=8).replace(
+        "[constraints]", "[[objective]]\nmetric = \"max_abs_tau\"\nstatistic = \"max\"\n\n[constraints]")
+    spec = tune.load(write_spec(tmp_path, text=text.replace("[search]", "[search]\nsampler = \"motpe\"")))
+    s = tune.run(spec, tmp_path / "out", workers=1, progress=False, plots=False)
+    (entry,) = s["results"]
+    front = {c["number"] for c in entry["front"]}
+    assert entry["best"]["number"] in front and "knee" in entry["rule"]
+    ok = [c for c in entry["candidates"] if c["status"] == "ok"]
+    for c in ok:  # nothing feasible dominates a front point
+        for f in entry["front"]:
+            assert not (c["objective"][0] < f["objective"][0] and c["objective"][1] < f["objective"][1])
+    import tomllib
+
+    points = tomllib.loads((tmp_path / "out" / "pareto.toml").read_text())["point"]
+    assert {p["candidate"] for p in points} == front and sum(p["chosen"] for p in points) == 1

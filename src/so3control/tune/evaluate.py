@@ -18,8 +18,8 @@ from so3control.simulator import METRIC_NAMES
 from so3control.tune.objective import ALL_METRICS, LOG_METRICS, aggregate, log_metrics
 from so3control.tune.spec import Tune, digest_of, from_normalized
 
-AGG_STATS = ("mean", "max")
-LOG_INTERVAL = 0.01  # [s] of the decimated log the log metrics are computed from  # every metric's aggregates kept in the table, besides the objectives'
+AGG_STATS = ("mean", "max")  # every metric's aggregates kept in the table, besides the objectives'
+LOG_INTERVAL = 0.01  # [s] of the decimated log the log metrics are computed from
 
 # -- one run ------------------------------------------------------------------------------------
 

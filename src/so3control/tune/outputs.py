@@ -182,7 +182,6 @@ def write_all(tune: Tune, rd, studies, evaluate, spec_arg: str, plots: bool = Tr
                 start_table = st.space.controller_table({})
                 entry["claims"] = {"tuned": claims(tune, st, entry["controller"]),
                                    "start": claims(tune, st, start_table)}
-            o = tune.objectives[0]
             v = entry["validation"]
             word = f"chosen ({len(front)}-point Pareto front)" if tune.multi else "best"
             msg = (f"{st.label}: {word} " + ", ".join(f"{x.label} = {v:.4g}" for x, v in zip(tune.objectives,
@@ -219,7 +218,7 @@ def _write_best(tune: Tune, out, results) -> None:
         if done:
             r = done[0]
             raw = scenario_with(r["study"], r["controller"])
-            raw["description"] = f"{raw.get('description', '')} Controller gains tuned by so3control tune ({tune.name})."
+            raw["description"] = f"{raw.get('description', '')} Gains tuned by so3control tune ({tune.name})."
             head.append("A whole scenario: `so3control run best.toml`, a sweep's `scenario = \"best.toml\"`, "
                         "`Scenario.load`, or its [controller] table in your own scenario.")
             atomic_write_bytes(out / "best.toml", _header(head) + tomli_w.dumps(raw).encode())

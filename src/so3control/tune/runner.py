@@ -99,7 +99,6 @@ def best_so_far(study, tune: Tune) -> float | None:
 
 def optimize(tune: Tune, rd: TuneDir, s: int, evaluate: Evaluator, progress: bool = True, stream=None) -> object:
     """Ask, evaluate and tell study s until ``tune.trials`` candidates are told; returns the study."""
-    import optuna
     from optuna.trial import TrialState
 
     st = tune.studies[s]
@@ -130,7 +129,7 @@ def optimize(tune: Tune, rd: TuneDir, s: int, evaluate: Evaluator, progress: boo
             batch = [resumed_trial(study, tune, t, dists, start) for t in running]
             while asked < end:
                 study.sampler = sampler_for(tune, asked, start)
-                with optuna_quiet():
+                with OptunaQuiet():
                     t = study.ask(dists)
                 batch.append((t, t.params))
                 asked += 1
@@ -157,7 +156,7 @@ def resumed_trial(study, tune: Tune, frozen, dists: dict, start):
     from optuna.distributions import IntDistribution
 
     study.sampler = sampler_for(tune, frozen.number, start)
-    with optuna_quiet():
+    with OptunaQuiet():
         trial = optuna.trial.Trial(study, frozen._trial_id)
         for name, d in dists.items():
             if isinstance(d, IntDistribution):
@@ -167,7 +166,7 @@ def resumed_trial(study, tune: Tune, frozen, dists: dict, start):
     return trial, dict(trial.params)
 
 
-class optuna_quiet:
+class OptunaQuiet:
     """Silence Optuna's experimental-feature and independent-sampling warnings while asking."""
 
     def __enter__(self):

@@ -51,9 +51,9 @@ def keyed_random_sampler(seed: int, number: int):
         def sample_independent(self, study, trial, name, dist):
             u = np.random.default_rng([seed, number, zlib.crc32(name.encode())]).random()
             if isinstance(dist, IntDistribution):
-                if dist.log:
-                    v = math.exp(math.log(dist.low - 0.5 + 1e-9) + u * (math.log(dist.high + 0.5) - math.log(dist.low - 0.5 + 1e-9)))
-                    return int(min(max(round(v), dist.low), dist.high))
+                if dist.log:  # uniform in log over [low − ½, high + ½], rounded
+                    lo, hi = math.log(max(dist.low - 0.5, 1e-9)), math.log(dist.high + 0.5)
+                    return int(min(max(round(math.exp(lo + u * (hi - lo))), dist.low), dist.high))
                 return int(dist.low + min(int(u * (dist.high - dist.low + 1)), dist.high - dist.low))
             if isinstance(dist, FloatDistribution):
                 if dist.log:
