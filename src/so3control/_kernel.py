@@ -1,8 +1,9 @@
 """The compiled loop specialised for the components of a run, kept on disk.
 
 A run is composed of components, each a compiled function (or two) in some module: the
-controller's ``law``, the reference's ``law``, each disturbance term's ``law`` and the actuator's
-``applied_law`` and ``rates_law``. ``kernel(...)`` returns a module whose ``run_chunk`` is the loop
+controller's ``law`` and ``monitor_law`` (``monitor``), the reference's ``law``, each disturbance
+term's ``law`` and the actuator's ``applied_law`` and ``rates_law``. ``kernel(...)`` returns a
+module whose ``run_chunk`` is the loop
 of ``_loop`` with exactly those functions bound in as module globals, so numba compiles them into
 the loop (inlined, as fast as a hand-written loop for that combination) and nothing else.
 
@@ -79,22 +80,26 @@ def _classes(value) -> tuple[str, ...]:
     return ()
 
 
-def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_law, params=()):
+def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_law, params=(), monitor_law=None):
     """The module whose ``run_chunk`` runs the loop with these components (memoised, on disk).
 
     ``params``: the run's parameter values (the controller's ``Params`` ...). The named-tuple
     classes among them are part of the kernel's identity: numba's cache index of a kernel names
     the classes of every signature compiled into it, so a class that only one program can import
-    (a test's, a script's) must not share a kernel with the others."""
+    (a test's, a script's) must not share a kernel with the others. ``monitor_law``: the
+    controller's in-loop monitor (default ``monitor.no_monitor``)."""
+    if monitor_law is None:
+        from so3control.monitor import no_monitor as monitor_law
     classes = _classes(tuple(params))
-    key = (controller_law, reference_law, tuple(disturbance_laws), applied_law, rates_law, classes)
+    key = (controller_law, reference_law, tuple(disturbance_laws), applied_law, rates_law, classes, monitor_law)
     found = _KERNELS.get(key)
     if found is not None:
         return found
     components = {"controller_law": _qualified(controller_law, "the controller's law"),
                   "reference_law": _qualified(reference_law, "the reference's law"),
                   "applied_law": _qualified(applied_law, "the actuator's applied_law"),
-                  "rates_law": _qualified(rates_law, "the actuator's rates_law")}
+                  "rates_law": _qualified(rates_law, "the actuator's rates_law"),
+                  "monitor_law": _qualified(monitor_law, "the controller's monitor_law")}
     for i, law in enumerate(disturbance_laws):
         components[f"disturbance_law_{i}"] = _qualified(law, "a disturbance's law")
     text = _source(components, len(disturbance_laws)) + "".join(f"# parameters: {c}\n" for c in classes)

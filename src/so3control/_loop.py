@@ -13,7 +13,9 @@ The bound names:
 - ``reference_law(t, p) -> (R_d, Omega_d, dOmega_d, ddOmega_d)`` (``references``);
 - ``disturbance(t, R, Omega, dp) -> d``: generated, the sum of the run's disturbance laws
   ``law(t, R, Omega, p)`` over dp = (p of each term) (``disturbances``);
-- ``applied_law(tau_cmd, x, i, p)``, ``rates_law(tau_cmd, x, dx, i, p)`` (``actuators``).
+- ``applied_law(tau_cmd, x, i, p)``, ``rates_law(tau_cmd, x, dx, i, p)`` (``actuators``);
+- ``monitor_law(t, h, R, Omega, ref, x, p, d, aux, mon, ms)``: the controller's in-loop check of its
+  theory (``monitor``; ``monitor.no_monitor``, which compiles to nothing, for the others).
 
 State y = (R (9, row-major), Omega (3), controller state (nc), actuator state (na)). The loop's
 settings come in ``cfg`` (``LoopConfig``); the step methods, control modes, logging and in-loop
@@ -34,7 +36,7 @@ from so3control.plant import dOmega_t
 from so3control.so3 import exp_t, quat_from_R_t
 
 # <components> (replaced in every generated kernel by the imports of the run's components)
-controller_law = reference_law = disturbance = applied_law = rates_law = None
+controller_law = reference_law = disturbance = applied_law = rates_law = monitor_law = None
 # </components>
 
 LoopConfig = namedtuple("LoopConfig", (
@@ -129,8 +131,10 @@ def log_row(log, row, t, R, Omega, ref, x, cfg, tau, tau_a, d, aux):
         out[33 + i] = a * aux[3 + i]  # d̄
     _la.store(out, 30, d)
     out[36] = Psi_t(R, R_d)
+    for i in range(6):
+        out[37 + i] = aux[6 + i]  # the law's s (16) and x1 (9), where it writes them (else NaN)
     for i in range(cfg.na):
-        out[37 + i] = x[cfg.nc + i]
+        out[43 + i] = x[cfg.nc + i]
 
 
 @jit
@@ -172,12 +176,13 @@ def accumulate(metrics, prev, tau, aux, h, t, psi, cfg, Omega):
 
 @jit
 def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, noise, meas, log, log_i,
-              log_final, tau_hold, aux, metrics, prev):
+              log_final, tau_hold, aux, metrics, prev, mon, ms):
     """Advance y by n_steps steps of h, numbered from step0 (t = t0 at step0).
 
     Returns (status, t, rows logged so far): status 0 ok, 1 diverged (y keeps the last finite
     state). tau_hold, aux, meas and prev carry the sampled torque, (dtau, d̄) of the law, the
-    delayed measurements and the metrics' memory from chunk to chunk."""
+    delayed measurements and the metrics' memory from chunk to chunk; mon is the monitor's memory and
+    ms its settings (``monitor.MonitorSettings``)."""
     nc = cfg.nc
     nx = nc + cfg.na
     R = _la.mat_at(y, 0)
@@ -204,6 +209,13 @@ def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, n
             log_row(log, log_i, t, R, Omega, ref, x, cfg, tau, tau_a, d, aux)
             log_i += 1
         accumulate(metrics, prev, tau, aux, h, t, Psi_t(R, ref[0]), cfg, Omega)
+        if not cfg.sampled:
+            monitor_law(t, h, R, Omega, ref, x, cp, d, aux, mon, ms)
+        elif step % cfg.sample_every == 0:
+            # sampled: at the samples, where the law's values are fresh, against the disturbance the
+            # held torque meets, d at mid-period (the Euler-stepped differentiator's d̄ estimates it)
+            d_mid = _la.add(disturbance(t + 0.5 * cfg.T_ctrl, R, Omega, dp), d_extra)
+            monitor_law(t, cfg.T_ctrl, R, Omega, ref, x, cp, d_mid, aux, mon, ms)
         if cfg.method == 0:  # RKMK4
             ref2 = reference_law(t + 0.5 * h, rp)
             th2 = _la.scale(0.5 * h, Omega)

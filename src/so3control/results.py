@@ -31,7 +31,8 @@ class SimulationResult:
     and Omega [rad/s] (body); the reference's qd (quat_wxyz) and Omega_d [rad/s]; e_R [-] and
     e_Omega [rad/s] of (2); tau, the commanded torque, and tau_applied, what the body receives
     [N·m]; dtau [N·m/s] (NaN where the controller has none); d [N·m] the true disturbance; dhat
-    [N·m] the estimate (NaN where none); psi = Ψ of (4) [-]; then the actuator's state (rotor
+    [N·m] the estimate (NaN where none); psi = Ψ of (4) [-]; s (16) and x1 (9) of the paper's law,
+    on its normalised body J/α (NaN for other controllers); then the actuator's state (rotor
     speeds ``rotor_1..4`` [rad/s] of a quadrotor mixer with motor lag). ``loop_metrics`` are
     accumulated at every integration step; ``disturbance_onset`` [s] is None without disturbance.
     """
@@ -84,6 +85,16 @@ class SimulationResult:
     @property
     def dhat(self) -> np.ndarray:
         return self._vec("dhat")
+
+    @property
+    def s(self) -> np.ndarray:
+        """s of (16), (n, 3), in the law's units (NaN for controllers without it)."""
+        return self._vec("s")
+
+    @property
+    def x1(self) -> np.ndarray:
+        """x1 of (9), (n, 3) [N·m·s], on the law's body J/α (NaN for controllers without it)."""
+        return self._vec("x1")
 
     @property
     def psi(self) -> np.ndarray:

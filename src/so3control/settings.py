@@ -34,7 +34,7 @@ MAX_STEPS_ENV = "SO3CONTROL_MAX_STEPS"
 MAX_MEMORY_ENV = "SO3CONTROL_MAX_MEMORY_GB"
 
 # bytes per item of what a run allocates before it starts (simulator.simulate)
-LOG_ROW_BYTES = 41 * 8  # one row of the log: len(simulator.COLUMNS) + 4 rotor speeds, float64
+LOG_ROW_BYTES = 47 * 8  # one row of the log: len(simulator.COLUMNS) + 4 rotor speeds, float64
 DELAY_PERIOD_BYTES = 12 * 8  # one delayed measurement (R, Omega)
 GUST_SAMPLE_BYTES = 3 * 3 * 8  # a gust sample (3 axes), drawn, filtered and concatenated: 3 copies
 NOISE_SAMPLE_BYTES = 4 * 6 * 8  # a control sample's sensor noise (6 values), ~4 temporaries

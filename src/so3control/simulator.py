@@ -23,7 +23,8 @@ The loop is composed of the run's components (controller, reference, disturbance
 ``_kernel``): each combination is compiled once, with its components inlined, and kept on disk.
 
 Logs are decimated to ``log_interval``; the columns are ``COLUMNS`` (the whole state, the reference,
-the errors, commanded and applied torque, the disturbance and its estimate), then the actuator's
+the errors, commanded and applied torque, the disturbance and its estimate, the paper's sliding
+variables s and x1 where the controller has them), then the actuator's
 state (``rotor_1`` ... ``rotor_4`` [rad/s] for a quadrotor mixer with motor lag). The loop also
 accumulates, at every step, the metrics of ``LOOP_METRICS`` (largest step-to-step change of tau and
 of dtau/dt, total variation of tau, effort, error angles, threshold crossings), so that no
@@ -38,6 +39,7 @@ import numpy as np
 
 from so3control import _la
 from so3control import disturbances as dist_mod
+from so3control import monitor
 from so3control import references as ref_mod
 from so3control._kernel import kernel
 from so3control.exceptions import InputError, finite_array, positive
@@ -50,6 +52,7 @@ COLUMNS = (
     "tau_x", "tau_y", "tau_z", "tau_applied_x", "tau_applied_y", "tau_applied_z",  # commanded, applied [N·m]
     "dtau_x", "dtau_y", "dtau_z", "d_x", "d_y", "d_z", "dhat_x", "dhat_y", "dhat_z",  # [N·m/s], d, d̄ [N·m]
     "psi",  # Ψ (4) [-]
+    "s_x", "s_y", "s_z", "x1_x", "x1_y", "x1_z",  # s (16), x1 (9) of the paper's law, on its body J/α (NaN: none)
 )  # fmt: skip
 METHODS = {"rk4": 0, "euler": 1}  # settings.METHODS, numbered for the loop
 LOOP_METRICS = (
@@ -67,7 +70,9 @@ LOOP_METRICS = (
 )
 DERIVED_METRICS = ("final_error_deg", "rms_error_deg", "settling_threshold_deg", "settling_time", "recovery_time",
                    "diverged_at")
-METRIC_NAMES = LOOP_METRICS + DERIVED_METRICS  # the keys of SimulationResult.loop_metrics, in order
+# the monitor of Theorem 1 (``monitor``): NaN for a controller without it
+PROOF_METRICS = monitor.METRIC_NAMES
+METRIC_NAMES = LOOP_METRICS + DERIVED_METRICS + PROOF_METRICS  # the keys of SimulationResult.loop_metrics, in order
 OMEGA_LIMIT = 1e4  # |Omega| [rad/s] beyond which a run is declared diverged
 
 
@@ -97,7 +102,7 @@ def run_budget(settings, sensors, disturbance) -> int:
 def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None, dt=1e-4,
              duration=20.0, method="rk4", control="continuous", control_rate=None,
              log_interval=1e-3, actuator=None, sensors=None, seed=0, settle_threshold_deg=None,
-             chunk_steps=5000):
+             chunk_steps=5000, proof=None):
     """Simulate the closed loop and return a ``SimulationResult``.
 
     controller: a ``Controller`` (its own J is its model; ``J`` here is the plant's) [kg·m²].
@@ -113,13 +118,16 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     seed: seed of the sensor noise.
     settle_threshold_deg: threshold of the in-loop settling and recovery times; default 2 % of the
     initial error angle, or 0.1° when the run starts within 5° of the reference.
+    proof: the tolerances of the monitor of Theorem 1 (``monitor.Tolerances``; default
+    ``monitor.default_tolerances`` at the step, or at the control period when sampled), for a
+    controller that has the monitor (``loop_metrics["proof_*"]``, NaN for the others).
 
     A controller that integrates its own torque (the paper's) is told the torque the actuator
     actually applies, so its differentiator sees only the disturbance, not the actuator's
     shortfall; every other controller is fed nothing but the measured state.
     """
     from so3control.actuators import Actuator, IdealActuator
-    from so3control.controllers.base import Controller
+    from so3control.controllers.base import AUX_SIZE, Controller
     from so3control.exceptions import rotation_matrix, spd_matrix
     from so3control.results import DIVERGED, SUCCESS, SimulationResult
     from so3control.sensors import Sensors
@@ -165,14 +173,14 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     rp = None if tabulated else reference.params()
     ap = actuator.params()
     k = kernel(type(controller).law, ref_law, laws, type(actuator).applied_law, type(actuator).rates_law,
-               (controller.params, rp, dp, ap))
+               (controller.params, rp, dp, ap), type(controller).monitor_law)
 
     ref0 = reference.evaluate(0.0)
     nc, na = controller.state_size, actuator.state_size
     c0 = controller.initial_state(0.0, R0, Omega0, *ref0)
     y = np.concatenate([R0.reshape(9), Omega0, c0, actuator.initial_state(np.zeros(3))])
     log = np.full((n_steps // log_every + 1, len(COLUMNS) + na), np.nan)
-    tau_hold, aux = np.zeros(3), np.full(6, np.nan)
+    tau_hold, aux = np.zeros(3), np.full(AUX_SIZE, np.nan)
     metrics, prev = np.zeros(len(LOOP_METRICS)), np.zeros(7)
     metrics[6] = -1.0  # no step after the onset yet
     noise = (sensors.noise_table(n_steps // sample_every + 1, T_ctrl, seed) if not sensors.ideal
@@ -189,6 +197,9 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
                        delay=sensors.delay_periods, log_every=log_every, onset=onset,
                        psi_threshold=1.0 - math.cos(math.radians(threshold)), omega_limit=OMEGA_LIMIT)
     J_t, Jinv_t = _la.mat(J), _la.mat(np.linalg.inv(J))
+    if proof is not None and not isinstance(proof, monitor.Tolerances):
+        raise InputError(f"`proof` must be a so3control.monitor.Tolerances, got {type(proof).__name__}")
+    mon, ms = controller.monitor_state(), controller.monitor_settings(proof, onset, T_ctrl)
     d_extra = (0.0, 0.0, 0.0)
 
     if user_d is not None:
@@ -208,7 +219,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
                 "disturbance(t, R, Omega)", user_d(t0, y[:9].reshape(3, 3).copy(), y[9:12].copy()), (3,)))
         status, t_end, log_i = k.run_chunk(y, t0, dt, n, step, cfg, controller.params, rp, dp, ap,
                                            J_t, Jinv_t, d_extra, noise, meas, log, log_i, step + n == n_steps,
-                                           tau_hold, aux, metrics, prev)
+                                           tau_hold, aux, metrics, prev, mon, ms)
         if status != 0:
             break
         step += n
@@ -225,6 +236,9 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     loop["error_sq_integral"] = m[5] * (180.0 / math.pi) ** 2
     loop.update(_derived_metrics(m, y, reference, t_end, t_end if diverged else n_steps * dt, onset, threshold,
                                  dt, diverged))
+    proof_results = controller.monitor_results(mon, onset, t_end, dt, diverged)
+    loop.update({name: math.nan for name in PROOF_METRICS})
+    loop.update({f"proof_{k_}": v for k_, v in proof_results.items()})
     columns = COLUMNS + tuple(f"rotor_{i + 1}" for i in range(na))
     return SimulationResult(columns, log[:log_i], DIVERGED if diverged else SUCCESS, message, loop, info,
                             final_R=y[:9].reshape(3, 3).copy(), final_Omega=y[9:12].copy(),

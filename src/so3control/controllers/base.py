@@ -11,11 +11,17 @@ R (9-tuple, row-major) maps body to inertial; Omega, Omega_d, dOmega_d, ddOmega_
 ``state_size`` entries: the differentiator, the integrated torque, an integral, ...). It returns
 the commanded torque [N·m] (3-tuple), writes dc/dt into ``dc[:state_size]`` and, where it has
 them, dtau/dt into ``aux[0:3]`` and its disturbance estimate d̄ into ``aux[3:6]`` (left NaN
-otherwise). ``p`` is the class's ``Params`` named tuple: ``p.J`` and ``p.Jinv`` (9-tuples, the
-normalised body J/α, see ``Controller``), every gain by its field name (``p.k1``, ``p.k_o``), and
+otherwise); ``aux[6:AUX_SIZE]`` is free for what the controller's own monitor reads. ``p`` is
+the class's ``Params`` named tuple: ``p.J`` and ``p.Jinv`` (9-tuples, the normalised body J/α, see
+``Controller``), every gain by its field name (``p.k1``, ``p.k_o``), and
 the constants the class derives from its gains (``derived_params``). A controller whose torque is
 its own state (``torque_state_index`` ≥ 0, the paper's) is told in ``tau_applied`` the torque the
 actuators actually deliver for it (zeros for the others).
+
+A controller may also declare ``monitor_law``, a compiled function the loop calls once per step to
+check its theory while it runs, and ``MONITOR``, the names of its results (``monitor``: the
+paper's controller checks the steps of Theorem 1); ``monitor_settings`` gives the monitor its
+settings and ``monitor_results`` turns its memory into entries of ``loop_metrics``.
 
 The simulator integrates ``c`` with the plant (continuous time) or advances it by one explicit
 Euler step per control period (sampled). ``update`` does the latter for a user's own loop.
@@ -49,6 +55,7 @@ from typing import ClassVar
 import numpy as np
 
 from so3control import _la
+from so3control import monitor as _monitor
 from so3control.exceptions import InputError, finite_array, spd_matrix, suggest
 
 
@@ -83,6 +90,7 @@ class Gains:
         return dataclasses.asdict(self)
 
 
+AUX_SIZE = 12  # entries of the law's aux array: dtau/dt, d̄, and 6 for its monitor
 J_REF = np.diag([0.1, 0.1, 0.15])  # [kg·m²] the paper's body: every preset's gains are stated for it
 
 
@@ -109,6 +117,8 @@ class Controller:
     PRESETS: ClassVar[dict[str, dict[str, float]]] = {}
     DEFAULT_PRESET: ClassVar[str] = "default"
     GAINS_SOURCE: ClassVar[str] = ""  # one line: where the default gains come from
+    monitor_law: ClassVar[object] = _monitor.no_monitor  # compiled in-loop check (``monitor``)
+    MONITOR: ClassVar[tuple[str, ...]] = ()  # names of the monitor's results (loop_metrics keys)
 
     def __init__(self, J, preset: str | None = None, *, J_ref=None, **gains):
         """``J`` [kg·m²] is the controller's model of the inertia (it may differ from the plant's).
@@ -135,7 +145,7 @@ class Controller:
         self.params = self.pack()
         self.state = np.zeros(self.state_size)
         self._dc = np.zeros(max(self.state_size, 1))
-        self._aux = np.full(6, np.nan)
+        self._aux = np.full(AUX_SIZE, np.nan)
         self._t_last = None  # time of the last update (None: none since reset)
         self._pending = False  # the last update left its state derivative in _dc, to apply at the next t
         self._tau_last = np.zeros(3)
@@ -162,6 +172,19 @@ class Controller:
     def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
         """State at the start of a run (zeros unless the controller says otherwise)."""
         return np.zeros(self.state_size)
+
+    def monitor_settings(self, tolerances, onset: float, dt: float):
+        """The settings of ``monitor_law`` for a run (``monitor.MonitorSettings``); ``tolerances``
+        a ``monitor.Tolerances`` or None for the defaults at step dt [s]."""
+        return _monitor.NO_SETTINGS
+
+    def monitor_state(self) -> np.ndarray:
+        """The monitor's memory at the start of a run."""
+        return np.zeros(1)
+
+    def monitor_results(self, m, onset: float, t_end: float, dt: float, diverged: bool) -> dict[str, float]:
+        """The monitor's results by ``MONITOR`` name (empty without a monitor)."""
+        return {}
 
     # -- shared ----------------------------------------------------------------------------
 

@@ -21,6 +21,9 @@ derivative. Initial state: tau = 0, x̄1 = x1(0), d̄ = e = 0. Where the actuato
 tau (saturation, a mixer, motor lag), x2 and (17) use the torque actually applied
 (``tau_applied``): the differentiator then estimates the disturbance alone, as (14) assumes. The
 paper has no anti-windup for the integrated torque; ``k_aw`` (default 0, the paper's law) adds one.
+
+The law writes s (16) and x1 (9) into ``aux[6:12]`` for its monitor, ``monitor.theorem1_monitor``,
+which checks the steps of Theorem 1's proof in the loop (results ``proof_*`` in ``loop_metrics``).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import dataclasses
 import numpy as np
 
 from so3control import _la
+from so3control import monitor
 from so3control._jit import jit
 from so3control.attitude_error import e_Omega_t, e_R_t
 from so3control.controllers.base import Controller, Gains
@@ -118,6 +122,8 @@ def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, a
     _la.store(dc, 9, de)
     _la.store(aux, 0, dtau)
     _la.store(aux, 3, dbar)
+    _la.store(aux, 6, s)  # for the monitor of Theorem 1 (``monitor``)
+    _la.store(aux, 9, x1)
     return tau
 
 
@@ -173,6 +179,23 @@ class ContinuousSMC(Controller):
     DEFAULT_PRESET = "levant"
     GAINS_SOURCE = ("the paper's (36) for k1, k_o, a, b, ξ, L; differentiator gains as printed (`paper`) or "
                     "Levant's standard (2, 1.5, 1.1) (`levant`)")
+
+    monitor_law = monitor.theorem1_monitor
+    MONITOR = monitor.RESULTS
+
+    def monitor_settings(self, tolerances, onset: float, dt: float):
+        """Tolerances (default ``monitor.default_tolerances`` at step dt with this L) and the rate bound's
+        gain k1 λmin(J⁻¹) = k1 / λmax(J) of the law's J, for ``monitor.theorem1_monitor``."""
+        tol = tolerances or monitor.default_tolerances(dt, self.gains.L)
+        k2_gain = self.gains.k1 / float(np.linalg.eigvalsh(self.J_law).max())
+        return monitor.MonitorSettings(alpha=self.alpha, tol_d=tol.tol_d, tol_s=tol.tol_s, tol_x1=tol.tol_x1,
+                                       psi_floor=tol.psi_floor, k2_gain=k2_gain, onset=float(onset))
+
+    def monitor_state(self) -> np.ndarray:
+        return monitor.initial_state()
+
+    def monitor_results(self, m, onset: float, t_end: float, dt: float, diverged: bool) -> dict[str, float]:
+        return monitor.results(m, onset, t_end, dt, diverged)
 
     def derived_params(self) -> dict[str, float]:
         g = self.gains
