@@ -56,6 +56,7 @@ import numpy as np
 from so3control import _la
 from so3control._jit import jit
 from so3control.attitude_error import Psi_t
+from so3control.exceptions import positive
 
 # per-window block of the monitor's state (window 0: before the onset, 1: after it)
 LAST_D, LAST_S, LAST_X = 0, 1, 2  # end of the last step above the tolerance (−1: none)
@@ -221,26 +222,44 @@ class Tolerances:
     """Tolerances of the three steps (the ``[proof]`` section of a scenario), in the law's units.
 
     tol_d [N·m]: |d̄ − d|; tol_s: |s| of (16); tol_x1 [N·m·s]: |x1| of (9); psi_floor: Ψ below which
-    its decay is not followed (round-off of Ψ = ½(3 − tr R_dᵀR) is about 3e-16)."""
+    its decay is not followed (the round-off of Ψ = ½(3 − tr R_dᵀR) is about 3e-16). None: the
+    default at the run's step (``default_tolerances``)."""
 
-    tol_d: float
-    tol_s: float
-    tol_x1: float
-    psi_floor: float = 1e-12
+    tol_d: float | None = None
+    tol_s: float | None = None
+    tol_x1: float | None = None
+    psi_floor: float | None = None
+
+    def __post_init__(self):
+        for name in ("tol_d", "tol_s", "tol_x1", "psi_floor"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, positive(f"proof.{name}", v))
+
+    def resolved(self, dt: float, L: float = 1.0) -> Tolerances:
+        """Every tolerance given: these, and the defaults at step dt [s] for the rest."""
+        d = default_tolerances(dt, L)
+        return Tolerances(*(getattr(d, k) if getattr(self, k) is None else getattr(self, k)
+                            for k in ("tol_d", "tol_s", "tol_x1", "psi_floor")))
 
 
-# The integration's resolution: the differentiator's sign function switches at most once per step,
-# so the step h acts as Levant's sampling period. For the second-order differentiator (15) (n = 2)
-# Levant (2003, Theorem 5) bounds the steady errors by μ_i L h^(n+1−i): |x̄1 − x1| ~ L h³,
-# |d̄ − d| ~ L h², |e − ḋ| ~ L h. The constants below are 100 × the steady errors measured on the
-# paper's scenario with the `levant` preset (tests/test_proof.py measures the order and the
-# margins): |d̃| ≈ 3 L h², and s and x1, which d̃ drives, stay within ≈ 1 L h² and ≈ 0.1 L h².
+# The integration's resolution. The differentiator's sign function switches at most once per
+# integration step (or control period T, sampled), so that step acts as Levant's sampling period τ:
+# for the second-order differentiator (15), Levant (2003) bounds the steady errors by
+# μ_i L τ^(3−i): |x̄1 − x1| ~ L τ³, |d̄ − d| ~ L τ², |e − ḋ| ~ L τ. Measured on the paper's scenario,
+# `levant` preset, over t ≥ 15 s (tests/test_proof.py keeps these): |d̃| ≈ 1.9 L h² in continuous
+# time (RK4, h = 1e-4 ... 1e-3 s), ≈ 14 L T² sampled (T = 0.5 ... 4 ms, against d at mid-period);
+# |s| ≤ 1.4 L τ², |x1| ≤ 0.3 L τ². The defaults are these with a margin of 20 or more, so that a
+# run that has converged as far as its step allows counts as converged, and one that has not
+# (the printed gains: |d̃| ~ 0.1 N·m) never does.
 TOL_D_GAIN = 300.0
 TOL_S_GAIN = 100.0
 TOL_X1_GAIN = 10.0
+PSI_FLOOR = 1e-12
 
 
 def default_tolerances(dt: float, L: float = 1.0) -> Tolerances:
-    """Tolerances for a run at step dt [s] with the differentiator's L [N·m/s²] (comment above)."""
+    """Tolerances for a run whose differentiator is stepped at dt [s] (the integration step, or the
+    control period when sampled) with its L [N·m/s²] (see above)."""
     Lh2 = L * dt * dt
-    return Tolerances(TOL_D_GAIN * Lh2, TOL_S_GAIN * Lh2, TOL_X1_GAIN * Lh2)
+    return Tolerances(TOL_D_GAIN * Lh2, TOL_S_GAIN * Lh2, TOL_X1_GAIN * Lh2, PSI_FLOOR)

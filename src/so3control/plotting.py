@@ -1,4 +1,5 @@
-"""Figures of a run: the paper's Figs. 1-4, the attitude-error angle, overlays of several runs.
+"""Figures of a run: the paper's Figs. 1-4, the attitude-error angle, Theorem 1 step by step,
+overlays of several runs.
 
 Each ``plot_*`` function draws into the axes it is given (``ax=None``: a new figure) and returns
 them, so a figure of your own (a notebook, a subplot grid) can hold them. ``paper_figures`` and
@@ -94,6 +95,51 @@ def plot_overlay(results: dict, quantity: str = "error_angle_deg", ax=None, ylab
     return ax
 
 
+def plot_proof(result, ax=None, title: str = ""):
+    """Theorem 1 step by step (``monitor``): |d̄ − d|, |s|, |x1| and Ψ of a logged run of the paper's
+    controller on a log scale, the tolerances dotted, t₁, t₂, t₃ marked (before the onset, and the
+    re-convergence times after it, from ``loop_metrics``), and beside Ψ the bound of (34) from t₃,
+    Ψ(t₃) exp(−∫ k2 dt) with k2 = k1 λmin(J⁻¹)(2 − Ψ). Returns the axes."""
+    ax = _axes(ax)
+    t = result.t
+    lm, tol = result.loop_metrics, result.info.get("monitor", {})
+    curves = (("$|\\bar d - d|$ [N·m]", np.linalg.norm(result.dhat - result.d, axis=1), "tol_d", COLORS[0]),
+              ("$|s|$", np.linalg.norm(result.s, axis=1), "tol_s", COLORS[1]),
+              ("$|x_1|$ [N·m·s]", np.linalg.norm(result.x1, axis=1), "tol_x1", COLORS[2]),
+              (r"$\Psi$", result.psi, "psi_floor", "tab:purple"))
+    for label, y, key, color in curves:
+        ax.semilogy(t, np.maximum(y, 1e-16), lw=1.0, color=color, label=label)
+        if key in tol:
+            ax.axhline(tol[key], color=color, ls=":", lw=0.8)
+    onset = result.disturbance_onset
+    for suffix, t0, ls in (("", 0.0, "--"), ("_after_onset", onset, "-.")):
+        if t0 is None:
+            continue
+        for name, color in (("t1", COLORS[0]), ("t2", COLORS[1]), ("t3", COLORS[2])):
+            v = lm.get(f"proof_{name}{suffix}", np.nan)
+            if np.isfinite(v):
+                ax.axvline(t0 + v, color=color, ls=ls, lw=0.8)
+                ax.annotate(f"$t_{name[1]}$", (t0 + v, 1.0), xycoords=("data", "axes fraction"), color=color,
+                            fontsize=8, ha="left", va="top")
+    t3 = lm.get("proof_t3", np.nan)
+    if np.isfinite(t3) and "k2_gain" in tol:
+        m = (t >= t3) & (t <= (onset if onset is not None else t[-1]))
+        if m.sum() > 1:
+            tm, pm = t[m], result.psi[m]
+            k2 = tol["k2_gain"] * (2.0 - pm)
+            integral = np.concatenate([[0.0], np.cumsum(0.5 * (k2[1:] + k2[:-1]) * np.diff(tm))])
+            bound = pm[0] * np.exp(-integral)
+            keep = bound > 1e-16
+            ax.semilogy(tm[keep], bound[keep], color="k", ls="--", lw=1.0,
+                        label=r"bound (34): $\Psi(t_3)\,e^{-\int k_2 dt}$")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("magnitude (log scale)")
+    ax.set_title(f"Theorem 1, step by step{' - ' + title if title else ''}", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="lower left", fontsize=7, ncol=2)
+    return ax
+
+
 # -- files, for the CLI ---------------------------------------------------------------------------
 
 
@@ -108,9 +154,9 @@ def _save(ax, path: Path) -> Path:
 
 
 def paper_figures(result, out_dir, title: str = "") -> list[Path]:
-    """Write Figs. 1-4 of the paper (e_R; tau; dtau/dt; d̄ solid against d dotted) and
-    ``error_angle.png`` into ``out_dir``. Fig. 3 and 4 are drawn only when the controller has
-    dtau/dt and d̄."""
+    """Write Figs. 1-4 of the paper (e_R; tau; dtau/dt; d̄ solid against d dotted),
+    ``error_angle.png`` and, for the paper's controller, ``theorem1.png`` (``plot_proof``) into
+    ``out_dir``. Fig. 3 and 4 are drawn only when the controller has dtau/dt and d̄."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -119,6 +165,11 @@ def paper_figures(result, out_dir, title: str = "") -> list[Path]:
             continue
         paths.append(_save(plot_paper_figure(result, k, title=title), out / name))
     paths.append(_save(plot_error_angle(result, title=title), out / "error_angle.png"))
+    if "monitor" in result.info and not np.all(np.isnan(result.s)):
+        import matplotlib.pyplot as plt
+
+        ax = plt.subplots(figsize=(8, 4.4))[1]
+        paths.append(_save(plot_proof(result, ax, title=title), out / "theorem1.png"))
     return paths
 
 

@@ -24,6 +24,8 @@ Sections and keys (SI units; angles in degrees only where the key says ``_deg``)
     [actuators]   type = "ideal" | "saturation" (tau_max [N·m]) | "quad_x" (arm_length [m],
                   thrust_coefficient, drag_coefficient, thrust_min, thrust_max [N],
                   motor_time_constant [s], collective_thrust [N])
+    [proof]       tol_d [N·m], tol_s, tol_x1 [N·m·s], psi_floor: tolerances of the monitor of Theorem 1
+                  (``monitor.Tolerances``; each by default a multiple of L·dt², ``monitor.default_tolerances``)
     [simulation]  integrator = "rk4"|"euler", dt [s], duration [s], control = "continuous"|"sampled",
                   control_rate_hz > 0 (sampled), log_interval [s] (default: the shortest whole
                   number of dt ≥ 1 ms); checked by ``settings.Settings.check``
@@ -67,6 +69,7 @@ from so3control.actuators import IdealActuator, QuadXMixer, TorqueSaturation
 from so3control.controllers import Controller, controller_class
 from so3control.controllers.base import J_REF
 from so3control.exceptions import InputError, check_keys, finite_array, positive, rotation_matrix, spd_matrix, suggest
+from so3control.monitor import Tolerances
 from so3control.references import ConstantAttitude, EulerZYXProfile, SineTerm
 from so3control.sensors import Sensors
 from so3control.settings import Settings
@@ -74,12 +77,13 @@ from so3control.simulator import run_budget, simulate
 from so3control.so3 import R_from_euler_zyx, R_from_quat_wxyz
 
 TOP_KEYS = {"name", "description", "plant", "initial", "reference", "disturbance", "controller", "simulation",
-            "sensors", "actuators"}
+            "sensors", "actuators", "proof"}
 SECTION_KEYS = {
     "plant": {"J"},
     "initial": {"R", "quat_wxyz", "euler_zyx_deg", "Omega", "project"},
     "simulation": {"integrator", "dt", "duration", "control", "control_rate_hz", "log_interval"},
     "controller": {"type", "preset", "J", "J_scale", "gains"},
+    "proof": {"tol_d", "tol_s", "tol_x1", "psi_floor"},
     "sensors": {"gyro_noise_std", "gyro_bias", "gyro_bias_walk", "attitude_noise_std_deg", "delay_periods", "seed"},
 }
 ACTUATOR_KEYS = {
@@ -127,7 +131,7 @@ SETTING_NAMES = {"dt": "simulation.dt", "duration": "simulation.duration", "meth
 STRING_KEYS = {"name", "description", "type", "preset", "axis", "integrator", "control"}
 BOOL_KEYS = {"project"}
 WHOLE_KEYS = {"seed", "delay_periods"}
-TABLE_KEYS = {"plant", "initial", "reference", "controller", "simulation", "sensors", "actuators", "gains"}
+TABLE_KEYS = {"plant", "initial", "reference", "controller", "simulation", "sensors", "actuators", "gains", "proof"}
 TABLE_ARRAY_KEYS = {"disturbance", "terms"}
 
 
@@ -145,6 +149,7 @@ class _Parts:
     actuator: object
     sensors: Sensors
     seed: int
+    proof: Tolerances
 
 
 class Scenario:
@@ -269,6 +274,11 @@ class Scenario:
         return self._parts.seed
 
     @property
+    def proof(self) -> Tolerances:
+        """The tolerances of the monitor of Theorem 1 (``[proof]``; None entries: the defaults)."""
+        return self._parts.proof
+
+    @property
     def settings(self) -> Settings:
         return self._parts.settings
 
@@ -314,7 +324,7 @@ class Scenario:
             settings = Settings.check(**{**settings.as_dict(), **changed})
             run_budget(settings, self.sensors, self.disturbance)
         kw = dict(J=self._parts.J, R0=self._parts.R0, Omega0=self._parts.Omega0, **settings.as_dict(),
-                  actuator=self.actuator, sensors=self.sensors, seed=self.seed)
+                  actuator=self.actuator, sensors=self.sensors, seed=self.seed, proof=self.proof)
         kw.update(overrides)
         return simulate(self.controller, self.reference, list(self.disturbance), **kw)
 
@@ -604,8 +614,9 @@ def _build(raw: dict) -> _Parts:
         raise InputError("`[sensors]` noise, bias and delay need `simulation.control = 'sampled'` "
                          "with `control_rate_hz`")
     run_budget(settings, sensors, disturbance)
+    proof = Tolerances(**{k: float(finite_array(f"proof.{k}", v, ())) for k, v in _table(raw, "proof").items()})
     return _Parts(J=J, R0=R0, Omega0=Omega0, reference=reference, disturbance=disturbance, controller=controller,
-                  settings=settings, actuator=actuator, sensors=sensors, seed=seed)
+                  settings=settings, actuator=actuator, sensors=sensors, seed=seed, proof=proof)
 
 
 def _actuator(sec: dict):

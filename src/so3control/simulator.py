@@ -229,6 +229,8 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
             "kernel": k.__name__}
     if sampled:
         info["control_period"] = T_ctrl
+    if controller.MONITOR:  # the monitor's tolerances and the rate bound's gain, for the report and the figure
+        info["monitor"] = {k_: v for k_, v in ms._asdict().items() if k_ not in ("alpha", "onset")}
     m = metrics.tolist()
     loop = dict(zip(LOOP_METRICS, m))
     loop["max_error_deg"] = _deg_of_psi(m[4])

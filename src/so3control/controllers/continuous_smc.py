@@ -184,9 +184,9 @@ class ContinuousSMC(Controller):
     MONITOR = monitor.RESULTS
 
     def monitor_settings(self, tolerances, onset: float, dt: float):
-        """Tolerances (default ``monitor.default_tolerances`` at step dt with this L) and the rate bound's
+        """Tolerances (those not given: ``monitor.default_tolerances`` at step dt with this L) and the rate bound's
         gain k1 λmin(J⁻¹) = k1 / λmax(J) of the law's J, for ``monitor.theorem1_monitor``."""
-        tol = tolerances or monitor.default_tolerances(dt, self.gains.L)
+        tol = (tolerances or monitor.Tolerances()).resolved(dt, self.gains.L)
         k2_gain = self.gains.k1 / float(np.linalg.eigvalsh(self.J_law).max())
         return monitor.MonitorSettings(alpha=self.alpha, tol_d=tol.tol_d, tol_s=tol.tol_s, tol_x1=tol.tol_x1,
                                        psi_floor=tol.psi_floor, k2_gain=k2_gain, onset=float(onset))
