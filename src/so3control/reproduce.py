@@ -1,4 +1,6 @@
-"""Reproduce the paper's simulation with both gain presets and test its four claims.
+"""Reproduce the paper's simulation with both gain presets, test its four claims, and check the steps
+of Theorem 1's proof (``monitor``, ``proof``): their times, the Lyapunov functions, the decay rate
+against its bound, Levant's accuracy and the reaching times against k_o.
 
 The claims, as measurable statements (EQUATIONS.md), with the criteria fixed before any run:
 
@@ -16,6 +18,7 @@ The claims, as measurable statements (EQUATIONS.md), with the criteria fixed bef
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass
@@ -24,9 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from so3control import metrics as M
+from so3control import proof
 from so3control import scenario as sc
 
 PRESETS = ("paper", "levant")
+BOUND_SLACK = 1e-6  # ln Ψ above the bound of (34) still counted as holding (round-off of ln Ψ)
 ONSET = 10.0
 
 
@@ -128,7 +133,7 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=print) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     base = sc.load("paper")
     dt = dt or base.dt
-    rows, summary = {}, {}
+    rows, summary, steps, tolerances = {}, {}, {}, {}
     for preset in PRESETS:
         scen = base.with_overrides({"controller.preset": preset})
         progress(f"[{preset}] running the paper scenario, dt = {dt:g} s ...")
@@ -140,15 +145,159 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=print) -> dict:
         res.write_metrics(d / "metrics.json")
         paper_figures(res, d, title=f"preset {preset}")
         rows[preset] = evaluate_claims(res, fine, dt)
+        steps[preset] = theorem_steps(res)
         summary[preset] = {"claims": {c.number: bool(c.holds) for c in rows[preset]}, "gains": scen.controller.gains.as_dict(),
-                           "status": res.message}
-    report = _report(rows, summary, base, dt)
+                           "status": res.message, "theorem1": {k: v for k, v in res.loop_metrics.items()
+                                                               if k.startswith("proof_")}}
+        tolerances = res.info.get("monitor", {})
+    levant_scen = base.with_overrides({"controller.preset": "levant"})
+    progress("[levant] Levant's accuracy against the step, and the reaching times against k_o ...")
+    accuracy = proof.levant_accuracy(levant_scen)
+    grid = proof.reaching_grid(levant_scen, dt=dt, duration=ONSET)
+    theorem = {"tolerances": tolerances, "levant_accuracy": dataclasses.asdict(accuracy),
+               "reaching_grid": dataclasses.asdict(grid), **{p: summary[p]["theorem1"] for p in PRESETS}}
+    report = _report(rows, summary, base, dt, steps, tolerances, accuracy, grid)
     (out / "report.md").write_text(report)
     (out / "claims.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "theorem1.json").write_text(json.dumps(_jsonable(theorem), indent=2) + "\n")
+    for preset in PRESETS:
+        lm = summary[preset]["theorem1"]
+        progress(f"{preset:7s} Theorem 1: t1, t2, t3 = {_f(lm['proof_t1'], 4)}, {_f(lm['proof_t2'], 4)}, "
+                 f"{_f(lm['proof_t3'], 4)} s; Psi rate {_f(lm['proof_psi_rate'])} 1/s vs bound "
+                 f"{_f(lm['proof_psi_rate_bound'])}; after the onset t1, t2, t3 = {_f(lm['proof_t1_after_onset'], 4)}, "
+                 f"{_f(lm['proof_t2_after_onset'], 4)}, {_f(lm['proof_t3_after_onset'], 4)} s")
+    progress(f"Levant's order of |d̄ − d|: {accuracy.sampled_order_mid:.2f} sampled (against d at mid-period), "
+             f"{accuracy.continuous_order:.2f} continuous; theory {accuracy.theory:g}")
     return summary
 
 
-def _report(rows, summary, base, dt) -> str:
+def _f(x, digits=3, unit="") -> str:
+    if x is None or not math.isfinite(x):
+        return "–"
+    return f"{x:.{digits}g}{unit}"
+
+
+def _time(x) -> str:
+    return "never (NaN)" if x is None or not math.isfinite(x) else f"{x:.4g} s"
+
+
+def theorem_steps(res) -> list[tuple[str, str, str, str]]:
+    """Theorem 1's steps on one run, from the monitor (``loop_metrics["proof_*"]``): rows of
+    (step, measure, before the onset, after the onset), each cell a number with its verdict."""
+    lm = res.loop_metrics
+    onset = res.disturbance_onset
+    rows = []
+
+    def both(f):
+        return f(""), f("_after_onset")
+
+    def step1(sfx):
+        t1 = lm[f"proof_t1{sfx}"]
+        worst = lm[f"proof_max_d_error{sfx}"]
+        if math.isfinite(t1):
+            return f"t₁ = {_time(t1)} — **holds**"
+        first = lm[f"proof_first_d_exceed{sfx}"] + (onset if sfx else 0.0)
+        window = res.t >= onset if sfx else res.t < (onset if onset is not None else math.inf)
+        d_max = float(np.linalg.norm(res.d[window], axis=1).max()) if window.any() else math.nan
+        return (f"**fails**: |d̄ − d| > tol_d from t = {first:.6g} s on, never back below it; max |d̄ − d| = "
+                f"{_f(worst)} N·m ({_f(worst / d_max if d_max > 0 else math.nan, 2)}× the largest |d|, "
+                f"{_f(d_max)} N·m)")
+
+    def step2(sfx):
+        t2, frac = lm[f"proof_t2{sfx}"], lm[f"proof_V_o_increase_fraction{sfx}"]
+        verdict = "**holds**" if math.isfinite(t2) else "**fails**"
+        return (f"t₂ = {_time(t2)} — {verdict}; V_o rises {_f(100 * frac, 2, ' %')} of the time after t₁ "
+                f"(max |s| {_f(lm[f'proof_max_s{sfx}'])})")
+
+    def step3(sfx):
+        t3 = lm[f"proof_t3{sfx}"]
+        verdict = "**holds**" if math.isfinite(t3) else "**fails**"
+        f1, f3 = lm[f"proof_psi_increase_fraction_after_t1{sfx}"], lm[f"proof_psi_increase_fraction_after_t3{sfx}"]
+        return (f"t₃ = {_time(t3)} — {verdict}; Ψ rises {_f(100 * f1, 2, ' %')} of the time after t₁, "
+                f"{_f(100 * f3, 2, ' %')} after t₃")
+
+    def rate(sfx):
+        r, b = lm[f"proof_psi_rate{sfx}"], lm[f"proof_psi_rate_bound{sfx}"]
+        if not math.isfinite(r):
+            return "– (no interval after t₃ with Ψ above its floor)"
+        ex = lm[f"proof_psi_bound_excess{sfx}"]
+        holds = r >= b and ex <= BOUND_SLACK
+        every = ("Ψ ≤ Ψ(t₃)e^(−∫k2 dt) at every step" if ex <= BOUND_SLACK else
+                 f"Ψ exceeds Ψ(t₃)e^(−∫k2 dt) by up to a factor {math.exp(ex):.3g}")
+        return (f"{r:.3g} 1/s against k2 = {b:.3g} 1/s (min {_f(lm[f'proof_k2_min{sfx}'])}); {every} — "
+                f"**{'holds' if holds else 'fails'}**")
+
+    rows.append(("1. d̄ → d in finite time t₁ (15)", "first time after which |d̄ − d| ≤ tol_d", *both(step1)))
+    rows.append(("2. s → 0 in finite time t₂; V_o (28) decreases after t₁", "… |s| ≤ tol_s; V_o rising",
+                 *both(step2)))
+    rows.append(("3. x1 → 0 in finite time t₃ on s = 0 (31)", "… |x1| ≤ tol_x1; Ψ rising", *both(step3)))
+    rows.append(("3. then dΨ/dt ≤ −k2 Ψ, k2 = k1 λmin(J⁻¹)(2 − Ψ) (34)", "decay rate of Ψ over [t₃, t_f], "
+                 "t_f: Ψ reaches its floor", *both(rate)))
+    return rows
+
+
+def _theorem_section(steps, tolerances, accuracy, grid) -> list[str]:
+    L = ["## Theorem 1, step by step", "",
+         "The monitor in the compiled loop (`so3control.monitor`) follows, at every integration step, the",
+         "three steps of the proof: (1) the differentiator (15) estimates d in finite time t₁, (2) the",
+         "states reach s = 0 of (16) in finite time t₂ while V_o = Σ ½s² + d̃² (28) decreases, (3) on s = 0",
+         "x1 reaches 0 in finite time t₃, then Ψ decays at a rate of at least k2 = k1 λmin(J⁻¹)(2 − Ψ)",
+         "((33)-(34) as corrected). A time t_i is the first after which the quantity stays below its",
+         "tolerance to the end of the window: before the onset (t = 0 … 10 s), and after it (re-convergence,",
+         "counted from t = 10 s). “rises”: V_o or Ψ larger than one step earlier while above its floor.",
+         "",
+         "Tolerances (the defaults at dt, `monitor.default_tolerances`: 20× or more the steady errors the",
+         f"integration resolves, ∝ L·dt²): tol_d = {_f(tolerances.get('tol_d'))} N·m, tol_s = "
+         f"{_f(tolerances.get('tol_s'))}, tol_x1 = {_f(tolerances.get('tol_x1'))} N·m·s, Ψ floor "
+         f"{_f(tolerances.get('psi_floor'))}; k1 λmin(J⁻¹) = {_f(tolerances.get('k2_gain'))} 1/s.",
+         ""]
+    for preset in PRESETS:
+        L += [f"### `{preset}` gains", "", "| step | measure | before the onset | after the onset (from t = 10 s) |",
+              "|---|---|---|---|"]
+        L += ["| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |" for row in steps[preset]]
+        L.append("")
+    L += ["Before the onset d = 0 and d̄ stays within tol_d from the start (t₁ = 0), so step 1 is trivial",
+          "there; the test of step 1 is the re-convergence after the onset. Where the rate after the onset is",
+          "missing, Ψ had fallen below its floor before t₃ (it decays while x1 is still settling).", "",
+          "With the printed gains the differentiator's last state moves at most k_c·L = 0.01 per second, so once",
+          "d = 0.1 sin(πt) starts step 1 fails for good, and steps 2 and 3, which assume d̃ = 0, fail with it;",
+          "before the onset (d = 0) the three steps hold for both presets. With Levant's gains all three",
+          "steps hold again after a re-convergence transient (the jump of dd/dt at the onset).",
+          "", "Figure: `<preset>/theorem1.png` (|d̄ − d|, |s|, |x1|, Ψ on a log scale, t₁, t₂, t₃ marked, the",
+          "bound of (34) beside Ψ).", ""]
+    a = accuracy
+    L += ["### Levant's accuracy", "",
+          "Levant (2003) bounds the steady error of an n-th order differentiator's estimate of the i-th",
+          "derivative by μ_i L τ^(n−i+1) at sampling period τ; d̄ estimates the first derivative of x1 (less",
+          "the known input x2) with n = 2, so |d̄ − d| = O(τ²). Measured: max |d̄ − d| over t ≥ 15 s, `levant`.",
+          "", "| setting | step [s] | max \|d̄ − d\| [N·m] | measured order | theory |", "|---|---|---|---:|---:|"]
+    for name, xs, es, order in (("sampled control at period T, against d(t_k)", a.periods, a.sampled_error,
+                                 a.sampled_order),
+                                ("sampled control at period T, against d(t_k + T/2)", a.periods, a.sampled_error_mid,
+                                 a.sampled_order_mid),
+                                ("continuous time, RK4 step h", a.steps, a.continuous_error, a.continuous_order)):
+        L.append(f"| {name} | {', '.join(f'{x:g}' for x in xs)} | {', '.join(f'{e:.3g}' for e in es)} | "
+                 f"{order:.2f} | {a.theory:g} |")
+    L += ["", "Sampled, the law's state advances by one Euler step per period, so d̄ at a sample estimates the",
+          "disturbance over the coming hold, d(t_k + T/2): against d(t_k) a first-order lead ½T|ḋ| dominates",
+          "(order 1); against d at mid-period the differentiator's own error has Levant's order 2. In",
+          "continuous time the integration step plays the part of the sampling period (the sign function",
+          "switches once per step) and the order is 2 too.", ""]
+    g = grid
+    L += ["### Reaching times against k_o", "",
+          "`levant`, before the onset (d = 0), t₂ and t₃ from the monitor:", "",
+          "| k_o | " + " | ".join(f"{k:g}" for k in g.k_o) + " |", "|---|" + "---:|" * len(g.k_o),
+          "| t₂ [s] | " + " | ".join(_f(x, 4) for x in g.t2) + " |",
+          "| t₃ [s] | " + " | ".join(_f(x, 4) for x in g.t3) + " |",
+          "| t₃ − t₂ [s] | " + " | ".join(_f(b - a_, 3) for a_, b in zip(g.t2, g.t3)) + " |", "",
+          f"Log-log slope over the finite points: t₂ ∝ k_o^{g.t2_exponent:.2f}; t₃ − t₂ ∝ k_o^{g.manifold_exponent:.2f}, "
+          f"against −b/a = {g.theory_manifold_exponent:.3f} from (31) (on s = 0, dx1/dt = −sig(k_o x1, b/a) reaches 0 in",
+          "|x1(t₂)|^(1−b/a) / ((1 − b/a) k_o^(b/a))). Larger k_o reaches the manifold and then x1 = 0 sooner, as",
+          "the theory says; the reaching time to s = 0 has no closed form here (s(0) grows with k_o too).", ""]
+    return L
+
+
+def _report(rows, summary, base, dt, steps, tolerances, accuracy, grid) -> str:
     lines = [
         "# Reproduction of the paper's simulation",
         "",
@@ -192,8 +341,20 @@ def _report(rows, summary, base, dt) -> str:
     for p in PRESETS:
         lines.append(f"- `{p}/`: fig1_e_R.png, fig2_tau.png, fig3_dtau.png, fig4_dhat.png, error_angle.png, "
                      "timeseries.csv, metrics.json")
+        lines[-1] += ", theorem1.png"
+    lines += [""] + _theorem_section(steps, tolerances, accuracy, grid)
     lines += ["", "## Errata of the paper", "", ERRATA, ""]
     return "\n".join(lines)
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
 
 
 def _list(nums) -> str:
