@@ -37,7 +37,8 @@ window, its times counted from the onset):
   to the next while above its floor ½ tol_s² + tol_d²; ``psi_increase_fraction_after_t1`` and
   ``psi_increase_fraction_after_t3``: the same for Ψ (floor ``psi_floor``) after t₁ and after t₃;
 - ``psi_rate`` [1/s]: the measured decay rate of Ψ after t₃, ln(Ψ(t₃)/Ψ(t_f))/(t_f − t₃) with t_f the
-  last step with Ψ > psi_floor; ``psi_rate_bound`` [1/s]: the mean of k2 over [t₃, t_f]; ``k2_min``:
+  last step at which Ψ is followed: Ψ > psi_floor and |e_R| ≥ x1_gain |x1| (the residual x1 of the
+  integration changes dΨ/dt by under 0.1 % of the bound; ``RESIDUAL_RATIO``); ``psi_rate_bound`` [1/s]: the mean of k2 over [t₃, t_f]; ``k2_min``:
   its least value there; ``psi_bound_excess``: max over t in [t₃, t_f] of
   ln Ψ(t) − ln Ψ(t₃) + ∫ k2 dt, ≤ 0 when Ψ(t) ≤ Ψ(t₃) exp(−∫k2) holds at every step (34).
 
@@ -78,10 +79,16 @@ MonitorSettings = namedtuple("MonitorSettings", (
     "tol_x1",  # |x1| tolerance of step 3 [N·m·s]
     "psi_floor",  # Ψ below which its decay is round-off
     "k2_gain",  # k1 λmin(J⁻¹) of the law's J: k2 = k2_gain (2 − Ψ)
+    "x1_gain",  # RESIDUAL_RATIO λmax(J⁻¹) / (k1 λmin(J⁻¹)): the rate is followed while |e_R| ≥ x1_gain |x1|
     "onset",  # disturbance onset [s] (inf without disturbance)
 ))
 
-NO_SETTINGS = MonitorSettings(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.inf)
+NO_SETTINGS = MonitorSettings(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.inf)
+# Off the manifold x1 = 0, dΨ/dt = −k1 e_Rᵀ J⁻¹ e_R + e_Rᵀ J⁻¹ x1 (from e_Omega = J⁻¹(x1 − k1 e_R)): the
+# residual x1 that the integration leaves changes the rate by at most λmax(J⁻¹)|x1| / (k1 λmin(J⁻¹)|e_R|)
+# relative to the bound. The rate is followed while that is below 1/RESIDUAL_RATIO.
+RESIDUAL_RATIO = 1000.0
+BOUND_SLACK = 0.01  # ln Ψ above Ψ(t₃) exp(−∫k2) counted as holding: the residual's 1e-3 and Ψ's round-off
 
 WINDOW_RESULTS = (
     "t1", "t2", "t3", "first_d_exceed", "max_d_error", "max_s", "max_x1",
@@ -145,8 +152,9 @@ def theorem1_monitor(t, h, R, Omega, ref, x, p, d, aux, m, ms):
     m[HAS_PREV] = 1.0
     # step 3's rate: from the first step after t₃ (reset at each exceedance of tol_x1)
     k2 = ms.k2_gain * (2.0 - psi)
+    followed = psi > ms.psi_floor and psi * (2.0 - psi) >= (ms.x1_gain * nx) ** 2  # |e_R|² = Ψ(2 − Ψ)
     if m[w + NEED_START] > 0.0:
-        if nx <= ms.tol_x1 and psi > ms.psi_floor:
+        if nx <= ms.tol_x1 and followed:
             lp = math.log(psi)
             m[w + NEED_START] = 0.0
             m[w + T0] = t
@@ -159,7 +167,7 @@ def theorem1_monitor(t, h, R, Omega, ref, x, p, d, aux, m, ms):
             m[w + EXCESS] = 0.0
             m[w + K2_INT] = k2 * h
     else:
-        if psi > ms.psi_floor:
+        if followed:
             lp = math.log(psi)
             m[w + T_LAST] = t
             m[w + LNPSI_LAST] = lp

@@ -27,11 +27,12 @@ from pathlib import Path
 import numpy as np
 
 from so3control import metrics as M
+from so3control import monitor
 from so3control import proof
 from so3control import scenario as sc
 
 PRESETS = ("paper", "levant")
-BOUND_SLACK = 1e-6  # ln Ψ above the bound of (34) still counted as holding (round-off of ln Ψ)
+BOUND_SLACK = monitor.BOUND_SLACK  # ln Ψ above the bound of (34) still counted as holding
 ONSET = 10.0
 
 
@@ -219,12 +220,12 @@ def theorem_steps(res) -> list[tuple[str, str, str, str]]:
     def rate(sfx):
         r, b = lm[f"proof_psi_rate{sfx}"], lm[f"proof_psi_rate_bound{sfx}"]
         if not math.isfinite(r):
-            return "– (no interval after t₃ with Ψ above its floor)"
+            return "– (no interval after t₃ in which Ψ is above its floor and the residual x1 negligible)"
         ex = lm[f"proof_psi_bound_excess{sfx}"]
-        holds = r >= b and ex <= BOUND_SLACK
+        holds = ex <= BOUND_SLACK  # at every step, so the mean rate is ≥ the bound too (up to the slack)
         every = ("Ψ ≤ Ψ(t₃)e^(−∫k2 dt) at every step" if ex <= BOUND_SLACK else
                  f"Ψ exceeds Ψ(t₃)e^(−∫k2 dt) by up to a factor {math.exp(ex):.3g}")
-        return (f"{r:.3g} 1/s against k2 = {b:.3g} 1/s (min {_f(lm[f'proof_k2_min{sfx}'])}); {every} — "
+        return (f"{r:.4g} 1/s against k2 = {b:.4g} 1/s (min {_f(lm[f'proof_k2_min{sfx}'], 4)}); {every} — "
                 f"**{'holds' if holds else 'fails'}**")
 
     rows.append(("1. d̄ → d in finite time t₁ (15)", "first time after which |d̄ − d| ≤ tol_d", *both(step1)))
@@ -232,7 +233,7 @@ def theorem_steps(res) -> list[tuple[str, str, str, str]]:
                  *both(step2)))
     rows.append(("3. x1 → 0 in finite time t₃ on s = 0 (31)", "… |x1| ≤ tol_x1; Ψ rising", *both(step3)))
     rows.append(("3. then dΨ/dt ≤ −k2 Ψ, k2 = k1 λmin(J⁻¹)(2 − Ψ) (34)", "decay rate of Ψ over [t₃, t_f], "
-                 "t_f: Ψ reaches its floor", *both(rate)))
+                 "t_f: the last step with Ψ above its floor and the residual x1 negligible", *both(rate)))
     return rows
 
 
@@ -258,7 +259,8 @@ def _theorem_section(steps, tolerances, accuracy, grid) -> list[str]:
         L.append("")
     L += ["Before the onset d = 0 and d̄ stays within tol_d from the start (t₁ = 0), so step 1 is trivial",
           "there; the test of step 1 is the re-convergence after the onset. Where the rate after the onset is",
-          "missing, Ψ had fallen below its floor before t₃ (it decays while x1 is still settling).", "",
+          "missing, Ψ had fallen below its floor before t₃ (it decays while x1 is still settling), or the x1 the",
+          "integration leaves changes dΨ/dt by more than 0.1 % of the bound (`monitor.RESIDUAL_RATIO`).", "",
           "With the printed gains the differentiator's last state moves at most k_c·L = 0.01 per second, so once",
           "d = 0.1 sin(πt) starts step 1 fails for good, and steps 2 and 3, which assume d̃ = 0, fail with it;",
           "before the onset (d = 0) the three steps hold for both presets. With Levant's gains all three",

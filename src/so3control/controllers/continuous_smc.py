@@ -187,9 +187,11 @@ class ContinuousSMC(Controller):
         """Tolerances (those not given: ``monitor.default_tolerances`` at step dt with this L) and the rate bound's
         gain k1 λmin(J⁻¹) = k1 / λmax(J) of the law's J, for ``monitor.theorem1_monitor``."""
         tol = (tolerances or monitor.Tolerances()).resolved(dt, self.gains.L)
-        k2_gain = self.gains.k1 / float(np.linalg.eigvalsh(self.J_law).max())
+        lam = np.linalg.eigvalsh(self.J_law)  # J⁻¹ has eigenvalues 1/λ
+        k2_gain = self.gains.k1 / float(lam.max())
+        x1_gain = monitor.RESIDUAL_RATIO * float(lam.max() / lam.min()) / self.gains.k1
         return monitor.MonitorSettings(alpha=self.alpha, tol_d=tol.tol_d, tol_s=tol.tol_s, tol_x1=tol.tol_x1,
-                                       psi_floor=tol.psi_floor, k2_gain=k2_gain, onset=float(onset))
+                                       psi_floor=tol.psi_floor, k2_gain=k2_gain, x1_gain=x1_gain, onset=float(onset))
 
     def monitor_state(self) -> np.ndarray:
         return monitor.initial_state()

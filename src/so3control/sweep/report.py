@@ -1,7 +1,8 @@
 """The report of a sweep: ``report.md`` and its figures, from the table of trials alone.
 
 Sections: the spec in brief, the success rate (with a 95 % Wilson score interval), success against the
-initial error angle, success per grid point, quantiles of the metrics, the worst trials with the
+initial error angle, success per grid point, the steps of Theorem 1 that hold against the initial
+angle (for the paper's controller, from the monitor's columns ``proof_*``), quantiles of the metrics, the worst trials with the
 command that reruns each, and figures: final error, settling time and success rate against the
 initial error angle; histograms of the settling time and of the peak error; the success map over
 a 2-D grid. Angles in degrees, times in seconds.
@@ -15,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from so3control.monitor import BOUND_SLACK
 from so3control.sweep.sampling import grid_point
 from so3control.sweep.storage import atomic_write_bytes
 
@@ -93,6 +95,65 @@ def worst_trials(table, n: int = N_WORST) -> np.ndarray:
     return np.lexsort((second, first, rank))[:n]
 
 
+# Theorem 1's steps (``so3control.monitor``): a step holds in a trial when its time is finite (the
+# quantity ends below its tolerance); the rate holds when Ψ decays at least as fast as the bound k2
+STEPS = (("step 1: d̄ → d", "proof_t1"), ("step 2: s → 0", "proof_t2"), ("step 3: x1 → 0", "proof_t3"))
+
+
+def theorem_counts(table, mask, suffix: str = "") -> dict[str, int] | None:
+    """How many trials of ``mask`` have each step of Theorem 1 hold (the monitor's columns; None when
+    the sweep's controller has no monitor)."""
+    cols = {name: _col(table, f"{col}{suffix}") for name, col in STEPS}
+    if any(c is None for c in cols.values()) or not np.isfinite(_col(table, "proof_max_s")).any():
+        return None
+    out = {name: int(np.isfinite(c[mask]).sum()) for name, c in cols.items()}
+    rate, bound = _col(table, f"proof_psi_rate{suffix}"), _col(table, f"proof_psi_rate_bound{suffix}")
+    excess = _col(table, f"proof_psi_bound_excess{suffix}")
+    ok = np.isfinite(rate) & (excess <= BOUND_SLACK)
+    out["rate ≥ k2"] = int(ok[mask].sum())
+    out["rate measured"] = int(np.isfinite(rate[mask]).sum())
+    return out
+
+
+def _theorem_section(table, bins, has_onset: bool) -> list[str]:
+    """'Theorem 1, step by step' against the initial error angle (empty without the monitor)."""
+    n = table.num_rows
+    if theorem_counts(table, np.ones(n, bool)) is None:
+        return []
+    L = ["## Theorem 1, step by step", "",
+         "In how many trials each step of the proof holds (`so3control.monitor`): its time t_i is finite, i.e.",
+         "|d̄ − d|, |s|, |x1| end below their tolerances; \"rate ≥ k2\": after t₃ Ψ decays at least as fast as",
+         "the bound of (34) at every step (of the trials where Ψ stays above its floor long enough to measure).", ""]
+    windows = [("", "before the disturbance onset" if has_onset else "the whole run")]
+    if has_onset:
+        windows.append(("_after_onset", "after the onset (re-convergence)"))
+    for suffix, label in windows:
+        heads = [name for name, _ in STEPS] + ["rate ≥ k2 (measured)"]
+        L += [f"### {label[0].upper() + label[1:]}", "", "| initial error [deg] | trials | " + " | ".join(heads) + " |",
+              "|---|---:|" + "---:|" * len(heads)]
+        for b_lo, b_hi, m in bins + [(None, None, np.ones(n, bool))]:
+            c = theorem_counts(table, m, suffix)
+            k = int(m.sum())
+            name = "all" if b_lo is None else (f"{b_lo:g}" if b_lo == b_hi else f"{b_lo:g} – {b_hi:g}")
+            cells = [f"{c[h]:,} ({100 * c[h] / k:.1f} %)" if k else "–" for h, _ in STEPS]
+            cells.append(f"{c['rate ≥ k2']:,} ({c['rate measured']:,})")
+            L.append(f"| {name} | {k:,} | " + " | ".join(cells) + " |")
+        L.append("")
+    for col, label in (("proof_t1", "t₁ [s]"), ("proof_t2", "t₂ [s]"), ("proof_t3", "t₃ [s]"),
+                       ("proof_t1_after_onset", "t₁ after the onset [s]"), ("proof_t2_after_onset", "t₂ after the onset [s]"),
+                       ("proof_t3_after_onset", "t₃ after the onset [s]"), ("proof_psi_rate", "Ψ decay rate after t₃ [1/s]"),
+                       ("proof_psi_rate_bound", "its bound k2 [1/s]")):
+        x = _col(table, col)
+        if x is None or (col.endswith("onset") and not has_onset):
+            continue
+        xf = x[np.isfinite(x)]
+        if len(xf):
+            L.append(f"- {label}: median {_fmt(float(np.median(xf)))}, 95 % {_fmt(float(np.quantile(xf, 0.95)))}, "
+                     f"max {_fmt(float(xf.max()))} ({len(xf):,} finite)")
+    L.append("")
+    return L
+
+
 def rerun_command(spec_arg: str, k: int, out) -> str:
     """The shell command that reruns trial k of a sweep."""
     dest = shlex.quote(str(Path(out) / f"trial-{k}"))
@@ -163,6 +224,8 @@ def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
             L.append(f"| {vals} | {int(m.sum())} | {100 * success[m].mean():.0f} % | "
                      f"{_fmt(_finite(np.median, settle[m]))} |")
         L.append("")
+
+    L += _theorem_section(table, bins, has_onset)
 
     L += ["## Quantiles", "",
           "| metric | finite | " + " | ".join(f"{int(100 * q)} %" if 0 < q < 1 else ("min" if q == 0 else "max")
