@@ -14,7 +14,7 @@ The bound names:
 - ``disturbance(t, R, Omega, dp) -> d``: generated, the sum of the run's disturbance laws
   ``law(t, R, Omega, p)`` over dp = (p of each term) (``disturbances``);
 - ``applied_law(tau_cmd, x, i, p)``, ``rates_law(tau_cmd, x, dx, i, p)`` (``actuators``);
-- ``monitor_law(t, h, R, Omega, ref, x, p, d, aux, mon, ms)``: the controller's in-loop check of its
+- ``monitor_law(t, h, R, Omega, ref, x, d, aux, mon, ms)``: the controller's in-loop check of its
   theory (``monitor``; ``monitor.no_monitor``, which compiles to nothing, for the others).
 
 State y = (R (9, row-major), Omega (3), controller state (nc), actuator state (na)). The loop's
@@ -210,12 +210,12 @@ def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, n
             log_i += 1
         accumulate(metrics, prev, tau, aux, h, t, Psi_t(R, ref[0]), cfg, Omega)
         if not cfg.sampled:
-            monitor_law(t, h, R, Omega, ref, x, cp, d, aux, mon, ms)
+            monitor_law(t, h, R, Omega, ref, x, d, aux, mon, ms)
         elif step % cfg.sample_every == 0:
             # sampled: at the samples, where the law's values are fresh, against the disturbance the
             # held torque meets, d at mid-period (the Euler-stepped differentiator's d̄ estimates it)
             d_mid = _la.add(disturbance(t + 0.5 * cfg.T_ctrl, R, Omega, dp), d_extra)
-            monitor_law(t, cfg.T_ctrl, R, Omega, ref, x, cp, d_mid, aux, mon, ms)
+            monitor_law(t, cfg.T_ctrl, R, Omega, ref, x, d_mid, aux, mon, ms)
         if cfg.method == 0:  # RKMK4
             ref2 = reference_law(t + 0.5 * h, rp)
             th2 = _la.scale(0.5 * h, Omega)

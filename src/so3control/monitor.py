@@ -18,7 +18,11 @@ loop calls ``no_monitor``, which compiles to nothing.
 
 What the monitor reads, in the law's units (the normalised body J/α of ``controllers.base``; on the
 paper's body α = 1): d̄ from ``aux[3:6]``, s from ``aux[6:9]``, x1 from ``aux[9:12]`` (the law writes
-them), the true d [N·m] of the plant divided by α, and Ψ from R and R_d.
+them), the true d [N·m] of the plant divided by α, and Ψ from R and R_d. It is not given the law's
+parameters: ``no_monitor`` is one compiled function shared by every controller, and numba's disk
+cache of a function names the classes of all its signatures, so a user's ``Params`` class in its
+signature would break loading it in a process that cannot import that class. What a monitor needs
+of the gains comes in its settings (``MonitorSettings``, a class of this package).
 
 "Stays below its tolerance to the end" is computed online as the end of the last step at which
 the quantity was above it. Each quantity is followed in two windows: before the disturbance onset
@@ -100,7 +104,7 @@ METRIC_NAMES = tuple(f"proof_{n}" for n in RESULTS)  # the keys in SimulationRes
 
 
 @jit
-def no_monitor(t, h, R, Omega, ref, x, p, d, aux, m, ms):
+def no_monitor(t, h, R, Omega, ref, x, d, aux, m, ms):
     """The monitor of a controller without one: nothing (inlined away by the compiler)."""
     return 0
 
@@ -117,7 +121,7 @@ def _above(m, i_last, i_max, value, tol, te):
 
 
 @jit
-def theorem1_monitor(t, h, R, Omega, ref, x, p, d, aux, m, ms):
+def theorem1_monitor(t, h, R, Omega, ref, x, d, aux, m, ms):
     """One step of the monitor (module docstring), at time t with step h; m is its state."""
     w = BLOCK if t >= ms.onset else 0
     te = t + h

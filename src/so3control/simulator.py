@@ -238,7 +238,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     loop["error_sq_integral"] = m[5] * (180.0 / math.pi) ** 2
     loop.update(_derived_metrics(m, y, reference, t_end, t_end if diverged else n_steps * dt, onset, threshold,
                                  dt, diverged))
-    proof_results = controller.monitor_results(mon, onset, t_end, dt, diverged)
+    proof_results = controller.monitor_results(mon, onset, t_end, dt, diverged) if controller.MONITOR else {}
     loop.update({name: math.nan for name in PROOF_METRICS})
     loop.update({f"proof_{k_}": v for k_, v in proof_results.items()})
     columns = COLUMNS + tuple(f"rotor_{i + 1}" for i in range(na))
