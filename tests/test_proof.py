@@ -214,3 +214,33 @@ def test_proof_section(paper):
         paper.with_overrides({"proof": {"tol_q": 1.0}})
     with pytest.raises(InputError, match="proof.tol_x1"):
         paper.with_overrides({"proof": {"tol_x1": -1.0}})
+
+
+def test_sweep_report_counts_the_steps():
+    """The sweep report's Theorem 1 section counts, per initial-angle bin, the trials whose t_i are finite
+    and whose Ψ stays under the bound (34)."""
+    import pyarrow as pa
+
+    from so3control.sweep.report import _theorem_section, angle_bins, theorem_counts
+
+    n = 6
+    nan = math.nan
+    cols = {name: [nan] * n for name in METRIC_NAMES}
+    cols["initial_error_deg"] = [10.0, 10.0, 10.0, 170.0, 170.0, 170.0]
+    cols["proof_max_s"] = [1.0] * n
+    cols["proof_t1"] = [0.0, 0.0, nan, 0.0, 0.0, 0.0]
+    cols["proof_t2"] = [0.3, nan, nan, 0.3, 0.3, 0.3]
+    cols["proof_t3"] = [0.7, nan, nan, 0.7, 0.7, nan]
+    cols["proof_psi_rate"] = [20.0, nan, nan, 16.0, 15.0, nan]
+    cols["proof_psi_rate_bound"] = [16.0, nan, nan, 16.0, 16.0, nan]
+    cols["proof_psi_bound_excess"] = [0.0, nan, nan, 0.001, 0.5, nan]
+    table = pa.table(cols)
+    lo = np.array(cols["initial_error_deg"]) < 90
+    assert theorem_counts(table, lo) == {"step 1: d̄ → d": 2, "step 2: s → 0": 1, "step 3: x1 → 0": 1,
+                                          "rate ≥ k2": 1, "rate measured": 1}
+    assert theorem_counts(table, ~lo) == {"step 1: d̄ → d": 3, "step 2: s → 0": 3, "step 3: x1 → 0": 2,
+                                           "rate ≥ k2": 1, "rate measured": 2}
+    text = "\n".join(_theorem_section(table, angle_bins(np.array(cols["initial_error_deg"])), has_onset=False))
+    assert "| all | 6 | 5 (83.3 %) | 4 (66.7 %) | 3 (50.0 %) | 2 of 3 |" in text
+    cols["proof_max_s"] = [nan] * n  # a controller without the monitor: no section
+    assert _theorem_section(pa.table(cols), [], has_onset=False) == []

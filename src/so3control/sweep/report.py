@@ -128,7 +128,7 @@ def _theorem_section(table, bins, has_onset: bool) -> list[str]:
     if has_onset:
         windows.append(("_after_onset", "after the onset (re-convergence)"))
     for suffix, label in windows:
-        heads = [name for name, _ in STEPS] + ["rate ≥ k2 (measured)"]
+        heads = [name for name, _ in STEPS] + ["rate ≥ k2, of measured"]
         L += [f"### {label[0].upper() + label[1:]}", "", "| initial error [deg] | trials | " + " | ".join(heads) + " |",
               "|---|---:|" + "---:|" * len(heads)]
         for b_lo, b_hi, m in bins + [(None, None, np.ones(n, bool))]:
@@ -136,7 +136,7 @@ def _theorem_section(table, bins, has_onset: bool) -> list[str]:
             k = int(m.sum())
             name = "all" if b_lo is None else (f"{b_lo:g}" if b_lo == b_hi else f"{b_lo:g} – {b_hi:g}")
             cells = [f"{c[h]:,} ({100 * c[h] / k:.1f} %)" if k else "–" for h, _ in STEPS]
-            cells.append(f"{c['rate ≥ k2']:,} ({c['rate measured']:,})")
+            cells.append(f"{c['rate ≥ k2']:,} of {c['rate measured']:,}")
             L.append(f"| {name} | {k:,} | " + " | ".join(cells) + " |")
         L.append("")
     for col, label in (("proof_t1", "t₁ [s]"), ("proof_t2", "t₂ [s]"), ("proof_t3", "t₃ [s]"),
