@@ -126,12 +126,12 @@ def theorem1_monitor(t, h, R, Omega, ref, x, d, aux, m, ms):
     w = BLOCK if t >= ms.onset else 0
     te = t + h
     a = ms.alpha
-    dt = (aux[3] - d[0] / a, aux[4] - d[1] / a, aux[5] - d[2] / a)  # d̃ = d̄ − d (15)
+    d_err = (aux[3] - d[0] / a, aux[4] - d[1] / a, aux[5] - d[2] / a)  # d̃ = d̄ − d (15)
     s = (aux[6], aux[7], aux[8])  # (16)
     x1 = (aux[9], aux[10], aux[11])  # (9)
-    nd, ns, nx = _la.norm(dt), _la.norm(s), _la.norm(x1)
+    nd, ns, nx = _la.norm(d_err), _la.norm(s), _la.norm(x1)
     psi = Psi_t(R, ref[0])
-    V = 0.5 * _la.dot(s, s) + _la.dot(dt, dt)  # (28)
+    V = 0.5 * _la.dot(s, s) + _la.dot(d_err, d_err)  # (28)
     # step 1
     if _above(m, w + LAST_D, w + MAX_D, nd, ms.tol_d, te):
         if m[w + FIRST_D] < 0.0:
@@ -165,11 +165,10 @@ def theorem1_monitor(t, h, R, Omega, ref, x, d, aux, m, ms):
             m[w + LNPSI0] = lp
             m[w + T_LAST] = t
             m[w + LNPSI_LAST] = lp
-            m[w + K2_INT] = 0.0
             m[w + K2_INT_LAST] = 0.0
             m[w + K2_MIN] = k2
             m[w + EXCESS] = 0.0
-            m[w + K2_INT] = k2 * h
+            m[w + K2_INT] = k2 * h  # ∫k2 to the end of this step (left rectangle)
     else:
         if followed:
             lp = math.log(psi)
