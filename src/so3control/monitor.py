@@ -42,9 +42,10 @@ window, its times counted from the onset):
   ``psi_increase_fraction_after_t3``: the same for Ψ (floor ``psi_floor``) after t₁ and after t₃;
 - ``psi_rate`` [1/s]: the measured decay rate of Ψ after t₃, ln(Ψ(t₃)/Ψ(t_f))/(t_f − t₃) with t_f the
   last step at which Ψ is followed: Ψ > psi_floor and |e_R| ≥ x1_gain |x1| (the residual x1 of the
-  integration changes dΨ/dt by under 0.1 % of the bound; ``RESIDUAL_RATIO``); ``psi_rate_bound`` [1/s]: the mean of k2 over [t₃, t_f]; ``k2_min``:
-  its least value there; ``psi_bound_excess``: max over t in [t₃, t_f] of
-  ln Ψ(t) − ln Ψ(t₃) + ∫ k2 dt, ≤ 0 when Ψ(t) ≤ Ψ(t₃) exp(−∫k2) holds at every step (34).
+  integration changes dΨ/dt by under 0.1 % of the bound; ``RESIDUAL_RATIO``); ``psi_rate_bound``
+  [1/s]: the mean of k2 over [t₃, t_f]; ``k2_min``: its least value there; ``psi_bound_excess``: the
+  max over t in [t₃, t_f] of ln Ψ(t) − ln Ψ(t₃) + ∫ k2 dt, ≤ 0 (up to ``BOUND_SLACK``) when
+  Ψ(t) ≤ Ψ(t₃) exp(−∫k2) holds at every step (34).
 
 Tolerances (``Tolerances``, the ``[proof]`` section of a scenario) default to multiples of what the
 fixed-step integration can resolve at the run's step dt (``default_tolerances``).
@@ -203,7 +204,7 @@ def results(m: np.ndarray, onset: float, t_end: float, h: float, diverged: bool)
         reached = stop - start > 0.5 * h and not diverged and math.isfinite(start)
         vals = dict.fromkeys(WINDOW_RESULTS, math.nan)
         if reached:
-            def conv(i):  # first time after which the quantity stays below: NaN if above at the end
+            def conv(i, w=w, start=start, stop=stop):  # first time after which it stays below: NaN if above at the end
                 last = m[w + i]
                 if last < 0.0:
                     return 0.0

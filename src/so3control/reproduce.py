@@ -27,8 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from so3control import metrics as M
-from so3control import monitor
-from so3control import proof
+from so3control import monitor, proof
 from so3control import scenario as sc
 
 PRESETS = ("paper", "levant")
@@ -148,8 +147,8 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=print) -> dict:
         rows[preset] = evaluate_claims(res, fine, dt)
         steps[preset] = theorem_steps(res)
         summary[preset] = {"claims": {c.number: bool(c.holds) for c in rows[preset]}, "gains": scen.controller.gains.as_dict(),
-                           "status": res.message, "theorem1": {k: v for k, v in res.loop_metrics.items()
-                                                               if k.startswith("proof_")}}
+                           "status": res.message,
+                           "theorem1": {k: v for k, v in res.loop_metrics.items() if k.startswith("proof_")}}
         tolerances = res.info.get("monitor", {})
     levant_scen = base.with_overrides({"controller.preset": "levant"})
     progress("[levant] Levant's accuracy against the step, and the reaching times against k_o ...")
@@ -272,7 +271,7 @@ def _theorem_section(steps, tolerances, accuracy, grid) -> list[str]:
           "Levant (2003) bounds the steady error of an n-th order differentiator's estimate of the i-th",
           "derivative by μ_i L τ^(n−i+1) at sampling period τ; d̄ estimates the first derivative of x1 (less",
           "the known input x2) with n = 2, so |d̄ − d| = O(τ²). Measured: max |d̄ − d| over t ≥ 15 s, `levant`.",
-          "", "| setting | step [s] | max \|d̄ − d\| [N·m] | measured order | theory |", "|---|---|---|---:|---:|"]
+          "", r"| setting | step [s] | max \|d̄ − d\| [N·m] | measured order | theory |", "|---|---|---|---:|---:|"]
     for name, xs, es, order in (("sampled control at period T, against d(t_k)", a.periods, a.sampled_error,
                                  a.sampled_order),
                                 ("sampled control at period T, against d(t_k + T/2)", a.periods, a.sampled_error_mid,
@@ -292,10 +291,11 @@ def _theorem_section(steps, tolerances, accuracy, grid) -> list[str]:
           "| t₂ [s] | " + " | ".join(_f(x, 4) for x in g.t2) + " |",
           "| t₃ [s] | " + " | ".join(_f(x, 4) for x in g.t3) + " |",
           "| t₃ − t₂ [s] | " + " | ".join(_f(b - a_, 3) for a_, b in zip(g.t2, g.t3)) + " |", "",
-          f"Log-log slope over the finite points: t₂ ∝ k_o^{g.t2_exponent:.2f}; t₃ − t₂ ∝ k_o^{g.manifold_exponent:.2f}, "
-          f"against −b/a = {g.theory_manifold_exponent:.3f} from (31) (on s = 0, dx1/dt = −sig(k_o x1, b/a) reaches 0 in",
-          "|x1(t₂)|^(1−b/a) / ((1 − b/a) k_o^(b/a))). Larger k_o reaches the manifold and then x1 = 0 sooner, as",
-          "the theory says; the reaching time to s = 0 has no closed form here (s(0) grows with k_o too).", ""]
+          f"Log-log slope over the finite points: t₂ ∝ k_o^{g.t2_exponent:.2f}; t₃ − t₂ ∝ "
+          f"k_o^{g.manifold_exponent:.2f}, against −b/a = {g.theory_manifold_exponent:.3f} from (31): on s = 0,",
+          "dx1/dt = −sig(k_o x1, b/a) reaches 0 in |x1(t₂)|^(1−b/a) / ((1 − b/a) k_o^(b/a)). Larger k_o reaches",
+          "the manifold and then x1 = 0 sooner, as the theory says; the reaching time to s = 0 has no closed",
+          "form here (s(0) = sig(z, a/b) + k_o x1 grows with k_o too).", ""]
     return L
 
 

@@ -37,9 +37,8 @@ import math
 
 import numpy as np
 
-from so3control import _la
+from so3control import _la, monitor
 from so3control import disturbances as dist_mod
-from so3control import monitor
 from so3control import references as ref_mod
 from so3control._kernel import kernel
 from so3control.exceptions import InputError, finite_array, positive

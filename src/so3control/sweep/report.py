@@ -2,7 +2,8 @@
 
 Sections: the spec in brief, the success rate (with a 95 % Wilson score interval), success against the
 initial error angle, success per grid point, the steps of Theorem 1 that hold against the initial
-angle (for the paper's controller, from the monitor's columns ``proof_*``), quantiles of the metrics, the worst trials with the
+angle (for the paper's controller, from the monitor's columns ``proof_*``), quantiles of the metrics,
+the worst trials with the
 command that reruns each, and figures: final error, settling time and success rate against the
 initial error angle; histograms of the settling time and of the peak error; the success map over
 a 2-D grid. Angles in degrees, times in seconds.
@@ -107,7 +108,7 @@ def theorem_counts(table, mask, suffix: str = "") -> dict[str, int] | None:
     if any(c is None for c in cols.values()) or not np.isfinite(_col(table, "proof_max_s")).any():
         return None
     out = {name: int(np.isfinite(c[mask]).sum()) for name, c in cols.items()}
-    rate, bound = _col(table, f"proof_psi_rate{suffix}"), _col(table, f"proof_psi_rate_bound{suffix}")
+    rate = _col(table, f"proof_psi_rate{suffix}")
     excess = _col(table, f"proof_psi_bound_excess{suffix}")
     ok = np.isfinite(rate) & (excess <= BOUND_SLACK)
     out["rate ≥ k2"] = int(ok[mask].sum())
@@ -139,10 +140,10 @@ def _theorem_section(table, bins, has_onset: bool) -> list[str]:
             cells.append(f"{c['rate ≥ k2']:,} of {c['rate measured']:,}")
             L.append(f"| {name} | {k:,} | " + " | ".join(cells) + " |")
         L.append("")
-    for col, label in (("proof_t1", "t₁ [s]"), ("proof_t2", "t₂ [s]"), ("proof_t3", "t₃ [s]"),
-                       ("proof_t1_after_onset", "t₁ after the onset [s]"), ("proof_t2_after_onset", "t₂ after the onset [s]"),
-                       ("proof_t3_after_onset", "t₃ after the onset [s]"), ("proof_psi_rate", "Ψ decay rate after t₃ [1/s]"),
-                       ("proof_psi_rate_bound", "its bound k2 [1/s]")):
+    names = [(f"proof_t{i}", f"t{sub} [s]") for i, sub in ((1, "₁"), (2, "₂"), (3, "₃"))]
+    names += [(f"{col}_after_onset", label.replace(" [s]", " after the onset [s]")) for col, label in names]
+    names += [("proof_psi_rate", "Ψ decay rate after t₃ [1/s]"), ("proof_psi_rate_bound", "its bound k2 [1/s]")]
+    for col, label in names:
         x = _col(table, col)
         if x is None or (col.endswith("onset") and not has_onset):
             continue
