@@ -262,7 +262,7 @@ def _wait_for_chunks(out, proc, n, timeout=120):
 def test_kill_9_then_resume_gives_the_uninterrupted_table(tmp_path, quiet):
     psutil = pytest.importorskip("psutil")  # installed with dask.distributed (the test extra)
 
-    spec = write_spec(tmp_path, trials=160, duration=6.0)
+    spec = write_spec(tmp_path, trials=160, duration=40.0)
     out = tmp_path / "out"
     proc = subprocess.Popen(_cli(spec, out, "--workers", "2", "--chunk-size", "4", "--no-plots"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -283,7 +283,7 @@ def test_kill_9_then_resume_gives_the_uninterrupted_table(tmp_path, quiet):
 
 
 def test_ctrl_c_saves_what_is_finished(tmp_path, quiet):
-    spec = write_spec(tmp_path, trials=160, duration=6.0)
+    spec = write_spec(tmp_path, trials=160, duration=40.0)
     out = tmp_path / "out"
     proc = subprocess.Popen(_cli(spec, out, "--workers", "2", "--chunk-size", "4", "--no-plots"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
