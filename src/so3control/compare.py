@@ -125,7 +125,7 @@ def suite_from_dict(raw: dict, base_dir: Path, source: str) -> Suite:
                                  f"({', '.join(sorted(names))})")
     suite = Suite(str(raw.get("name", Path(source).stem)), str(raw.get("description", "")), specs, scenarios)
     for c, s in suite.runs():  # validate every controller × scenario before running anything
-        _with_controller(s.scenario, c)
+        with_controller(s.scenario, c)
     return suite
 
 
@@ -142,7 +142,7 @@ def load_suite(path_or_name) -> Suite:
         return suite_from_dict(raw, folder or Path("."), source)
 
 
-def _with_controller(scen: sc.Scenario, c: ControllerSpec) -> sc.Scenario:
+def with_controller(scen: sc.Scenario, c: ControllerSpec) -> sc.Scenario:
     raw = dict(scen.raw)
     ctrl = {k: v for k, v in raw.get("controller", {}).items() if k in ("J", "J_scale")}
     ctrl["type"] = c.type
@@ -193,7 +193,7 @@ def run_suite(suite: Suite, out_dir, progress=True, tuned=None) -> list[dict]:
     for c, s in runs:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            scen = _with_controller(s.scenario, c)
+            scen = with_controller(s.scenario, c)
         res = scen.run()
         row = {"controller": c.label, "scenario": s.label, **measure(res, scen)}
         rows.append(row)

@@ -342,7 +342,7 @@ def _disturbances(items, J) -> list:
             raise InputError(f"`disturbance[{i}].scale` is {scale!r}; the only choice is \"inertia\" "
                              "(values for the paper's body, times tr J / tr J_REF)")
         try:
-            (term,) = sc._disturbances([sec])  # the scenario files' disturbance terms, one parser
+            (term,) = sc.parse_disturbances([sec])  # the scenario files' disturbance terms, one parser
         except InputError as e:
             raise InputError(str(e).replace("disturbance[0]", f"disturbance[{i}]")) from None
         out.append((term, alpha if scale else 1.0))

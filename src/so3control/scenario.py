@@ -518,7 +518,8 @@ def _reference(sec: dict):
                            tuple(terms))
 
 
-def _disturbances(items) -> tuple:
+def parse_disturbances(items) -> tuple:
+    """The `[[disturbance]]` tables of a spec as built-in terms (also used by flight files)."""
     out = []
     for i, sec in enumerate(items):
         where = f"disturbance[{i}]"
@@ -571,7 +572,7 @@ def _build(raw: dict) -> _Parts:
     R0 = _attitude("initial", init, default_identity=True)
     Omega0 = finite_array("initial.Omega", init.get("Omega", [0.0, 0.0, 0.0]), (3,))
     reference = _reference(_table(raw, "reference"))
-    disturbance = _disturbances(raw.get("disturbance", []))
+    disturbance = parse_disturbances(raw.get("disturbance", []))
 
     csec = _table(raw, "controller")
     ctype = csec.get("type", "continuous_smc")

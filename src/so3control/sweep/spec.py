@@ -263,14 +263,14 @@ def _closest(word: str, options) -> str:
     return f"; did you mean `{close[0]}`?" if close else f"; valid: {', '.join(sorted(options))}"
 
 
-def _check_finite(where: str, value) -> None:
+def check_finite(where: str, value) -> None:
     """Reject NaN and Inf anywhere in a spec value."""
     if isinstance(value, dict):
         for k, v in value.items():
-            _check_finite(f"{where}.{k}" if where else k, v)
+            check_finite(f"{where}.{k}" if where else k, v)
     elif isinstance(value, list):
         for i, v in enumerate(value):
-            _check_finite(f"{where}[{i}]", v)
+            check_finite(f"{where}[{i}]", v)
     elif isinstance(value, float) and not math.isfinite(value):
         raise InputError(f"`{where}` is {value}: NaN and Inf are not allowed; give a finite number")
 
@@ -525,7 +525,7 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -
     """Validate a parsed sweep spec (as from TOML) and build the ``Sweep``."""
     if not isinstance(raw, dict):
         raise InputError(f"{source}: a sweep spec must be a table of keys")
-    _check_finite("", raw)
+    check_finite("", raw)
     check_keys("", raw, SPEC_KEYS)
     if "scenario" not in raw:
         raise InputError(f"{source}: `scenario` is required: a built-in name (e.g. \"paper\"), a path "

@@ -67,14 +67,14 @@ def atomic_write_table(path: Path, table) -> None:
     atomic_write(path, lambda f: pq.write_table(table, f))
 
 
-def _first_difference(a, b, where="spec") -> str | None:
+def first_difference(a, b, where="spec") -> str | None:
     if type(a) is not type(b):
         return where
     if isinstance(a, dict):
         for k in sorted(set(a) | set(b), key=str):
             if k not in a or k not in b:
                 return f"{where}.{k}"
-            d = _first_difference(a[k], b[k], f"{where}.{k}")
+            d = first_difference(a[k], b[k], f"{where}.{k}")
             if d:
                 return d
         return None
@@ -82,7 +82,7 @@ def _first_difference(a, b, where="spec") -> str | None:
         if len(a) != len(b):
             return f"{where} (length {len(a)} vs {len(b)})"
         for i, (x, y) in enumerate(zip(a, b)):
-            d = _first_difference(x, y, f"{where}[{i}]")
+            d = first_difference(x, y, f"{where}[{i}]")
             if d:
                 return d
         return None
@@ -123,7 +123,7 @@ class ResultsDir:
                     what.append(f"it was written in results format {old.get('format')}, this is {FORMAT}")
                 if old.get("version") != __version__:
                     what.append(f"it was made by so3control {old.get('version')}, this is {__version__}")
-                diff = _first_difference(old.get("spec"), self.sweep.normalized())
+                diff = first_difference(old.get("spec"), self.sweep.normalized())
                 if diff:
                     what.append(f"the spec differs at `{diff}`")
                 raise InputError(

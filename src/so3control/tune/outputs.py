@@ -152,12 +152,12 @@ def claims(tune: Tune, st: StudySpec, controller: dict, stream=None) -> dict:
     """Claims 2 and 4 of ``so3control reproduce`` (its CRITERIA and evaluate_claims) for a
     controller table: on the paper's scenario at its own step (1e-4 s), as reproduce runs it."""
     from so3control import scenario as sc
-    from so3control.compare import ControllerSpec, _with_controller
+    from so3control.compare import ControllerSpec, with_controller
     from so3control.reproduce import evaluate_claims
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        scen = _with_controller(sc.load("paper"), ControllerSpec("tuned", controller["type"], controller.get("preset"),
+        scen = with_controller(sc.load("paper"), ControllerSpec("tuned", controller["type"], controller.get("preset"),
                                                                   dict(controller.get("gains", {}))))
         res = scen.run()
     rows = evaluate_claims(res, [res, res], scen.dt)

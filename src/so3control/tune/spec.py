@@ -201,11 +201,11 @@ def _scenarios(raw: dict, base_dir: Path | None) -> tuple[list[tuple[str, dict]]
 
 
 def _case(label: str, table: dict, ctrl: dict, raw: dict, trials: int) -> Case:
-    from so3control.compare import ControllerSpec, _with_controller
+    from so3control.compare import ControllerSpec, with_controller
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        scen = _with_controller(sc.from_dict(copy.deepcopy(table), source=label),
+        scen = with_controller(sc.from_dict(copy.deepcopy(table), source=label),
                                 ControllerSpec(label, ctrl["type"], ctrl.get("preset"), dict(ctrl.get("gains", {}))))
         d = {"scenario": scen.raw, "trials": trials, "seed": raw.get("seed", 0), "param": raw.get("param", []),
              "scenario_overrides": raw.get("scenario_overrides", {}), "metrics": raw.get("metrics", {}),
@@ -221,7 +221,7 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -
     """Validate a parsed tuning spec (as from TOML) and build the ``Tune``."""
     if not isinstance(raw, dict):
         raise InputError(f"{source}: a tuning spec must be a table of keys")
-    sweep_spec._check_finite("", raw)
+    sweep_spec.check_finite("", raw)
     check_keys("", raw, SPEC_KEYS)
     raw = copy.deepcopy(raw)
     seed = _int("seed", raw.get("seed", 0), 0)

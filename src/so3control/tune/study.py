@@ -25,7 +25,7 @@ from pathlib import Path
 
 from so3control.exceptions import InputError, warn
 from so3control.sweep.sampling import trial_seed
-from so3control.sweep.storage import _first_difference, atomic_write_bytes
+from so3control.sweep.storage import atomic_write_bytes, first_difference
 from so3control.tune.spec import FORMAT, StudySpec, Tune
 
 PENALTY = 1e9  # the value told for a candidate that is infeasible, diverged or invalid
@@ -124,7 +124,7 @@ class TuneDir:
                     what.append(f"it was written in format {old.get('format')}, this is {FORMAT}")
                 if old.get("version") != __version__:
                     what.append(f"it was made by so3control {old.get('version')}, this is {__version__}")
-                diff = _first_difference(old.get("spec"), json.loads(json.dumps(self.tune.normalized(), default=str)))
+                diff = first_difference(old.get("spec"), json.loads(json.dumps(self.tune.normalized(), default=str)))
                 if diff:
                     what.append(f"the spec differs at `{diff}`")
                 self.close()
