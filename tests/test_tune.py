@@ -115,7 +115,7 @@ def test_changed_spec_is_refused(tmp_path):
     p = write_spec(tmp_path, trials=4)
     tune.run(tune.load(p), tmp_path / "out", workers=1, progress=False, outputs=False)
     changed = tune.load(write_spec(tmp_path, name="changed.toml", trials=4, statistic="max"))
-    with pytest.raises(InputError, match="different tuning spec.*objective"):
+    with pytest.raises(InputError, match="different tuning .*objective"):
         tune.run(changed, tmp_path / "out", workers=1, progress=False, outputs=False)
     # a larger budget is the same study, continued
     s = tune.run(tune.load(p).with_trials(8), tmp_path / "out", workers=1, progress=False, plots=False)

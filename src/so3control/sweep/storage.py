@@ -89,57 +89,61 @@ def first_difference(a, b, where="spec") -> str | None:
     return None if a == b else where
 
 
-class ResultsDir:
-    """DIR of one sweep: the manifest, the chunk files and the assembled table."""
+class ManifestDir:
+    """A results directory of one spec (a sweep's, a tuning's): ``MANIFEST`` (the spec, its digest,
+    the results format, the package version and sources) and a lock held by the one process that
+    writes it. Opening it again with the same spec resumes; with another spec it is refused with
+    the first field that differs."""
 
-    def __init__(self, out, sweep: Sweep):
+    MANIFEST = "manifest.json"
+    WHAT = "results"  # what it holds, for the messages ("sweep", "tuning")
+
+    def __init__(self, out, format: int):
         self.out = Path(out)
-        self.sweep = sweep
-        self.chunks = self.out / "chunks"
-        self.manifest_path = self.out / "sweep.json"
+        self.format = format
+        self.manifest_path = self.out / self.MANIFEST
         self._lock = None
 
-    def open(self, spec_arg: str) -> None:
-        """Create or check DIR (refusing another spec's results) and lock it for this process."""
+    def open_manifest(self, digest: str, spec: dict, **extra) -> bool:
+        """Create or check DIR against (digest, spec) and lock it; True when it holds this spec's
+        results already (resume). ``extra`` goes into a new manifest."""
         from so3control import __version__
         from so3control._jit import _SOURCE_HASH
 
         if self.out.exists() and not self.out.is_dir():
             raise InputError(f"--out {str(self.out)!r} is a file; give a directory")
         if self.out.is_dir() and any(self.out.iterdir()) and not self.manifest_path.exists():
-            raise InputError(f"--out {str(self.out)!r} exists and is not a sweep directory (no sweep.json); "
-                             "give a new or empty directory")
+            raise InputError(f"--out {str(self.out)!r} exists and is not a {self.WHAT} directory (no "
+                             f"{self.MANIFEST}); give a new or empty directory")
         self.out.mkdir(parents=True, exist_ok=True)
         self._acquire_lock()
-        digest = self.sweep.digest
-        if self.manifest_path.exists():
-            try:
-                old = json.loads(self.manifest_path.read_text())
-            except (OSError, ValueError) as e:
-                raise InputError(f"{self.manifest_path} is unreadable ({e}); use a new --out directory") from None
-            if old.get("digest") != digest:
-                what = []
-                if old.get("format") != FORMAT:
-                    what.append(f"it was written in results format {old.get('format')}, this is {FORMAT}")
-                if old.get("version") != __version__:
-                    what.append(f"it was made by so3control {old.get('version')}, this is {__version__}")
-                diff = first_difference(old.get("spec"), self.sweep.normalized())
-                if diff:
-                    what.append(f"the spec differs at `{diff}`")
-                raise InputError(
-                    f"{self.out} holds the results of a different sweep ({'; '.join(what) or 'digest differs'}); "
-                    f"refusing to mix them: use a new --out directory, or delete {self.out} to start over")
-            if old.get("source_hash") != _SOURCE_HASH.hex():
-                warn(f"the package's source changed since this sweep started in {self.out}; "
-                     "the remaining trials run the current code")
-        else:
-            manifest = {"format": FORMAT, "digest": digest, "version": __version__,
-                        "source_hash": _SOURCE_HASH.hex(), "name": self.sweep.name, "spec_arg": spec_arg,
-                        "n_trials": self.sweep.n_trials, "spec": self.sweep.normalized()}
-            atomic_write_bytes(self.manifest_path, (json.dumps(manifest, indent=1) + "\n").encode())
-        self.chunks.mkdir(exist_ok=True)
-        for p in list(self.chunks.glob(".*.part")) + list(self.out.glob(".*.part")):
-            p.unlink(missing_ok=True)  # left by a killed run; we hold the lock
+        if not self.manifest_path.exists():
+            manifest = {"format": self.format, "digest": digest, "version": __version__,
+                        "source_hash": _SOURCE_HASH.hex(), **extra, "spec": spec}
+            atomic_write_bytes(self.manifest_path, (json.dumps(manifest, indent=1, default=str) + "\n").encode())
+            return False
+        try:
+            old = json.loads(self.manifest_path.read_text())
+        except (OSError, ValueError) as e:
+            self.close()
+            raise InputError(f"{self.manifest_path} is unreadable ({e}); use a new --out directory") from None
+        if old.get("digest") != digest:
+            what = []
+            if old.get("format") != self.format:
+                what.append(f"it was written in results format {old.get('format')}, this is {self.format}")
+            if old.get("version") != __version__:
+                what.append(f"it was made by so3control {old.get('version')}, this is {__version__}")
+            diff = first_difference(old.get("spec"), json.loads(json.dumps(spec, default=str)))
+            if diff:
+                what.append(f"the spec differs at `{diff}`")
+            self.close()
+            raise InputError(
+                f"{self.out} holds the results of a different {self.WHAT} ({'; '.join(what) or 'digest differs'}); "
+                f"refusing to mix them: use a new --out directory, or delete {self.out} to start over")
+        if old.get("source_hash") != _SOURCE_HASH.hex():
+            warn(f"the package's source changed since this {self.WHAT} started in {self.out}; "
+                 "what remains runs the current code")
+        return True
 
     def _acquire_lock(self) -> None:
         import fcntl
@@ -149,14 +153,34 @@ class ResultsDir:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             f.close()
-            raise InputError(f"{self.out} is in use by another running sweep; wait for it or use another --out") \
-                from None
+            raise InputError(f"{self.out} is in use by another running {self.WHAT}; wait for it or use another "
+                             "--out") from None
         self._lock = f
 
     def close(self) -> None:
         if self._lock is not None:
             self._lock.close()
             self._lock = None
+
+
+class ResultsDir(ManifestDir):
+    """DIR of one sweep: the manifest, the chunk files and the assembled table."""
+
+    MANIFEST = "sweep.json"
+    WHAT = "sweep"
+
+    def __init__(self, out, sweep: Sweep):
+        super().__init__(out, FORMAT)
+        self.sweep = sweep
+        self.chunks = self.out / "chunks"
+
+    def open(self, spec_arg: str) -> None:
+        """Create or check DIR (refusing another spec's results) and lock it for this process."""
+        self.open_manifest(self.sweep.digest, self.sweep.normalized(), name=self.sweep.name, spec_arg=spec_arg,
+                           n_trials=self.sweep.n_trials)
+        self.chunks.mkdir(exist_ok=True)
+        for p in list(self.chunks.glob(".*.part")) + list(self.out.glob(".*.part")):
+            p.unlink(missing_ok=True)  # left by a killed run; we hold the lock
 
     def done_ranges(self) -> list[tuple[int, int]]:
         out = []

@@ -18,14 +18,11 @@ workers evaluate the candidates (a fixed batch is asked, its results are told in
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
-from pathlib import Path
 
-from so3control.exceptions import InputError, warn
 from so3control.sweep.sampling import trial_seed
-from so3control.sweep.storage import atomic_write_bytes, first_difference
+from so3control.sweep.storage import ManifestDir
 from so3control.tune.spec import FORMAT, StudySpec, Tune
 
 PENALTY = 1e9  # the value told for a candidate that is infeasible, diverged or invalid
@@ -86,15 +83,16 @@ def sampler_for(tune: Tune, number: int, start: dict | None):
     raise AssertionError(tune.sampler)
 
 
-class TuneDir:
-    """DIR of one tuning run: the manifest, the lock and the studies."""
+class TuneDir(ManifestDir):
+    """DIR of one tuning run: the manifest (``sweep.storage.ManifestDir``), the lock and the studies."""
+
+    MANIFEST = "tune.json"
+    WHAT = "tuning"
 
     def __init__(self, out, tune: Tune):
-        self.out = Path(out)
+        super().__init__(out, FORMAT)
         self.tune = tune
-        self.manifest_path = self.out / "tune.json"
         self.db_path = self.out / "study.db"
-        self._lock = None
 
     @property
     def storage_url(self) -> str:
@@ -102,60 +100,7 @@ class TuneDir:
 
     def open(self, spec_arg: str) -> bool:
         """Create or check DIR (refusing another spec's study) and lock it. True when resuming."""
-        from so3control import __version__
-        from so3control._jit import _SOURCE_HASH
-
-        if self.out.exists() and not self.out.is_dir():
-            raise InputError(f"--out {str(self.out)!r} is a file; give a directory")
-        if self.out.is_dir() and any(self.out.iterdir()) and not self.manifest_path.exists():
-            raise InputError(f"--out {str(self.out)!r} exists and is not a tuning directory (no tune.json); "
-                             "give a new or empty directory")
-        self.out.mkdir(parents=True, exist_ok=True)
-        self._acquire_lock()
-        digest = self.tune.digest
-        if self.manifest_path.exists():
-            try:
-                old = json.loads(self.manifest_path.read_text())
-            except (OSError, ValueError) as e:
-                raise InputError(f"{self.manifest_path} is unreadable ({e}); use a new --out directory") from None
-            if old.get("digest") != digest:
-                what = []
-                if old.get("format") != FORMAT:
-                    what.append(f"it was written in format {old.get('format')}, this is {FORMAT}")
-                if old.get("version") != __version__:
-                    what.append(f"it was made by so3control {old.get('version')}, this is {__version__}")
-                diff = first_difference(old.get("spec"), json.loads(json.dumps(self.tune.normalized(), default=str)))
-                if diff:
-                    what.append(f"the spec differs at `{diff}`")
-                self.close()
-                raise InputError(
-                    f"{self.out} holds the study of a different tuning spec ({'; '.join(what) or 'digest differs'}); "
-                    f"refusing to resume it: use a new --out directory, or delete {self.out} to start over")
-            if old.get("source_hash") != _SOURCE_HASH.hex():
-                warn(f"the package's source changed since this study started in {self.out}; "
-                     "the remaining candidates run the current code")
-            return True
-        manifest = {"format": FORMAT, "digest": digest, "version": __version__, "source_hash": _SOURCE_HASH.hex(),
-                    "name": self.tune.name, "spec_arg": spec_arg, "spec": self.tune.normalized()}
-        atomic_write_bytes(self.manifest_path, (json.dumps(manifest, indent=1, default=str) + "\n").encode())
-        return False
-
-    def _acquire_lock(self) -> None:
-        import fcntl
-
-        f = open(self.out / ".lock", "a+")
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.close()
-            raise InputError(f"{self.out} is in use by another running tuning; wait for it or use another --out") \
-                from None
-        self._lock = f
-
-    def close(self) -> None:
-        if self._lock is not None:
-            self._lock.close()
-            self._lock = None
+        return self.open_manifest(self.tune.digest, self.tune.normalized(), name=self.tune.name, spec_arg=spec_arg)
 
     def study(self, st: StudySpec, create: bool = True):
         """The Optuna study of one controller (created, with the starting point enqueued first, when new)."""
