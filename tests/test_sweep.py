@@ -285,8 +285,11 @@ def test_kill_9_then_resume_gives_the_uninterrupted_table(tmp_path, quiet):
 def test_ctrl_c_saves_what_is_finished(tmp_path, quiet):
     spec = write_spec(tmp_path, trials=160, duration=40.0)
     out = tmp_path / "out"
+    # Ctrl-C as on a terminal: a shell's background job inherits SIGINT ignored, and Python keeps
+    # an ignored SIGINT, so give the child the default disposition
     proc = subprocess.Popen(_cli(spec, out, "--workers", "2", "--chunk-size", "4", "--no-plots"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     _wait_for_chunks(out, proc, 2)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
