@@ -46,7 +46,6 @@ import copy
 import dataclasses
 import hashlib
 import json
-import tomllib
 import warnings
 from pathlib import Path
 
@@ -304,11 +303,7 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -
 
 
 def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> Tune:
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{source} is not valid TOML: {e}") from None
-    return from_dict(raw, source, base_dir)
+    return from_dict(_files.parse_toml(text, source), source, base_dir)
 
 
 def builtin_names() -> list[str]:
