@@ -131,7 +131,7 @@ def test_any_rotorpy_trajectory_by_module_and_class():
     res = F.fly(fl)
     assert res.success
     np.testing.assert_allclose(res.vec("x_ref")[-1], [0.1, 0.0, 0.2])
-    with pytest.raises(InputError, match="cannot load"):
+    with pytest.raises(InputError, match="has no 'Nope'"):
         F.from_dict({"trajectory": {"type": "rotorpy.trajectories.hover_traj:Nope"}, "controller": LEVANT})
 
 

@@ -41,3 +41,24 @@ def parse_toml(text: str, source: str) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{source} is not valid TOML: {e}") from None
+
+
+def safe_name(label: str) -> str:
+    """``label`` as a file name that stays in its folder: letters, digits, '-', '.' and '_' kept,
+    anything else (a '/', '..', a space) becomes '_', no leading '.' or '-'."""
+    name = "".join(ch if (ch.isalnum() and ch.isascii()) or ch in "-._" else "_" for ch in str(label))
+    name = name.lstrip("._-").rstrip("_")
+    return name[:100] or "unnamed"
+
+
+def distinct_names(labels, what: str) -> dict:
+    """label → :func:`safe_name` of each label, refusing two labels that would share a file name."""
+    out, seen = {}, {}
+    for label in labels:
+        name = safe_name(label)
+        if name.lower() in seen and seen[name.lower()] != label:
+            raise InputError(f"{what} labels {seen[name.lower()]!r} and {label!r} would write the same files "
+                             f"({name}_*); give them distinct `label`s")
+        seen[name.lower()] = label
+        out[label] = name
+    return out

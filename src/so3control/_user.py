@@ -33,10 +33,17 @@ def load_class(spec: str, base: type, what: str) -> type:
                              f"{loaded.__file__}; rename {path.name}")
     else:
         module_name = where
+        if not all(part.isidentifier() for part in module_name.split(".")):
+            raise InputError(f"`{what}.type` {spec!r}: {module_name!r} is neither a module name (dotted identifiers) "
+                             "nor a path ending in .py")
+    if not cls_name.isidentifier():
+        raise InputError(f"`{what}.type` {spec!r}: {cls_name!r} is not a class name")
     try:
         module = importlib.import_module(module_name)
     except ImportError as e:
         raise InputError(f"`{what}.type`: cannot import {module_name!r} ({e}); check the name and sys.path") from None
+    except Exception as e:  # the user's module itself fails: a SyntaxError, an error at import time
+        raise InputError(f"`{what}.type`: importing {module_name!r} fails: {type(e).__name__}: {e}") from None
     cls = getattr(module, cls_name, None)
     if cls is None:
         raise InputError(f"`{what}.type`: module {module_name!r} has no {cls_name!r}")

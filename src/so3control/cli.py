@@ -66,6 +66,8 @@ def writable_out(path, flag: str = "--out") -> Path:
     """``path`` as an output directory that can be written, checked before any work: an InputError
     (one line naming ``flag`` and the fix) for a filesystem root, an existing file, a path under a
     file, or a place where no file can be created. Nothing is created here."""
+    if not isinstance(path, (str, Path)) or not str(path).strip():
+        raise InputError(f"`{flag}` is empty; give a directory for the results, e.g. {flag} runs/NAME")
     out = Path(path).expanduser()
     full = out.resolve()
     if full == full.parent:
@@ -90,6 +92,7 @@ def writable_out(path, flag: str = "--out") -> Path:
 def cmd_run(args) -> int:
     from so3control import scenario as sc
 
+    out = writable_out(args.out)
     scen = sc.load(args.scenario)
     over = {}
     if args.duration is not None:
@@ -98,7 +101,6 @@ def cmd_run(args) -> int:
         over["simulation.dt"] = _float_arg("--dt", args.dt)
     if over:  # validated, and the run's budget checked, like the file's own values
         scen = scen.with_overrides(over)
-    out = writable_out(args.out)
     print(f"running {scen.name}: {scen.controller.name} ({scen.controller.preset}), "
           f"{scen.duration:g} s at dt = {scen.dt:g} s ...")
     res = scen.run()
@@ -154,6 +156,7 @@ def cmd_tune(args) -> int:
 def cmd_compare(args) -> int:
     from so3control.compare import load_suite, run_suite
 
+    out = writable_out(args.out)
     suite = load_suite(args.suite)
     tuned = None
     if args.tuned:
@@ -162,7 +165,6 @@ def cmd_compare(args) -> int:
         suite, labels = apply_tuned(suite, args.tuned)
         tuned = (str(args.tuned), labels)
         print(f"gains tuned in {args.tuned}: {', '.join(labels)}")
-    out = writable_out(args.out)
     n = len(list(suite.runs()))
     print(f"suite {suite.name}: {len(suite.controllers)} controllers × {len(suite.scenarios)} scenarios, {n} runs")
     rows = run_suite(suite, out, progress=not args.no_progress, tuned=tuned)
@@ -187,8 +189,8 @@ def cmd_flights(args) -> int:
 def cmd_fly(args) -> int:
     from so3control import flight
 
+    out = writable_out(args.out)
     fl = flight.load(args.flight).with_changes(vehicle=args.vehicle, duration=args.duration)
-    out = Path(args.out)
     if args.compare:
         print(f"flying {fl.name} on the {fl.vehicle}: se3 and {len(fl.controllers)} attitude law(s), "
               f"{fl.duration:g} s ...")

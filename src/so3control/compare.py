@@ -118,6 +118,9 @@ def suite_from_dict(raw: dict, base_dir: Path, source: str) -> Suite:
             raise InputError(f"scenario[{i}] ({s['name']}): {e}") from None
         scenarios.append(ScenarioSpec(s.get("label", scen.name), scen))
     names = {s.label for s in scenarios}
+    if len(names) != len(scenarios):
+        raise InputError(f"scenario labels repeat: {[s.label for s in scenarios]}; set a distinct `label` on each")
+    _files.distinct_names([s.label for s in scenarios], "scenario")  # the figures are named by the label
     for c in specs:
         for o in c.only or ():
             if o not in names:
@@ -204,9 +207,10 @@ def run_suite(suite: Suite, out_dir, progress=True, tuned=None) -> list[dict]:
         bar.close()
     elapsed = time.perf_counter() - t0
     _write_csv(out / "results.csv", rows)
+    files = _files.distinct_names(by_scenario, "scenario")
     for label, results in by_scenario.items():
-        overlay(results, out / f"{label}_error.png", title=f"{label}: attitude error angle")
-        overlay(results, out / f"{label}_torque.png", quantity="tau", ylabel="|τ| [N·m]", log=False,
+        overlay(results, out / f"{files[label]}_error.png", title=f"{label}: attitude error angle")
+        overlay(results, out / f"{files[label]}_torque.png", quantity="tau", ylabel="|τ| [N·m]", log=False,
                 title=f"{label}: commanded torque")
     (out / "report.md").write_text(_report(suite, rows, elapsed, tuned))
     return rows
@@ -257,7 +261,8 @@ def _report(suite: Suite, rows: list[dict], elapsed: float, tuned=None) -> str:
                 txt = _fmt(r[col])
                 cells.append(f"**{txt}**" if best[col] is not None and r[col] == best[col] else txt)
             lines.append(f"| {r['controller']} | {r['status']} | " + " | ".join(cells) + " |")
-        lines.append(f"\n![{s.label} error]({s.label}_error.png) ![{s.label} torque]({s.label}_torque.png)")
+        f = _files.safe_name(s.label)
+        lines.append(f"\n![{s.label} error]({f}_error.png) ![{s.label} torque]({f}_torque.png)")
     lines += ["", "## How the gains were chosen", ""]
     if tuned:
         lines += [f"**Tuned gains**: the gains of {', '.join(tuned[1])} come from `so3control tune` in `{tuned[0]}` "

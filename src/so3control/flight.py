@@ -7,11 +7,12 @@ A flight file (TOML, SI units):
     [vehicle]
     name = "crazyflie"            # or "hummingbird" (RotorPy's cited parameter files)
     # params = "my_quad.py"       # or a parameter file: a .py defining `quad_params` (RotorPy's
-    #                               form) or a .toml with the same keys ([rotor_pos] r1 = [x, y, z])
+    #                               form, read as data, never run) or a .toml with the same keys
     aero = false                  # RotorPy's aerodynamics (parasitic and rotor drag, inflow, lift)
     [trajectory]
-    type = "circle"               # hover, step, circle, lissajous, or "module:Class" (any RotorPy
-    radius = 1.0                  #   trajectory, its keyword arguments under [trajectory.params])
+    type = "circle"               # hover, step, circle, lissajous, or "module:Class": a RotorPy
+    radius = 1.0                  #   trajectory class (rotorpy.trajectories.*) or a subclass of
+                                  #   so3control.flight.Trajectory, its arguments in [trajectory.params]
     freq_hz = 0.2
     [wind]                        # world-frame wind [m/s]; acts only through the aerodynamics
     type = "none"                 # none, constant, sinusoid, ladder, dryden, dryden_lp
@@ -55,7 +56,6 @@ import importlib
 import importlib.util
 import json
 import math
-import runpy
 import time
 import tomllib
 import warnings
@@ -64,7 +64,7 @@ from pathlib import Path
 
 import numpy as np
 
-from so3control import _files, so3
+from so3control import _files, _paramfile, so3
 from so3control.controllers import CONTROLLERS
 from so3control.controllers.base import J_REF
 from so3control.exceptions import InputError, check_keys, finite_array, positive, suggest
@@ -189,9 +189,7 @@ def _quad_params(sec: dict) -> tuple[str, dict]:
         if not path.is_file():
             raise InputError(f"`vehicle.params`: no file {str(path)!r}; give a .py defining `quad_params` or a .toml")
         if path.suffix == ".py":
-            qp = runpy.run_path(str(path)).get("quad_params")
-            if not isinstance(qp, dict):
-                raise InputError(f"`vehicle.params`: {path} defines no dict `quad_params` (RotorPy's form)")
+            qp = _paramfile.read_quad_params(path)
         elif path.suffix == ".toml":
             try:
                 qp = tomllib.loads(path.read_text())
@@ -219,18 +217,57 @@ def _quad_params(sec: dict) -> tuple[str, dict]:
     return name, qp
 
 
+class Trajectory:
+    """Base of a user's own flight trajectory, named in a flight file as ``"module:Class"`` or
+    ``"path/to/file.py:Class"`` with its keyword arguments under ``[trajectory.params]``.
+
+    ``update(t)`` returns RotorPy's flat outputs at time ``t`` [s]: a dict of ``x``, ``x_dot``,
+    ``x_ddot``, ``x_dddot``, ``x_ddddot`` (world frame, (3,) arrays [m, m/s, ...]) and ``yaw``,
+    ``yaw_dot``, ``yaw_ddot`` [rad, rad/s, rad/s²]. A file can name only a subclass of this class or
+    a trajectory class of RotorPy's own ``rotorpy.trajectories`` package: nothing else is called.
+    """
+
+    def update(self, t: float) -> dict:
+        raise NotImplementedError
+
+
+ROTORPY_TRAJECTORIES = "rotorpy.trajectories."
+
+
+def trajectory_class(kind: str) -> type:
+    """The class a flight file's ``trajectory.type = "module:Class"`` names, checked before anything
+    is called: a class defined in a module of ``rotorpy.trajectories`` (RotorPy's trajectories share no
+    base class), or a subclass of :class:`Trajectory` (anywhere, as for every other component slot)."""
+    from so3control._user import load_class
+
+    module, _, cls = kind.rpartition(":")
+    if not module.startswith(ROTORPY_TRAJECTORIES):
+        return load_class(kind, Trajectory, "trajectory")
+    if not all(p.isidentifier() for p in module.split(".")) or not cls.isidentifier():
+        raise InputError(f"`trajectory.type` {kind!r} must be 'package.module:Class'")
+    try:
+        obj = getattr(importlib.import_module(module), cls, None)
+    except ImportError as e:
+        raise InputError(f"`trajectory.type`: cannot load {kind!r} ({e}); e.g. "
+                         "'rotorpy.trajectories.speed_traj:ConstantSpeed'") from None
+    if obj is None:
+        raise InputError(f"`trajectory.type`: module {module!r} has no {cls!r}; e.g. "
+                         "'rotorpy.trajectories.speed_traj:ConstantSpeed'")
+    if not (isinstance(obj, type) and obj.__module__.startswith(ROTORPY_TRAJECTORIES)
+            and callable(getattr(obj, "update", None))):
+        raise InputError(f"`trajectory.type`: {kind!r} is not a trajectory class of rotorpy.trajectories (a class "
+                         "with update(t)); name one, or a subclass of so3control.flight.Trajectory")
+    return obj
+
+
 def _trajectory(sec: dict) -> dict:
     kind = sec.get("type", "hover")
     if not isinstance(kind, str):
         raise InputError(f"`trajectory.type` must be a name or 'module:Class', got {kind!r}")
     if ":" in kind:
         check_keys("trajectory.", sec, {"type", "params", "start"})
-        module, _, cls = kind.rpartition(":")
-        try:
-            obj = getattr(importlib.import_module(module), cls)
-        except (ImportError, AttributeError) as e:
-            raise InputError(f"`trajectory.type`: cannot load {kind!r} ({e}); e.g. "
-                             "'rotorpy.trajectories.speed_traj:ConstantSpeed'") from None
+        obj = trajectory_class(kind)
+        cls = obj.__name__
         params = sec.get("params", {})
         if not isinstance(params, dict):
             raise InputError(f"`trajectory.params` must be a table of {cls}'s keyword arguments, got {params!r}")

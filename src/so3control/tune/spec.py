@@ -92,7 +92,7 @@ class StudySpec:
 
     @property
     def slug(self) -> str:
-        return "".join(ch if ch.isalnum() else "_" for ch in self.label).strip("_") or "controller"
+        return _files.safe_name(self.label)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -271,6 +271,7 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -
     labels = [s.label for s in studies]
     if len(set(labels)) != len(labels):
         raise InputError(f"controller labels repeat: {labels}; give each [[controller]] a distinct `label`")
+    _files.distinct_names(labels, "controller")  # each study's folder and figures are named by its label
 
     objectives = parse_objectives(raw.get("objective"))
     no_div, constraints = parse_constraints(raw.get("constraints", {}), raw.get("constraint"))
