@@ -58,3 +58,70 @@ def test_second_process_hits_the_cache_and_edits_invalidate_it(tmp_path):
     third = run(src, cache)
     assert third["misses"] >= 1 and third["hits"] == 0
     assert third["tau"] != first["tau"]
+
+
+HEAL = """
+import json, sys, warnings
+from so3control import scenario as sc
+with warnings.catch_warnings(record=True) as w:
+    warnings.simplefilter("always")
+    s = sc.load("paper").with_overrides({"controller.type": "geometric_pd", "controller.preset": None, "disturbance": []})
+    r = s.run(dt=1e-3, duration=0.2, log_interval=0.2)
+st = sys.modules[r.info["kernel"]].run_chunk.stats
+print(json.dumps({"tau": r.tau[-1].tolist(), "kernel": sys.modules[r.info["kernel"]].__file__,
+                  "misses": sum(st.cache_misses.values()), "hits": sum(st.cache_hits.values()),
+                  "warnings": [str(x.message) for x in w if "compile" in str(x.message) or "kernel" in str(x.message)]}))
+"""
+
+
+def heal_run(cache: Path) -> dict:
+    env = dict(os.environ, SO3CONTROL_CACHE_DIR=str(cache), NUMBA_DISABLE_JIT="0")
+    p = subprocess.run([sys.executable, "-c", HEAL], capture_output=True, text=True, env=env, timeout=900)
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_a_damaged_cache_heals_with_one_warning_and_the_same_result(tmp_path):
+    """Each kind of damage in turn: the kernel file truncated, the loop's compiled data truncated,
+    its index garbage, its index emptied. Each next run warns in one line, recompiles what was
+    damaged and gives the same torque; a run after the last loads from disk without a warning."""
+    cache = tmp_path / "cache"
+    first = heal_run(cache)
+    assert first["warnings"] == [] and first["misses"] >= 1
+    kernel = Path(first["kernel"])
+    kernel.write_text(kernel.read_text()[:200])
+    run = heal_run(cache)
+    assert run["tau"] == first["tau"] and len(run["warnings"]) == 1 and "was damaged" in run["warnings"][0]
+
+    def loop_file(pattern):
+        (path,) = (kernel.parent / "__pycache__").glob(f"{kernel.stem}.run_chunk-*.{pattern}")
+        return path
+
+    damages = [("*.nbc", lambda b: b[:50]), ("nbi", lambda b: b"\x80\x04garbage" * 10), ("nbi", lambda b: b"")]
+    for pattern, damage in damages:
+        path = loop_file(pattern)
+        path.write_bytes(damage(path.read_bytes()))
+        run = heal_run(cache)
+        assert run["tau"] == first["tau"], path
+        assert len(run["warnings"]) == 1 and "unreadable" in run["warnings"][0], (path, run["warnings"])
+    last = heal_run(cache)
+    assert last["tau"] == first["tau"] and last["warnings"] == []
+    assert last["hits"] >= 1 and last["misses"] == 0
+
+
+def test_a_user_file_whose_name_is_not_an_identifier_gives_a_valid_kernel(tmp_path):
+    import shutil as sh
+
+    import numpy as np
+
+    from so3control import scenario as sc
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "my_pd.py"
+    for stem in ("my-pd", "class"):
+        target = tmp_path / stem / f"{stem}.py"
+        target.parent.mkdir()
+        sh.copy(example, target)
+        s = sc.load("paper").with_overrides({"controller.type": f"{target}:MyPD", "controller.preset": None,
+                                             "disturbance": []})
+        r = s.run(dt=1e-3, duration=0.1, log_interval=0.1)
+        assert r.success and np.isfinite(r.tau).all()

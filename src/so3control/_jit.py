@@ -173,6 +173,29 @@ if _PackageCacheLocator not in _CacheImpl._locator_classes:
     _CacheImpl._locator_classes.insert(0, _PackageCacheLocator)
 
 
+class _HealingCache(caching.FunctionCache):
+    """numba's function cache, healing what it cannot read. A damaged or foreign index (``.nbi``)
+    or data file (``.nbc``): empty, truncated, garbage, another function's, raises from numba's
+    unpickling at every later load, for good. Here that is one warning: the index is removed,
+    the function compiled again and its cache written anew (numba writes atomically)."""
+
+    def load_overload(self, sig, target_context):
+        try:
+            return super().load_overload(sig, target_context)
+        except Exception as e:  # whatever a damaged file makes pickle or numba raise
+            index = Path(self._cache_file._index_path)
+            from so3control.exceptions import warn
+
+            name = f"{self._py_func.__module__}.{self._py_func.__qualname__}"
+            warn(f"the compile cache of {name} was unreadable ({type(e).__name__}); compiling it again "
+                 f"and rewriting {index.name} in {index.parent}")
+            try:
+                index.unlink()
+            except OSError:
+                pass
+            return None
+
+
 def jit(func):
     """Compile ``func`` in nopython mode, cached, with numpy's error model (no zero-division checks).
 
@@ -181,4 +204,6 @@ def jit(func):
     compiled = numba.njit(cache=True, error_model="numpy")(func)
     if not isinstance(compiled, CPUDispatcher):
         compiled._so3control_jit = True
+    else:
+        compiled._cache = _HealingCache(compiled.py_func)
     return compiled

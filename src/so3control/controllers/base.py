@@ -124,6 +124,13 @@ class Controller:
         """``J`` [kg·m²] is the controller's model of the inertia (it may differ from the plant's).
         Gains start from ``preset`` (default ``DEFAULT_PRESET``) and are overridden by keywords;
         they are the gains of a body of inertia ``J_ref`` (default the paper's, ``J_REF``)."""
+        cls = type(self)
+        missing = [a for a in ("name", "law", "GainsType", "Params") if not hasattr(cls, a)]
+        if missing:
+            raise InputError(f"controller class {cls.__qualname__} lacks {', '.join(missing)}: a controller sets "
+                             "name, law (a @so3control.jit function), GainsType and PRESETS (see examples/my_pd.py)")
+        if not _law_is_compiled(cls.law):
+            raise InputError(f"`{cls.__qualname__}.law` is not compiled; decorate it with @so3control.jit")
         self.J = spd_matrix("controller.J", J)
         self.J_ref = J_REF.copy() if J_ref is None else spd_matrix("J_ref", J_ref)
         self.alpha = float(np.trace(self.J) / np.trace(self.J_ref))
@@ -256,6 +263,12 @@ class Controller:
     def dhat(self) -> np.ndarray:
         """The disturbance estimate d̄ [N·m] from the last ``update`` (NaN when none)."""
         return self.alpha * self._aux[3:6]
+
+
+def _law_is_compiled(func) -> bool:
+    from so3control._jit import _is_compiled
+
+    return _is_compiled(func)
 
 
 def _as_t(v) -> tuple:
