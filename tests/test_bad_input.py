@@ -114,7 +114,9 @@ CASES = [
     ("delay 1e9 periods", GOOD + 'control = "sampled"\ncontrol_rate_hz = 500\n[sensors]\ndelay_periods = 1000000000\n',
      ["sensors.delay_periods", "SO3CONTROL_MAX_MEMORY_GB"]),
     ("gust cutoff 1e9", GOOD + GUST.replace("cutoff_hz = 2.0", "cutoff_hz = 1e9"),
-     ["cutoff_hz", "SO3CONTROL_MAX_MEMORY_GB"]),
+     ["cutoff_hz", "finer than dt", "1/(20 dt)"]),  # the loop would alias a gust on a grid finer than dt
+    ("gust over budget", GOOD.replace("dt = 1e-3", "dt = 1e-5").replace("duration = 0.5", "duration = 600.0")
+     + GUST.replace("cutoff_hz = 2.0", "cutoff_hz = 5e3"), ["cutoff_hz", "SO3CONTROL_MAX_MEMORY_GB"]),
 ]
 
 

@@ -32,6 +32,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.signal
 
 from so3control._jit import jit
 from so3control.exceptions import InputError, finite_array
@@ -243,8 +244,8 @@ class Gust(Term):
         if np.any(self.std < 0):
             raise InputError(f"`std` of a gust must be ≥ 0 [N·m], got {self.std}")
         c = float(finite_array("cutoff", self.cutoff, ()))
-        if c <= 0:
-            raise InputError(f"`cutoff` of a gust must be positive [Hz], got {c:g}")
+        if c <= 0 or c > 1e12:
+            raise InputError(f"`cutoff` of a gust must be positive and at most 1e12 [Hz], got {c:g}")
         object.__setattr__(self, "cutoff", c)
         object.__setattr__(self, "onset", float(finite_array("onset", self.onset, ())))
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
@@ -260,10 +261,8 @@ class Gust(Term):
         n = max(2, int(np.ceil(max(t_end - self.onset, 0.0) / h)) + 2)
         a = np.exp(-2 * np.pi * self.cutoff * h)
         w = np.random.default_rng(self.seed).normal(size=(n, 3)) * self.std * np.sqrt(1 - a * a)
-        x = np.zeros((n, 3))
-        for k in range(1, n):
-            x[k] = a * x[k - 1] + w[k]
-        return x
+        w[0] = 0.0  # x[0] = 0, then x[k] = a x[k−1] + w[k]: a first-order low-pass, run by scipy in C
+        return scipy.signal.lfilter([1.0], [1.0, -a], w, axis=0)
 
     def row(self):
         # columns 6, 7: the offset and number of its samples in the series, set by pack()

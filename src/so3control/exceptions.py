@@ -88,6 +88,9 @@ def positive(name: str, value) -> float:
     return v
 
 
+MAX_INERTIA = 1e30  # [kg·m²] far beyond any vehicle whose attitude is controlled (the ISS: about 1e8)
+
+
 def spd_matrix(name: str, value) -> np.ndarray:
     """A symmetric positive-definite 3x3 matrix; a 3-vector is read as its diagonal."""
     a = finite_array(name, value)
@@ -98,13 +101,21 @@ def spd_matrix(name: str, value) -> np.ndarray:
     asym = float(np.max(np.abs(a - a.T)))
     if asym > 1e-9 * max(1.0, float(np.max(np.abs(a)))):
         raise InputError(f"`{name}` is not symmetric (max |J − Jᵀ| = {asym:.3g}); give a symmetric inertia matrix")
-    eig = np.linalg.eigvalsh(0.5 * (a + a.T))
+    big = float(np.max(np.abs(a)))
+    if big > MAX_INERTIA:
+        raise InputError(f"`{name}` has an entry of {big:.3g} kg·m², beyond any body (at most {MAX_INERTIA:g}); "
+                         "give the inertia in kg·m²")
+    sym = 0.5 * (a + a.T)
+    eig = np.linalg.eigvalsh(sym / big) * big if big > 0 else np.zeros(3)  # scaled: no overflow inside LAPACK
     if eig[0] <= 0.0:
         raise InputError(
             f"`{name}` is not positive definite (eigenvalues {np.array2string(eig, precision=4)}); "
             "an inertia matrix needs all eigenvalues > 0"
         )
-    return 0.5 * (a + a.T)
+    if eig[0] < 1e-12 * eig[-1]:
+        raise InputError(f"`{name}` is near singular (eigenvalues {np.array2string(eig, precision=4)}, ratio "
+                         f"{eig[0] / eig[-1]:.3g} < 1e-12); give the inertia of a rigid body")
+    return sym
 
 
 def rotation_matrix(name: str, value, project: bool = False, tol: float = 1e-6) -> np.ndarray:

@@ -206,14 +206,30 @@ class Tabulated(Reference):
 def tabulate(reference, times: np.ndarray) -> np.ndarray:
     """Pack a user reference (any ``evaluate(t)``) sampled at evenly spaced ``times`` as a table."""
     rows = np.empty((len(times), 18))
-    for i, t in enumerate(times):
-        R_d, W, dW, ddW = reference.evaluate(float(t))
-        rows[i, :9] = np.asarray(R_d, float).reshape(9)
-        rows[i, 9:12], rows[i, 12:15], rows[i, 15:18] = W, dW, ddW
+    try:
+        for i, t in enumerate(times):
+            R_d, W, dW, ddW = reference.evaluate(float(t))
+            rows[i, :9] = np.asarray(R_d, float).reshape(9)
+            rows[i, 9:12], rows[i, 12:15], rows[i, 15:18] = W, dW, ddW
+    except (TypeError, ValueError) as e:
+        raise InputError("the reference's `evaluate(t)` must return (R_d (3, 3), Omega_d (3,), dOmega_d (3,), "
+                         f"ddOmega_d (3,)) of numbers: {e}") from None
     if not np.all(np.isfinite(rows)):
         raise InputError("the reference's `evaluate(t)` returned NaN or Inf; it must return finite values")
+    check_rotations("the reference's R_d", rows[:, :9].reshape(-1, 3, 3), times)
     spacing = float(times[1] - times[0]) if len(times) > 1 else 1.0
     return np.concatenate([[float(times[0]), spacing, len(times)], rows.ravel()])
+
+
+def check_rotations(what: str, R: np.ndarray, times, tol: float = 1e-6) -> None:
+    """Refuse matrices R (n, 3, 3) at ``times`` that are not rotations (|RᵀR − I| > tol or det ≤ 0)."""
+    orth = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2))
+    det = np.linalg.det(R)
+    bad = np.flatnonzero((orth > tol) | (det <= 0.0))
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(f"{what} at t = {float(times[i]):g} s is not a rotation (max |RᵀR − I| = {orth[i]:.3g}, "
+                         f"det = {det[i]:.4g}); return a rotation matrix (so3.nearest_rotation projects one)")
 
 
 def is_compiled(reference) -> bool:

@@ -54,7 +54,6 @@ from __future__ import annotations
 
 import copy
 import json
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -595,10 +594,8 @@ def _build(raw: dict) -> _Parts:
     controller = cls(Jc, csec.get("preset"), J_ref=J_ref, **gains)
 
     sim = {**SIMULATION_DEFAULTS, **_table(raw, "simulation")}
-    if "log_interval" not in _table(raw, "simulation") and isinstance(sim["dt"], (int, float)) and sim["dt"] > 0:
-        # the default log interval: the shortest whole number of steps ≥ 1 ms (a default never makes
-        # a valid dt an error)
-        sim["log_interval"] = sim["dt"] * max(1, math.ceil(SIMULATION_DEFAULTS["log_interval"] / sim["dt"] - 1e-9))
+    if "log_interval" not in _table(raw, "simulation"):
+        sim["log_interval"] = None  # the default: the shortest whole number of dt ≥ 1 ms, at most the run
     settings = Settings.check(sim["dt"], sim["duration"], sim["integrator"], sim["control"], sim["control_rate_hz"],
                               sim["log_interval"], names=SETTING_NAMES)
     actuator = _actuator(_table(raw, "actuators"))

@@ -7,7 +7,8 @@ simulator's rules and returns a frozen ``Settings`` with the step counts the loo
     method        "rk4" | "euler"
     control       "continuous" | "sampled"; sampled needs control_rate [Hz] > 0, and the control
                   period 1/control_rate must be a whole number of dt (sample_every steps)
-    log_interval  [s] > 0, a whole number of dt (log_every steps)
+    log_interval  [s] > 0, a whole number of dt (log_every steps), at most the run (default: the
+                  shortest whole number of dt ≥ 1 ms)
 
 ``check_budget(n_steps, log_rows, delay_periods, gust_samples, noise_samples)`` refuses a run whose
 integration steps or memory exceed a limit, before anything is allocated. The limits default to
@@ -38,11 +39,16 @@ LOG_ROW_BYTES = 47 * 8  # one row of the log: len(simulator.COLUMNS) + 4 rotor s
 DELAY_PERIOD_BYTES = 12 * 8  # one delayed measurement (R, Omega)
 GUST_SAMPLE_BYTES = 3 * 3 * 8  # a gust sample (3 axes), drawn, filtered and concatenated: 3 copies
 NOISE_SAMPLE_BYTES = 4 * 6 * 8  # a control sample's sensor noise (6 values), ~4 temporaries
+DEFAULT_LOG_INTERVAL = 1e-3  # [s]
+MAX_STEP_RATIO = 1e15  # an interval over dt above this is no run (the budget's limit is far below)
 
 
 def _whole_steps(name: str, interval: float, dt: float) -> int:
     """``interval`` as a whole number of steps of ``dt`` (the simulator's rule), or an InputError."""
     n = interval / dt
+    if not math.isfinite(n) or n > MAX_STEP_RATIO:
+        raise InputError(f"`{name}` = {interval:g} s is {n:.3g} steps of dt = {dt:g} s, beyond any run; "
+                         "give a shorter interval or a larger dt")
     k = int(round(n))
     if k < 1 or abs(n - k) > 1e-9 * max(1.0, n):
         raise InputError(f"`{name}` = {interval:g} s is not a whole number of steps of dt = {dt:g} s "
@@ -66,15 +72,28 @@ class Settings:
 
     @classmethod
     def check(cls, dt=1e-4, duration=20.0, method="rk4", control="continuous", control_rate=None,
-              log_interval=1e-3, *, names: Mapping[str, str] | None = None) -> Settings:
+              log_interval=None, *, names: Mapping[str, str] | None = None) -> Settings:
         """Validated settings, or an InputError naming the field and the fix.
 
         ``names`` maps an argument name to the name the user wrote (e.g. ``{"dt": "simulation.dt"}``)
-        so that the message names the user's field."""
+        so that the message names the user's field. ``log_interval`` None: the shortest whole number
+        of dt ≥ ``DEFAULT_LOG_INTERVAL``, at most the run."""
         n = {k: k for k in ("dt", "duration", "method", "control", "control_rate", "log_interval")}
         n.update(names or {})
         dt = positive(n["dt"], dt)
         duration = positive(n["duration"], duration)
+        if duration < dt:
+            raise InputError(f"`{n['duration']}` = {duration:g} s is shorter than one step (`{n['dt']}` = {dt:g} s); "
+                             f"give a duration ≥ dt or a smaller dt")
+        steps = duration / dt
+        if not math.isfinite(steps) or steps > MAX_STEP_RATIO:
+            raise InputError(f"`{n['duration']}` / `{n['dt']}` = {steps:.3g} steps, beyond any run; "
+                             "give a larger dt or a shorter duration")
+        if abs(steps - round(steps)) > 1e-6 * steps:
+            from so3control.exceptions import warn
+
+            warn(f"`{n['duration']}` = {duration:g} s is not a whole number of steps of dt = {dt:g} s; "
+                 f"the run lasts {round(steps)} steps = {round(steps) * dt:g} s")
         if not isinstance(method, str) or method not in METHODS:
             raise InputError(f"`{n['method']}` must be one of {', '.join(METHODS)}, got {method!r}")
         if not isinstance(control, str) or control not in CONTROL_MODES:
@@ -85,8 +104,14 @@ class Settings:
             if control_rate is None:
                 raise InputError(f"`{n['control_rate']}` [Hz] is required when `{n['control']}` = 'sampled'")
             _whole_steps(f"control period (1/{n['control_rate']})", 1.0 / control_rate, dt)
+        if log_interval is None:
+            log_interval = dt * min(max(1, math.ceil(DEFAULT_LOG_INTERVAL / dt - 1e-9)), max(1, round(steps)))
         log_interval = positive(n["log_interval"], log_interval)
         _whole_steps(n["log_interval"], log_interval, dt)
+        if log_interval > round(steps) * dt * (1 + 1e-9):
+            raise InputError(f"`{n['log_interval']}` = {log_interval:g} s is longer than the run "
+                             f"({round(steps) * dt:g} s): only t = 0 would be logged; give a log interval ≤ "
+                             f"`{n['duration']}`")
         return cls(dt, duration, method, control, control_rate, log_interval)
 
     def as_dict(self) -> dict:

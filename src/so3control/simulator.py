@@ -85,9 +85,19 @@ def run_budget(settings, sensors, disturbance) -> int:
     from so3control.settings import check_budget
 
     t_end = settings.n_steps * settings.dt
+    dt = settings.dt
     gust = 0
-    for term in dist_mod.as_terms(disturbance):
+    for i, term in enumerate(dist_mod.as_terms(disturbance)):
+        if isinstance(term, dist_mod.Impulse) and term.width < dt * (1 - 1e-9):
+            # narrower than a step, the pulse falls between the integrator's stages or on several of them
+            raise InputError(f"`disturbance[{i}].width` = {term.width:g} s is narrower than dt = {dt:g} s: the "
+                             f"impulse would be missed or counted several times; give width ≥ dt (≥ 10 dt "
+                             "resolves its area to a few %) or a smaller dt")
         if isinstance(term, dist_mod.Gust):  # Gust.samples: one sample per spacing from the onset, + 2
+            if term.spacing < dt * (1 - 1e-9):
+                raise InputError(f"`disturbance[{i}].cutoff_hz` = {term.cutoff:g} Hz needs the gust on a grid of "
+                                 f"{term.spacing:.3g} s, finer than dt = {dt:g} s (the loop would alias it); give "
+                                 f"cutoff_hz ≤ {1.0 / (20.0 * dt):.4g} Hz (1/(20 dt)) or a smaller dt")
             gust += max(2, math.ceil(max(t_end - term.onset, 0.0) / term.spacing) + 2)
     return check_budget(settings.n_steps, settings.log_rows, sensors.delay_periods, gust,
                         0 if sensors.ideal else settings.control_samples)
@@ -95,7 +105,7 @@ def run_budget(settings, sensors, disturbance) -> int:
 
 def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None, dt=1e-4,
              duration=20.0, method="rk4", control="continuous", control_rate=None,
-             log_interval=1e-3, actuator=None, sensors=None, seed=0, settle_threshold_deg=None,
+             log_interval=None, actuator=None, sensors=None, seed=0, settle_threshold_deg=None,
              chunk_steps=5000, proof=None):
     """Simulate the closed loop and return a ``SimulationResult``.
 
@@ -106,7 +116,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     R0 (3, 3), Omega0 (3,) [rad/s]: initial state (identity, zero by default).
     dt [s], duration [s]: fixed step and length (rounded to whole steps); method: rk4 | euler.
     control: continuous | sampled, with control_rate [Hz] for sampled (1/rate a whole number of dt).
-    log_interval [s]: a whole number of steps.
+    log_interval [s]: a whole number of steps (default the shortest ≥ 1 ms, at most the run).
     actuator: ``actuators.TorqueSaturation``, ``actuators.QuadXMixer`` or None (ideal).
     sensors: ``sensors.Sensors`` (noise, bias, delay; sampled control only) or None (exact).
     seed: seed of the sensor noise.
@@ -140,7 +150,11 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     actuator = actuator or IdealActuator()
     if not isinstance(actuator, Actuator):
         raise InputError(f"`actuator` must be a so3control Actuator, got {type(actuator).__name__}")
-    sensors = sensors or Sensors()
+    sensors = Sensors() if sensors is None else sensors
+    if not isinstance(sensors, Sensors):
+        raise InputError(f"`sensors` must be a so3control.sensors.Sensors or None, got {type(sensors).__name__}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**63:
+        raise InputError(f"`seed` must be a whole number ≥ 0, got {seed!r}")
     if not sensors.ideal and not sampled:
         raise InputError("sensor noise, bias and delay need `control = 'sampled'` with a control rate; "
                          "in continuous time the controller reads the exact state")
@@ -170,6 +184,8 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
                (controller.params, rp, dp, ap), type(controller).monitor_law)
 
     ref0 = reference.evaluate(0.0)
+    if not tabulated:  # a compiled reference's R_d, checked where it starts (the table is checked as drawn)
+        ref_mod.check_rotations("the reference's R_d", np.asarray(ref0[0], float).reshape(1, 3, 3), [0.0])
     nc, na = controller.state_size, actuator.state_size
     c0 = controller.initial_state(0.0, R0, Omega0, *ref0)
     y = np.concatenate([R0.reshape(9), Omega0, c0, actuator.initial_state(np.zeros(3))])

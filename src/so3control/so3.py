@@ -50,7 +50,8 @@ def exp_t(w):
     else:
         th = math.sqrt(th2)
         A = math.sin(th) / th
-        B = (1.0 - math.cos(th)) / th2
+        sh = math.sin(0.5 * th)
+        B = 2.0 * sh * sh / th2  # = (1 − cos θ)/θ², without the cancellation of 1 − cos θ at small θ
     x, y, z = w[0], w[1], w[2]
     # hat(w)² = w wᵀ − |w|² I
     return (
@@ -194,8 +195,9 @@ def R_from_quat_wxyz(q) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape != (4,):
         raise ValueError(f"`quat_wxyz` must have 4 entries (w, x, y, z), got shape {q.shape}")
-    if not np.all(np.isfinite(q)) or np.linalg.norm(q) == 0.0:
+    if not np.all(np.isfinite(q)) or not np.any(q):
         raise ValueError("`quat_wxyz` must be finite and non-zero")
+    q = q / np.max(np.abs(q))  # first to O(1): the norm of (1e200, 1e200, 0, 0) or (1e-320, ...) is representable
     return _la.as_array(R_from_quat_t(tuple(q)))
 
 

@@ -236,7 +236,7 @@ class Controller:
                 raise InputError(f"`t` = {t:g} s is before the previous call's {self._t_last:g} s; "
                                  "call reset() to start again")
             if self._pending:
-                self.state += (t - self._t_last) * self._dc[: self.state_size]
+                self._advance(t - self._t_last, "the time since the previous call")
         R = _rotation("R", R)
         Omega = _vector("Omega", Omega)
         R_d, W, dW, ddW = _reference_at(t, reference, ref)
@@ -247,12 +247,23 @@ class Controller:
             applied = _as_t(self.state[i:i + 3] if tau_applied is None else _vector("tau_applied", tau_applied) / a)
         tau = type(self).law(t, _la.mat(R), _as_t(Omega), _la.mat(R_d), _as_t(W), _as_t(dW), _as_t(ddW), applied,
                              self.state, self.params, self._dc, self._aux)
+        if not np.isfinite(tau).all():
+            raise InputError(f"the law's torque at t = {t:g} s is not finite (state {self.state!r}); "
+                             "check the inputs and the gains, or call reset()")
         if dt is not None:
-            self.state += dt * self._dc[: self.state_size]
+            self._advance(dt, "`dt`")
         self._pending = dt is None
         self._t_last = t
         self._tau_last = a * _la.as_array(tau)
         return self._tau_last.copy()
+
+    def _advance(self, h: float, what: str) -> None:
+        """One explicit Euler step of the state over h [s], refused (state kept) if it is not finite."""
+        new = self.state + h * self._dc[: self.state_size]
+        if not np.isfinite(new).all():
+            raise InputError(f"a step of {h:g} s ({what}) makes the controller's state non-finite; step by the "
+                             "control period (e.g. dt = 0.002 for 500 Hz) or call reset(); the state is kept")
+        self.state = new
 
     @property
     def dtau(self) -> np.ndarray:
@@ -287,7 +298,10 @@ def _finite_scalar(name: str, v) -> float:
 
 def _vector(name: str, v) -> np.ndarray:
     """A finite (3,) float array (cheap: this runs at the control rate)."""
-    a = np.asarray(v, dtype=float)
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"`{name}` must be 3 finite numbers, got {v!r}") from None
     if a.shape != (3,) or not np.isfinite(a).all():
         raise InputError(f"`{name}` must be 3 finite numbers, got {v!r}")
     return a
@@ -295,7 +309,10 @@ def _vector(name: str, v) -> np.ndarray:
 
 def _rotation(name: str, R, tol: float = 1e-6) -> np.ndarray:
     """A finite rotation matrix (|RᵀR − I| ≤ tol, det > 0), checked cheaply at the control rate."""
-    a = np.asarray(R, dtype=float)
+    try:
+        a = np.asarray(R, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"`{name}` must be a finite 3x3 rotation matrix, got {R!r}") from None
     if a.shape != (3, 3) or not np.isfinite(a).all():
         raise InputError(f"`{name}` must be a finite 3x3 rotation matrix, got {R!r}")
     err = float(np.abs(a.T @ a - np.eye(3)).max())
@@ -307,7 +324,13 @@ def _rotation(name: str, R, tol: float = 1e-6) -> np.ndarray:
 
 def _reference_at(t, reference, ref: dict):
     if reference is not None:
-        R_d, W, dW, ddW = reference.evaluate(float(t))
+        if not callable(getattr(reference, "evaluate", None)):
+            raise InputError(f"`reference` must have evaluate(t) -> (R_d, Omega_d, dOmega_d, ddOmega_d), got "
+                             f"{type(reference).__name__}; or pass R_d=..., Omega_d=... as keywords")
+        try:
+            R_d, W, dW, ddW = reference.evaluate(float(t))
+        except (TypeError, ValueError) as e:
+            raise InputError(f"`reference.evaluate(t)` must return (R_d, Omega_d, dOmega_d, ddOmega_d): {e}") from None
     else:
         unknown = set(ref) - {"R_d", "Omega_d", "dOmega_d", "ddOmega_d"}
         if unknown:
