@@ -65,12 +65,13 @@ import json, sys, warnings
 from so3control import scenario as sc
 with warnings.catch_warnings(record=True) as w:
     warnings.simplefilter("always")
-    s = sc.load("paper").with_overrides({"controller.type": "geometric_pd", "controller.preset": None, "disturbance": []})
+    s = sc.load("paper").with_overrides({"controller.type": "geometric_pd", "controller.preset": None,
+                                         "disturbance": []})
     r = s.run(dt=1e-3, duration=0.2, log_interval=0.2)
 st = sys.modules[r.info["kernel"]].run_chunk.stats
+ours = [str(x.message) for x in w if "compile" in str(x.message) or "kernel" in str(x.message)]
 print(json.dumps({"tau": r.tau[-1].tolist(), "kernel": sys.modules[r.info["kernel"]].__file__,
-                  "misses": sum(st.cache_misses.values()), "hits": sum(st.cache_hits.values()),
-                  "warnings": [str(x.message) for x in w if "compile" in str(x.message) or "kernel" in str(x.message)]}))
+                  "misses": sum(st.cache_misses.values()), "hits": sum(st.cache_hits.values()), "warnings": ours}))
 """
 
 

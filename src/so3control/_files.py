@@ -1,7 +1,12 @@
-"""Reading a TOML file given as a path or as the name of one shipped with the package."""
+"""Files: reading a TOML file given as a path or as the name of one shipped with the package; safe
+file names from labels; atomic writes; the results folder of a one-shot command (``Output``)."""
 
 from __future__ import annotations
 
+import json
+import os
+import signal
+import threading
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -62,3 +67,119 @@ def distinct_names(labels, what: str) -> dict:
         seen[name.lower()] = label
         out[label] = name
     return out
+
+
+# -- writing ------------------------------------------------------------------------------------
+
+
+class _Uninterrupted:
+    """Hold back Ctrl-C (SIGINT) while a file is written, so that an interrupt never leaves half a
+    chunk behind; the KeyboardInterrupt is raised as soon as the write is done."""
+
+    def __enter__(self):
+        self.masked = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
+        if self.masked:
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        return self
+
+    def __exit__(self, *exc):
+        if self.masked:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        return False
+
+
+def atomic_write(path: Path, write) -> None:
+    """write(file) into a temporary file beside ``path``, flushed to disk, then renamed over it."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    with _Uninterrupted():
+        try:
+            with open(tmp, "wb") as f:
+                write(f)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    atomic_write(path, lambda f: f.write(data))
+
+
+def atomic_write_table(path: Path, table) -> None:
+    import pyarrow.parquet as pq
+
+    atomic_write(path, lambda f: pq.write_table(table, f))
+
+
+class Output:
+    """The results folder of a one-shot command (run, compare, reproduce, fly), marked complete
+    only when everything in it is: ``manifest.json`` says ``"complete": false`` from the start and
+    lists each file as it is added; ``done()`` writes it last with ``"complete": true``.
+
+    Opening a folder that holds an earlier run of the same command removes the files that run
+    listed (no stale figure beside new results) and, when that run was not complete, says so. A
+    folder that holds something else (another command's results, a sweep's or a tuning's, files
+    without a manifest) is refused: nothing of the user's is overwritten."""
+
+    MANIFEST = "manifest.json"
+
+    def __init__(self, out, command: str):
+        from so3control.exceptions import InputError, warn
+
+        self.out, self.command, self.files = Path(out), command, []
+        old = None
+        if self.out.is_dir():
+            path = self.out / self.MANIFEST
+            if path.exists():
+                try:
+                    old = json.loads(path.read_text())
+                except (OSError, ValueError):
+                    old = {}
+                if not isinstance(old, dict) or old.get("command") != command:
+                    raise InputError(f"`--out` {self.out} holds other results than a `{command}` "
+                                     f"({self.MANIFEST} is not one of `{command}`'s); give another directory")
+            elif any(p.name != ".lock" for p in self.out.iterdir()):
+                raise InputError(f"`--out` {self.out} is not empty and holds no results of so3control "
+                                 f"(no {self.MANIFEST}); give a new or empty directory")
+        if old is not None:
+            if not old.get("complete"):
+                warn(f"{self.out} holds an incomplete `{command}` (interrupted, or a write failed); "
+                     "replacing its files")
+            for name in old.get("files", []):
+                p = self.out / str(name)
+                if p.is_file() and self.out.resolve() in p.resolve().parents:
+                    p.unlink()
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._write_manifest(False)
+
+    def path(self, name: str) -> Path:
+        """The path of file ``name`` in the folder (subfolders made), listed in the manifest."""
+        p = self.out / name
+        p.parent.mkdir(parents=True, exist_ok=True)
+        if name not in self.files:
+            self.files.append(name)
+            self._write_manifest(False)
+        return p
+
+    def add(self, paths) -> None:
+        """List files already written into the folder (by matplotlib, a library)."""
+        for p in paths:
+            name = str(Path(p).resolve().relative_to(self.out.resolve()))
+            if name not in self.files:
+                self.files.append(name)
+        self._write_manifest(False)
+
+    def write_text(self, name: str, text: str) -> Path:
+        path = self.path(name)
+        atomic_write_bytes(path, text.encode())
+        return path
+
+    def done(self) -> None:
+        self._write_manifest(True)
+
+    def _write_manifest(self, complete: bool) -> None:
+        from so3control import __version__
+
+        body = {"command": self.command, "complete": complete, "version": __version__, "files": self.files}
+        atomic_write_bytes(self.out / self.MANIFEST, (json.dumps(body, indent=1) + "\n").encode())

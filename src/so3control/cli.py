@@ -10,8 +10,10 @@
     so3control fly FLIGHT --out DIR       fly RotorPy's quadrotor (--compare: SE3 and every listed law)
     so3control tune SPEC --out DIR        tune a controller's gains (resumable; --trials, --workers, --scheduler)
 
-Known errors (bad input) print one line and exit 2; a diverged simulation exits 1 after writing
-what it computed; anything else keeps its traceback.
+Exit codes: 0 done; 1 a simulation diverged (what it computed is written); 2 bad input (one line,
+before any work); 3 a file could not be read or written (out of space, permissions: one line, no
+partial file left, the results folder not marked complete); 130 interrupted. Anything else keeps
+its traceback.
 """
 
 from __future__ import annotations
@@ -22,9 +24,11 @@ import tempfile
 import warnings
 from pathlib import Path
 
+from so3control._files import Output
 from so3control.exceptions import InputError
 
 PROG = "so3control"
+EXIT_DIVERGED, EXIT_INPUT, EXIT_IO = 1, 2, 3
 
 
 def _warning_line(message, category, filename, lineno, file=None, line=None):
@@ -103,23 +107,26 @@ def cmd_run(args) -> int:
         scen = scen.with_overrides(over)
     print(f"running {scen.name}: {scen.controller.name} ({scen.controller.preset}), "
           f"{scen.duration:g} s at dt = {scen.dt:g} s ...")
+    output = Output(out, "run")  # checked before the run
     res = scen.run()
-    out.mkdir(parents=True, exist_ok=True)
     log = f"timeseries.{args.format}"
-    res.write_log(out / log, args.format)
-    res.write_metrics(out / "metrics.json")
+    res.write_log(output.path(log), args.format)
+    res.write_metrics(output.path("metrics.json"))
     written = [log, "metrics.json"]
     if not args.no_plots:
         from so3control.plotting import paper_figures
 
-        written += [p.name for p in paper_figures(res, out, title=scen.name)]
+        figures = paper_figures(res, out, title=scen.name)
+        output.add(figures)
+        written += [p.name for p in figures]
+    output.done()
     lm = res.loop_metrics
     print(f"{res.message}; final error {lm['final_error_deg']:.3g}°, settling time {lm['settling_time']:.3g} s, "
           f"effort {lm['effort']:.3g} N²·m²·s")
     print(f"wrote {out}/: {', '.join(written)}")
     if not res.success:
         print(f"{PROG}: simulation {res.message}; the log up to there is in {out}/", file=sys.stderr)
-        return 1
+        return EXIT_DIVERGED
     return 0
 
 
@@ -170,7 +177,7 @@ def cmd_compare(args) -> int:
     rows = run_suite(suite, out, progress=not args.no_progress, tuned=tuned)
     bad = [r for r in rows if r["status"] != "ok"]
     print(f"wrote {out}/results.csv, {out}/report.md and plots" + (f"; {len(bad)} run(s) diverged" if bad else ""))
-    return 0
+    return EXIT_DIVERGED if bad else 0
 
 
 # -- RotorPy flights (so3control.flight) --------------------------------------------------------
@@ -199,9 +206,10 @@ def cmd_fly(args) -> int:
                                                               f"{r.metrics['position_rms_mm']:.3g} mm, attitude RMS "
                                                               f"{r.metrics['attitude_rms_deg']:.3g}°"))
         print(f"wrote {out}/results.csv, {out}/report.md and figures")
-        return 0 if all(r["status"] == "ok" for r in rows) else 1
+        return 0 if all(r["status"] == "ok" for r in rows) else EXIT_DIVERGED
+    output = Output(out, "fly")  # checked before the flight
     res = flight.fly(fl, args.controller)
-    written = flight.write(res, out, plots=not args.no_plots)
+    written = flight.write(res, output, plots=not args.no_plots)
     m = res.metrics
     print(f"{fl.name} on the {fl.vehicle} with {res.controller}: {res.status}; "
           f"position RMS {m['position_rms_mm']:.3g} mm, "
@@ -209,7 +217,7 @@ def cmd_fly(args) -> int:
     print(f"wrote {out}/: {', '.join(written)}")
     if not res.success:
         print(f"{PROG}: flight {res.status}; the log up to there is in {out}/", file=sys.stderr)
-        return 1
+        return EXIT_DIVERGED
     return 0
 
 
@@ -293,6 +301,11 @@ def main(argv=None) -> int:
     except InputError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # out of space, permissions, I/O: the machine's problem, not the input's nor the run's
+        where = f" ({e.filename})" if e.filename else ""
+        print(f"{PROG}: error: cannot read or write files{where}: {e.strerror or e}; free space or fix the "
+              "permissions, then run the same command again", file=sys.stderr)
+        return EXIT_IO
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130

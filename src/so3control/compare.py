@@ -25,6 +25,7 @@ plots per scenario.
 from __future__ import annotations
 
 import csv
+import io
 import math
 import time
 import warnings
@@ -187,8 +188,7 @@ def run_suite(suite: Suite, out_dir, progress=True, tuned=None) -> list[dict]:
     tuned: (tuning directory, labels of the controllers whose gains come from it), for the report."""
     from so3control.plotting import overlay
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    output = _files.Output(out_dir, "compare")
     runs = list(suite.runs())
     bar = Progress(len(runs), unit="runs") if progress else None
     rows, by_scenario = [], {}
@@ -206,26 +206,26 @@ def run_suite(suite: Suite, out_dir, progress=True, tuned=None) -> list[dict]:
     if bar:
         bar.close()
     elapsed = time.perf_counter() - t0
-    _write_csv(out / "results.csv", rows)
+    _write_csv(output.path("results.csv"), rows)
     files = _files.distinct_names(by_scenario, "scenario")
     for label, results in by_scenario.items():
-        overlay(results, out / f"{files[label]}_error.png", title=f"{label}: attitude error angle")
-        overlay(results, out / f"{files[label]}_torque.png", quantity="tau", ylabel="|τ| [N·m]", log=False,
+        overlay(results, output.path(f"{files[label]}_error.png"), title=f"{label}: attitude error angle")
+        overlay(results, output.path(f"{files[label]}_torque.png"), quantity="tau", ylabel="|τ| [N·m]", log=False,
                 title=f"{label}: commanded torque")
-    (out / "report.md").write_text(_report(suite, rows, elapsed, tuned))
+    output.write_text("report.md", _report(suite, rows, elapsed, tuned))
+    output.done()
     return rows
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
     cols = ["controller", "scenario", "status"] + [m[0] for m in METRICS]
-    tmp = path.with_suffix(".csv.part")
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(cols)
-        for r in rows:
-            w.writerow([r[c] if not isinstance(r[c], float) else (repr(r[c]) if math.isfinite(r[c]) else "nan")
-                        for c in cols])
-    tmp.replace(path)
+    text = io.StringIO(newline="")
+    w = csv.writer(text)
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([r[c] if not isinstance(r[c], float) else (repr(r[c]) if math.isfinite(r[c]) else "nan")
+                    for c in cols])
+    _files.atomic_write_bytes(path, text.getvalue().encode())
 
 
 def _fmt(v) -> str:

@@ -54,6 +54,7 @@ from __future__ import annotations
 import csv
 import importlib
 import importlib.util
+import io
 import json
 import math
 import time
@@ -748,22 +749,24 @@ def figures(results: dict, out, title: str = "") -> list[Path]:
 
 def write(res: FlightResult, out, plots: bool = True) -> list[str]:
     """``timeseries.parquet``, ``metrics.json`` and (``plots``) the figures of one flight into ``out``."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    res.to_parquet(out / "timeseries.parquet")
+    output = out if isinstance(out, _files.Output) else _files.Output(out, "fly")
+    res.to_parquet(output.path("timeseries.parquet"))
     info = {"flight": res.flight, "vehicle": res.vehicle, "controller": res.controller, **res.metrics}
-    (out / "metrics.json").write_text(json.dumps(info, indent=2, allow_nan=True) + "\n")
+    output.write_text("metrics.json", json.dumps(info, indent=2, allow_nan=True) + "\n")
     written = ["timeseries.parquet", "metrics.json"]
     if plots:
         title = f"({res.flight}, {res.vehicle}, {res.controller})"
-        written += [p.name for p in figures({res.controller: res}, out, title)]
+        paths = figures({res.controller: res}, output.out, title)
+        output.add(paths)
+        written += [p.name for p in paths]
+    output.done()
     return written
 
 
 def compare(flight: Flight, out, plots: bool = True, progress=None) -> list[dict]:
     """Fly SE3 and every listed controller; write ``results.csv``, ``report.md`` and figures."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    output = _files.Output(out, "fly --compare")
+    out = output.out
     labels = [SE3_LABEL] + [c.label for c in flight.controllers]
     results, rows = {}, []
     for label in labels:
@@ -774,14 +777,16 @@ def compare(flight: Flight, out, plots: bool = True, progress=None) -> list[dict
         if progress:
             progress(label, res)
     cols = ["flight", "vehicle", "controller", "status"] + [m[0] for m in METRICS] + ["disturbance_rms"]
-    with open(out / "results.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(cols)
-        for r in rows:
-            w.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in cols])
+    text = io.StringIO(newline="")
+    w = csv.writer(text)
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in cols])
+    output.write_text("results.csv", text.getvalue())
     if plots:
-        figures(results, out, f"({flight.name}, {flight.vehicle})")
-    (out / "report.md").write_text(report(flight, rows))
+        output.add(figures(results, out, f"({flight.name}, {flight.vehicle})"))
+    output.write_text("report.md", report(flight, rows))
+    output.done()
     return rows
 
 

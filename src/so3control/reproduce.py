@@ -22,12 +22,11 @@ import dataclasses
 import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
+from so3control import _files, monitor, proof
 from so3control import metrics as M
-from so3control import monitor, proof
 from so3control import scenario as sc
 
 PRESETS = ("paper", "levant")
@@ -129,8 +128,7 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=print) -> dict:
     """Run the paper's scenario with both presets, write figures, CSVs and ``report.md``."""
     from so3control.plotting import paper_figures
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    output = _files.Output(out_dir, "reproduce")
     base = sc.load("paper")
     dt = dt or base.dt
     rows, summary, steps, tolerances = {}, {}, {}, {}
@@ -139,11 +137,9 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=print) -> dict:
         progress(f"[{preset}] running the paper scenario, dt = {dt:g} s ...")
         res = scen.run(dt=dt)
         fine = [res] + [scen.run(dt=dt / k, log_interval=scen.log_interval) for k in (2, 4)]
-        d = out / preset
-        d.mkdir(exist_ok=True)
-        res.to_csv(d / "timeseries.csv")
-        res.write_metrics(d / "metrics.json")
-        paper_figures(res, d, title=f"preset {preset}")
+        res.to_csv(output.path(f"{preset}/timeseries.csv"))
+        res.write_metrics(output.path(f"{preset}/metrics.json"))
+        output.add(paper_figures(res, output.out / preset, title=f"preset {preset}"))
         rows[preset] = evaluate_claims(res, fine, dt)
         steps[preset] = theorem_steps(res)
         summary[preset] = {"claims": {c.number: bool(c.holds) for c in rows[preset]}, "gains": scen.controller.gains.as_dict(),
@@ -157,9 +153,10 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=print) -> dict:
     theorem = {"tolerances": tolerances, "levant_accuracy": dataclasses.asdict(accuracy),
                "reaching_grid": dataclasses.asdict(grid), **{p: summary[p]["theorem1"] for p in PRESETS}}
     report = _report(rows, summary, base, dt, steps, tolerances, accuracy, grid)
-    (out / "report.md").write_text(report)
-    (out / "claims.json").write_text(json.dumps(summary, indent=2) + "\n")
-    (out / "theorem1.json").write_text(json.dumps(_jsonable(theorem), indent=2) + "\n")
+    output.write_text("report.md", report)
+    output.write_text("claims.json", json.dumps(summary, indent=2) + "\n")
+    output.write_text("theorem1.json", json.dumps(_jsonable(theorem), indent=2) + "\n")
+    output.done()
     for preset in PRESETS:
         lm = summary[preset]["theorem1"]
         progress(f"{preset:7s} Theorem 1: t1, t2, t3 = {_f(lm['proof_t1'], 4)}, {_f(lm['proof_t2'], 4)}, "

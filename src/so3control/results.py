@@ -151,25 +151,26 @@ class SimulationResult:
     def write_log(self, path, format: str | None = None) -> Path:
         """Write the log by pyarrow: ``format`` "csv" (a header row of ``columns``; every float
         with the digits to read it back exactly; NaN as ``nan``) or "parquet"; by default from the
-        file's suffix (.parquet, else CSV). Written to a temporary file, then renamed."""
+        file's suffix (.parquet, else CSV). Written to a temporary file, then renamed (none left behind
+        when the write fails)."""
         path = Path(path)
         fmt = format or ("parquet" if path.suffix == ".parquet" else "csv")
         if fmt not in LOG_FORMATS:
             from so3control.exceptions import InputError
 
             raise InputError(f"log format {fmt!r} is not one of {', '.join(LOG_FORMATS)}")
+        from so3control._files import atomic_write
+
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".part")
         table = self.to_arrow()
         if fmt == "parquet":
             import pyarrow.parquet as pq
 
-            pq.write_table(table, tmp)
+            atomic_write(path, lambda f: pq.write_table(table, f))
         else:
             import pyarrow.csv as pacsv
 
-            pacsv.write_csv(table, tmp)
-        tmp.replace(path)
+            atomic_write(path, lambda f: pacsv.write_csv(table, f))
         return path
 
     def to_csv(self, path) -> Path:
@@ -204,10 +205,10 @@ class SimulationResult:
         return out
 
     def write_metrics(self, path) -> Path:
+        from so3control._files import atomic_write_bytes
+
         path = Path(path)
-        tmp = path.with_suffix(path.suffix + ".part")
-        tmp.write_text(json.dumps(_jsonable(self.summary()), indent=2) + "\n")
-        tmp.replace(path)
+        atomic_write_bytes(path, (json.dumps(_jsonable(self.summary()), indent=2) + "\n").encode())
         return path
 
 

@@ -13,58 +13,16 @@ Ctrl-C held back meanwhile, so a kill at any moment leaves whole files or none.
 from __future__ import annotations
 
 import json
-import os
 import re
-import signal
-import threading
 from pathlib import Path
 
 import numpy as np
 
+from so3control._files import atomic_write, atomic_write_bytes, atomic_write_table  # noqa: F401 (public here too)
 from so3control.exceptions import InputError, warn
 from so3control.sweep.spec import FORMAT, Sweep
 
 CHUNK_RE = re.compile(r"^trials-(\d+)-(\d+)\.parquet$")
-
-
-class _Uninterrupted:
-    """Hold back Ctrl-C (SIGINT) while a file is written, so that an interrupt never leaves half a
-    chunk behind; the KeyboardInterrupt is raised as soon as the write is done."""
-
-    def __enter__(self):
-        self.masked = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
-        if self.masked:
-            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-        return self
-
-    def __exit__(self, *exc):
-        if self.masked:
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-        return False
-
-
-def atomic_write(path: Path, write) -> None:
-    """write(file) into a temporary file beside ``path``, flushed to disk, then renamed over it."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    with _Uninterrupted():
-        try:
-            with open(tmp, "wb") as f:
-                write(f)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    atomic_write(path, lambda f: f.write(data))
-
-
-def atomic_write_table(path: Path, table) -> None:
-    import pyarrow.parquet as pq
-
-    atomic_write(path, lambda f: pq.write_table(table, f))
 
 
 def first_difference(a, b, where="spec") -> str | None:
