@@ -18,6 +18,7 @@ from scipy.spatial.transform import Rotation  # noqa: E402
 
 from so3control import flight as F  # noqa: E402
 from so3control import so3  # noqa: E402
+from so3control.exceptions import InputError  # noqa: E402
 from so3control.rotorpy import SO3AttitudeControl, applied_torque, attitude_from_force  # noqa: E402
 
 VEHICLES = ("crazyflie", "hummingbird")
@@ -179,3 +180,15 @@ def test_dhat_is_in_physical_units():
     res = F.fly(fl)
     assert res.success
     np.testing.assert_allclose(res.vec("dhat")[-1], [4e-5, -3e-5, 1e-5], atol=2e-6)
+
+
+def test_the_aerodynamics_switch_follows_the_vehicle_and_a_mismatch_is_refused():
+    import inspect
+
+    qp = quad_params("crazyflie")
+    default = inspect.signature(Multirotor).parameters["aero"].default
+    assert SO3AttitudeControl(qp).body.aero is default  # as RotorPy's own default (True)
+    for aero in (True, False):
+        assert SO3AttitudeControl(qp, vehicle=Multirotor(qp, aero=aero)).body.aero is aero
+    with pytest.raises(InputError, match="leave `aero` out to take it from the vehicle"):
+        SO3AttitudeControl(qp, aero=False, vehicle=Multirotor(qp, aero=True))

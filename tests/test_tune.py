@@ -3,6 +3,7 @@
 the same study with 1 and 2 workers and on a Dask LocalCluster; bad specs are one line and exit 2;
 the theory's constraints bound the search space; the tuned gains run in compare --tuned."""
 
+import io
 import math
 import os
 import signal
@@ -11,6 +12,7 @@ import sys
 import textwrap
 import time
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
@@ -254,3 +256,67 @@ def test_two_objectives_give_a_pareto_front(tmp_path):
 
     points = tomllib.loads((tmp_path / "out" / "pareto.toml").read_text())["point"]
     assert {p["candidate"] for p in points} == front and sum(p["chosen"] for p in points) == 1
+
+
+@pytest.mark.parametrize("damage", ["truncate", "random", "header"])
+def test_a_damaged_study_is_refused_in_one_line_that_says_how_to_start_over(tmp_path, damage, capsys):
+    p = write_spec(tmp_path, trials=4)
+    out = tmp_path / "out"
+    tune.run(tune.load(p), out, workers=1, progress=False, outputs=False)
+    db = out / "study.db"
+    data = db.read_bytes()
+    damaged = {"truncate": data[: len(data) // 3], "random": np.random.default_rng(0).bytes(len(data)),
+               "header": b"SQLite format 2\x00" + data[16:]}[damage]
+    db.write_bytes(damaged)
+    capsys.readouterr()
+    assert main(["tune", str(p), "--out", str(out), "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "study.db" in err and "to start the tuning over" in err
+
+
+def test_a_zero_length_study_is_not_called_a_resume(tmp_path):
+    p = write_spec(tmp_path, trials=4)
+    out = tmp_path / "out"
+    tune.run(tune.load(p), out, workers=1, progress=False, outputs=False)
+    (out / "study.db").write_bytes(b"")
+    stream = io.StringIO()
+    tune.run(tune.load(p), out, workers=1, progress=False, outputs=False, stream=stream)
+    assert "resuming" not in stream.getvalue()
+    stream = io.StringIO()
+    tune.run(tune.load(p), out, workers=1, progress=False, outputs=False, stream=stream)
+    assert "(resuming)" in stream.getvalue()
+
+
+def test_without_optuna_tune_is_one_line_and_writes_nothing(tmp_path):
+    """After `pip install .` alone Optuna is missing: simulated by hiding it from the import system."""
+    code = ("import sys, importlib.abc\n"
+            "class Hide(importlib.abc.MetaPathFinder):\n"
+            "    def find_spec(self, name, path, target=None):\n"
+            "        if name == 'optuna' or name.startswith('optuna.'):\n"
+            "            raise ModuleNotFoundError(name)\n"
+            "sys.meta_path.insert(0, Hide())\n"
+            "import importlib.util\n"
+            "importlib.util.find_spec = (lambda f: (lambda n, *a: None if n == 'optuna' else f(n, *a)))("
+            "importlib.util.find_spec)\n"
+            "from so3control.cli import main\n"
+            f"sys.exit(main(['tune', 'paper_differentiator', '--out', {str(tmp_path / 'o')!r}]))\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.strip().endswith("pip install 'so3control[tune]' (or pip install optuna)")
+    assert "Traceback" not in p.stderr and not (tmp_path / "o").exists()
+
+
+def test_a_constraint_broken_on_validation_is_named_with_its_value(tmp_path):
+    """The chosen point met the spec's constraints on the search's samples; scored on fresh samples
+    it may not, and then the summary and report say which and by how much."""
+    from so3control.tune.evaluate import ALL_METRICS, score
+    from so3control.tune.outputs import broken_constraints
+
+    spec = tune.load(write_spec(tmp_path))
+    run = dict.fromkeys(ALL_METRICS, 1.0)
+    runs = [{**run, "status": "ok", "max_abs_tau": v} for v in (5.0, 25.0, 7.0)]  # the bound: 20 N·m
+    sc = score(spec, runs)
+    assert sc["status"] == "infeasible"
+    (line,) = broken_constraints(spec, sc)
+    assert "peak torque ≤ 20 N·m" in line and "25" in line
+    assert broken_constraints(spec, score(spec, runs[:1])) == []

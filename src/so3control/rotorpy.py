@@ -6,7 +6,7 @@
     from so3control.rotorpy import SO3AttitudeControl
 
     vehicle = Multirotor(quad_params, control_abstraction="cmd_ctbm", aero=True)
-    ctrl = SO3AttitudeControl(quad_params, "continuous_smc", "levant", aero=vehicle.aero)
+    ctrl = SO3AttitudeControl(quad_params, "continuous_smc", "levant", vehicle=vehicle)
     Environment(vehicle, ctrl, trajectory, sim_rate=500).run(t_final=10, terminate=False)
 
 ``SO3AttitudeControl`` subclasses RotorPy's ``SE3Control`` (Lee, Leok, McClamroch 2010) and keeps
@@ -196,8 +196,10 @@ class SO3AttitudeControl(SE3Control):
     (``"flatness"``, ``"difference"``, ``"zero"``). ``filter_tau`` [s]: the low-pass of
     ``"difference"``. ``applied``: feed the torque rebuilt from the rotor speeds to laws that
     integrate their torque (``False`` feeds the commanded torque; kept to show why not). ``lead``:
-    command τ + τ_m dτ/dt where the law gives dτ/dt. ``aero``: the vehicle's aerodynamics switch
-    (``Multirotor(..., aero=...)``), for the acceleration model of the flatness rates.
+    command τ + τ_m dτ/dt where the law gives dτ/dt. ``vehicle``: the ``Multirotor`` flown, whose
+    aerodynamics switch the flatness rates' acceleration model follows; or ``aero`` (that switch
+    itself; default True, as ``Multirotor``'s own default). A mismatch of the two is refused: a model
+    without the drag the vehicle has gave 0.39° attitude RMS instead of 0.0014° on the circle.
 
     ``update(t, state, flat_output)`` returns SE3Control's dict with ``cmd_moment`` [N·m] (3,) the
     law's torque, ``cmd_motor_thrusts`` [N] and ``cmd_motor_speeds`` [rad/s] (n,) from the same
@@ -209,8 +211,21 @@ class SO3AttitudeControl(SE3Control):
 
     def __init__(self, quad_params, controller="continuous_smc", preset=None, *, gains=None, J_ref=None,
                  rates: str = "flatness", filter_tau: float = 0.005, applied: bool = True, lead: bool = True,
-                 aero: bool = False):
+                 aero: bool | None = None, vehicle=None):
         super().__init__(quad_params)
+        if vehicle is not None:
+            if not hasattr(vehicle, "aero"):
+                raise InputError(f"`vehicle` must be RotorPy's Multirotor (it has `aero`), got "
+                                 f"{type(vehicle).__name__}")
+            if aero is not None and bool(aero) != bool(vehicle.aero):
+                raise InputError(f"`aero` = {aero} but the vehicle's aerodynamics are "
+                                 f"{'on' if vehicle.aero else 'off'} (Multirotor(..., aero=...)); leave `aero` out "
+                                 "to take it from the vehicle")
+            aero = vehicle.aero
+        if aero is None:
+            aero = True  # RotorPy's Multirotor has its aerodynamics on by default
+        if not isinstance(aero, (bool, np.bool_)):
+            raise InputError(f"`aero` must be true or false, got {aero!r}")
         self.body = Multirotor(quad_params, aero=bool(aero))  # RotorPy's wrench model, for the flatness rates
         if rates not in RATES:
             raise InputError(f"`rates` is {rates!r}" + suggest(rates, RATES))

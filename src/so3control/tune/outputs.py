@@ -142,10 +142,17 @@ def validate(tune: Tune, s: int, best: dict, evaluate) -> dict:
         sc = ev.score(tune, r)
         out[name] = {"status": sc["status"], "message": sc["message"], "metrics": sc["metrics"],
                      "objective": sc["values"],
-                     "per_sample": {o.metric: [x[o.metric] for x in r] for o in tune.objectives}}
+                     "per_sample": {o.metric: [x[o.metric] for x in r] for o in tune.objectives},
+                     "broken": broken_constraints(tune, sc)}
     out["start_gains"] = start_free
     out["tuned_gains"] = best["gains"]
     return out
+
+
+def broken_constraints(tune: Tune, sc: dict) -> list[str]:
+    """The spec's constraints a score breaks, each as "label: value" (the search judged the chosen
+    point on its own samples; fresh samples can break what those met)."""
+    return [f"{c.label}: {_num(sc['metrics'][c.label])}" for c in tune.constraints if sc["violations"][c.label] > 0]
 
 
 def claims(tune: Tune, st: StudySpec, controller: dict, stream=None) -> dict:
@@ -190,6 +197,8 @@ def write_all(tune: Tune, rd, studies, evaluate, spec_arg: str, plots: bool = Tr
             if v:
                 msg += (f"; validation on {v['samples']} fresh samples: {_num(v['tuned']['objective'][0])} tuned vs "
                         f"{_num(v['start']['objective'][0])} start")
+                if v["tuned"]["broken"]:
+                    msg += "; ON VALIDATION THE TUNED GAINS BREAK " + "; ".join(v["tuned"]["broken"])
             if "claims" in entry:
                 msg += "; claims " + ", ".join(f"{k}: {'holds' if c['holds'] else 'does not hold'} ({c['value']})"
                                                 for k, c in entry["claims"]["tuned"].items())

@@ -169,6 +169,10 @@ def write_report(tune: Tune, out, results: list[dict], spec_arg: str, plots: boo
                                                              "rotor_saturation"))]
             for k in show:
                 lines.append(f"| {k} | {_fmt(v['start']['metrics'].get(k))} | {_fmt(v['tuned']['metrics'].get(k))} |")
+            if v["tuned"].get("broken"):
+                lines += ["", "**On the validation samples the tuned gains break the spec's constraint(s):** "
+                          + "; ".join(v["tuned"]["broken"]) + " (the search met them on its own samples: "
+                          "tighten the constraint, or raise `samples` so the search sees more of the spread)."]
             o = tune.objectives[0]
             a = np.asarray(v["start"]["per_sample"][o.metric], float)
             b = np.asarray(v["tuned"]["per_sample"][o.metric], float)

@@ -190,6 +190,7 @@ def run(tune: Tune, out, *, workers: int | None = None, scheduler: str | None = 
     (every wait bounded by ``scheduler_timeout`` [s]; a failing cluster is a ``ClusterError``)."""
     stream = sys.stderr if stream is None else stream
     spec_arg = spec_arg or tune.name
+    require_optuna()
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise InputError(f"--workers must be ≥ 1, got {workers!r}")
     if scheduler:
@@ -240,9 +241,18 @@ def run(tune: Tune, out, *, workers: int | None = None, scheduler: str | None = 
         rd.close()
 
 
+def require_optuna() -> None:
+    """Tuning needs Optuna (the ``tune`` extra): one line, before anything is written."""
+    import importlib.util
+
+    if importlib.util.find_spec("optuna") is None:
+        raise InputError("tuning needs Optuna: pip install 'so3control[tune]' (or pip install optuna)")
+
+
 def command(spec: str, *, out: str, trials: int | None = None, workers: int | None = None,
             scheduler: str | None = None, plots: bool = True) -> int:
     """The ``so3control tune`` command (the CLI's handler calls this)."""
+    require_optuna()
     tune = load(spec)
     if trials is not None:
         tune = tune.with_trials(trials)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import warnings
 
+from so3control.exceptions import InputError
 from so3control.sweep.sampling import trial_seed
 from so3control.sweep.storage import ManifestDir
 from so3control.tune.spec import FORMAT, StudySpec, Tune
@@ -99,8 +100,38 @@ class TuneDir(ManifestDir):
         return f"sqlite:///{self.db_path.resolve()}"
 
     def open(self, spec_arg: str) -> bool:
-        """Create or check DIR (refusing another spec's study) and lock it. True when resuming."""
-        return self.open_manifest(self.tune.digest, self.tune.normalized(), name=self.tune.name, spec_arg=spec_arg)
+        """Create or check DIR (refusing another spec's study, or a damaged study.db) and lock it.
+        True when resuming: a study.db with something in it is there."""
+        self.open_manifest(self.tune.digest, self.tune.normalized(), name=self.tune.name, spec_arg=spec_arg)
+        try:
+            return self._check_db()
+        except BaseException:
+            self.close()
+            raise
+
+    def _check_db(self) -> bool:
+        import sqlite3
+
+        if not self.db_path.exists():
+            return False
+        if self.db_path.stat().st_size == 0:  # created, nothing written (killed at once): no study to resume
+            self.db_path.unlink()
+            return False
+        fix = f"delete {self.db_path} to start the tuning over (or use a new --out)"
+        with open(self.db_path, "rb") as f:
+            if f.read(16) != b"SQLite format 3\x00":
+                raise InputError(f"{self.db_path} is not an SQLite database (damaged or another file); {fix}")
+        try:
+            with sqlite3.connect(f"file:{self.db_path}?mode=ro", uri=True, timeout=60) as con:
+                check = con.execute("PRAGMA quick_check").fetchone()[0]
+                tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        except sqlite3.Error as e:
+            raise InputError(f"{self.db_path} cannot be read ({e}); {fix}") from None
+        if check != "ok":
+            raise InputError(f"{self.db_path} is damaged (SQLite: {check}); {fix}")
+        if tables and "studies" not in tables:
+            raise InputError(f"{self.db_path} holds no Optuna study (tables {sorted(tables)}); {fix}")
+        return bool(tables)
 
     def study(self, st: StudySpec, create: bool = True):
         """The Optuna study of one controller (created, with the starting point enqueued first, when new)."""
