@@ -105,7 +105,7 @@ def evaluate_claims(res, fine_runs, dt, criteria: Criteria = CRITERIA) -> list[C
                     f"tau ×{r_tau:.3f}, dtau/dt ×{r_dtau:.3f} "
                     f"(max ‖Δdtau/dt‖ {coarse['max_dtau_jump']:.3g} → {fine['max_dtau_jump']:.3g} N·m/s)", c3),
         ClaimResult(4, "d̄ tracks d (Fig. 4)", "RMS(d̄ − d) on [12,20] s / RMS(d)",
-                    f"{err / d_rms:.3f} ({err:.2e} N·m)", c4),
+                    f"{err / d_rms:.3g} ({err:.2e} N·m)", c4),
     ]
 
 
