@@ -1,6 +1,6 @@
 """Actuators: what turns the controller's commanded torque into the torque the body receives.
 
-- ``IdealActuator``: applied = commanded.
+- ``IdealActuator``: applied = commanded (``TorqueSaturation``'s law at ±inf: one compiled loop for both).
 - ``TorqueSaturation(tau_max)``: per-axis clip to ±tau_max [N·m].
 - ``QuadXMixer``: a quadrotor in X configuration. The commanded torque plus a collective thrust F
   [N] are mixed into four rotor thrusts, clipped to [thrust_min, thrust_max] [N] (when the
@@ -118,7 +118,13 @@ class Actuator:
 
 
 class IdealActuator(Actuator):
-    """Applied torque = commanded torque."""
+    """Applied torque = commanded torque: the saturation's law at infinite limits (a clip to ±inf
+    returns every finite torque exactly), so runs with either actuator share one compiled loop."""
+
+    applied_law = saturation_applied
+
+    def params(self):
+        return (math.inf, math.inf, math.inf)
 
 
 @dataclass(frozen=True)

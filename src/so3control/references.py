@@ -6,7 +6,8 @@ every reference returns the four together, in closed form:
 - ``ConstantAttitude(R_d)``: Omega_d = dOmega_d = ddOmega_d = 0.
 - ``EulerZYXProfile``: each ZYX Euler angle (yaw, pitch, roll) is
   offset + rate·t + Σ amplitude·sin(2π·frequency·t + phase); the body rate and its two
-  derivatives follow from the angles' derivatives by exact Taylor-jet arithmetic.
+  derivatives follow from the angles' derivatives by exact Taylor-jet arithmetic. (Both share one
+  compiled law, ``attitude_law``, so that their runs share one compiled loop.)
 - a user's compiled reference: a ``Reference`` subclass with a compiled ``law(t, p)`` (use
   ``so3control.jit``) returning (R_d, Omega_d, dOmega_d, ddOmega_d) as tuples (a 9-tuple R_d,
   row-major, and 3-tuples), and ``params()`` returning its parameters ``p`` (numbers, tuples or
@@ -67,15 +68,15 @@ def _euler_body_rate_jets(ang, dang):
 
 
 @jit
-def _angle_derivs(p, t, axis):
-    """Angle `axis` of an Euler profile and its first three time derivatives at t."""
-    a0 = p[axis] + p[3 + axis] * t
-    a1 = p[3 + axis]
+def _angle_derivs(p, o, t, axis):
+    """Angle `axis` of an Euler profile packed in p from index o, and its first three time derivatives at t."""
+    a0 = p[o + axis] + p[o + 3 + axis] * t
+    a1 = p[o + 3 + axis]
     a2 = 0.0
     a3 = 0.0
-    n = int(p[6])
+    n = int(p[o + 6])
     for k in range(n):
-        j = 7 + 4 * k
+        j = o + 7 + 4 * k
         if int(p[j]) != axis:
             continue
         A, w, ph = p[j + 1], 2.0 * math.pi * p[j + 2], p[j + 3]
@@ -88,18 +89,23 @@ def _angle_derivs(p, t, axis):
 
 
 @jit
-def constant_law(t, p):
-    """A fixed R_d (p, a 9-tuple), at rest."""
-    z = (0.0, 0.0, 0.0)
-    return p, z, z, z
+def attitude_law(t, p):
+    """The built-in references, one compiled law: p = [still, R_d (9), profile...]. A still
+    reference (``ConstantAttitude``) is R_d at rest; otherwise the Euler profile from p[10:]
+    (``EulerZYXProfile``). Sharing the law lets runs with either share one compiled loop; the
+    branch costs nothing beside the profile's trigonometry, and a still R_d is returned as given."""
+    if p[0] > 0.0:
+        z = (0.0, 0.0, 0.0)
+        return _la.mat_at(p, 1), z, z, z
+    return euler_zyx_law(t, p, 10)
 
 
 @jit
-def euler_zyx_law(t, p):
-    """The Euler-angle profile packed by ``EulerZYXProfile.params``, with exact rate jets."""
-    y = _angle_derivs(p, t, 0)
-    th = _angle_derivs(p, t, 1)
-    ph = _angle_derivs(p, t, 2)
+def euler_zyx_law(t, p, o):
+    """The Euler-angle profile packed by ``EulerZYXProfile.profile`` in p from index o, with exact rate jets."""
+    y = _angle_derivs(p, o, t, 0)
+    th = _angle_derivs(p, o, t, 1)
+    ph = _angle_derivs(p, o, t, 2)
     ang = ((y[0], y[1], y[2]), (th[0], th[1], th[2]), (ph[0], ph[1], ph[2]))
     dang = ((y[1], y[2], y[3]), (th[1], th[2], th[3]), (ph[1], ph[2], ph[3]))
     jp, jq, jr = _euler_body_rate_jets(ang, dang)
@@ -144,13 +150,13 @@ class ConstantAttitude(Reference):
 
     R_d: np.ndarray
     project: bool = False
-    law = constant_law
+    law = attitude_law
 
     def __post_init__(self):
         object.__setattr__(self, "R_d", rotation_matrix("reference.R", self.R_d, self.project))
 
-    def params(self):
-        return _la.mat(self.R_d)
+    def params(self) -> np.ndarray:
+        return np.concatenate([[1.0], self.R_d.ravel(), np.zeros(7)])
 
 
 @dataclass(frozen=True)
@@ -179,16 +185,20 @@ class EulerZYXProfile(Reference):
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     rate: np.ndarray = field(default_factory=lambda: np.zeros(3))
     terms: tuple[SineTerm, ...] = ()
-    law = euler_zyx_law
+    law = attitude_law
 
     def __post_init__(self):
         object.__setattr__(self, "offset", finite_array("offset", self.offset, (3,)))
         object.__setattr__(self, "rate", finite_array("rate", self.rate, (3,)))
         object.__setattr__(self, "terms", tuple(self.terms))
 
-    def params(self) -> np.ndarray:
+    def profile(self) -> np.ndarray:
+        """The profile's numbers as ``euler_zyx_law`` reads them: offset, rate, n, n × (axis, A, f, phase)."""
         rows = [[AXES.index(s.axis), s.amplitude, s.frequency, s.phase] for s in self.terms]
         return np.concatenate([self.offset, self.rate, [len(rows)], np.ravel(rows)]).astype(float)
+
+    def params(self) -> np.ndarray:
+        return np.concatenate([[0.0], np.zeros(9), self.profile()])
 
 
 class Tabulated(Reference):
@@ -222,14 +232,25 @@ def tabulate(reference, times: np.ndarray) -> np.ndarray:
 
 
 def check_rotations(what: str, R: np.ndarray, times, tol: float = 1e-6) -> None:
-    """Refuse matrices R (n, 3, 3) at ``times`` that are not rotations (|RᵀR − I| > tol or det ≤ 0)."""
+    """Matrices R (n, 3, 3) at ``times`` that should be rotations: refused when det ≤ 0 (no rotation
+    is near: zeros, a reflection), a warning when merely not orthogonal (|RᵀR − I| > tol: the law
+    runs on the matrix as given, e.g. the paper's printed (35), and the attitude goes to its
+    nearest rotation)."""
     orth = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2))
     det = np.linalg.det(R)
-    bad = np.flatnonzero((orth > tol) | (det <= 0.0))
+    fix = "return a rotation matrix (so3.nearest_rotation projects one)"
+    bad = np.flatnonzero(det <= 0.0)
     if bad.size:
         i = int(bad[0])
-        raise InputError(f"{what} at t = {float(times[i]):g} s is not a rotation (max |RᵀR − I| = {orth[i]:.3g}, "
-                         f"det = {det[i]:.4g}); return a rotation matrix (so3.nearest_rotation projects one)")
+        raise InputError(f"{what} at t = {float(times[i]):g} s is not a rotation (det = {det[i]:.4g}, max "
+                         f"|RᵀR − I| = {orth[i]:.3g}); {fix}")
+    odd = np.flatnonzero(orth > tol)
+    if odd.size:
+        from so3control.exceptions import warn
+
+        i = int(odd[0])
+        warn(f"{what} at t = {float(times[i]):g} s is not a rotation (max |RᵀR − I| = {orth[i]:.3g}, det = "
+             f"{det[i]:.4g}): the law runs on it as given; {fix}")
 
 
 def is_compiled(reference) -> bool:

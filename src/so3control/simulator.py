@@ -173,8 +173,10 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         if type(term).law is None:
             raise InputError(f"disturbance {type(term).__name__} has no compiled `law`; give one, or pass a "
                              "Python callable d(t, R, Omega)")
-    laws = ([dist_mod.table_law] if builtin else []) + [type(x).law for x in compiled]
-    dp = tuple(([dist_mod.pack(builtin, n_steps * dt)] if builtin else []) + [x.params() for x in compiled])
+    # the built-in terms' table always, empty when there are none: a run without disturbance shares
+    # the compiled loop of the runs with one (one kernel fewer to compile per controller)
+    laws = [dist_mod.table_law] + [type(x).law for x in compiled]
+    dp = tuple([dist_mod.pack(builtin, n_steps * dt)] + [x.params() for x in compiled])
 
     tabulated = not ref_mod.is_compiled(reference)
     ref_law = ref_mod.table_law if tabulated else type(reference).law

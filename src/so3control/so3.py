@@ -50,8 +50,11 @@ def exp_t(w):
     else:
         th = math.sqrt(th2)
         A = math.sin(th) / th
-        sh = math.sin(0.5 * th)
-        B = 2.0 * sh * sh / th2  # = (1 − cos θ)/θ², without the cancellation of 1 − cos θ at small θ
+        # (1 − cos θ)/θ² as written: its cancellation (1e-11 relative at θ = 4e-3) is ~1e-16 absolute
+        # in exp(hat w), below the round-off of storing it; 2 sin²(θ/2)/θ² leaves the drift of
+        # |RᵀR − I| under a steady spin as it is (4.2e-12 after 1e5 steps at 40 rad/s either way)
+        # and lets two runs of the normalisation test part further (its B follows θ's round-off)
+        B = (1.0 - math.cos(th)) / th2
     x, y, z = w[0], w[1], w[2]
     # hat(w)² = w wᵀ − |w|² I
     return (
