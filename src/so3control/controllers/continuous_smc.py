@@ -87,18 +87,22 @@ def x1_t(R, Omega, R_d, Omega_d, J, k1):
 
 
 @jit
-def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
-    """Torque tau (the state), and d/dt of (tau, x̄1, d̄, e) into dc, by (15)-(19)."""
-    J, k1, k_o = p.J, p.k1, p.k_o
-    tau = _la.vec_at(c, 0)  # the commanded torque, a state
-    tau_a = tau_applied  # the torque the body receives (= tau without actuator limits)
-    xbar1 = _la.vec_at(c, 3)
-    dbar = _la.vec_at(c, 6)
-    e = _la.vec_at(c, 9)
-
-    x1 = x1_t(R, Omega, R_d, Omega_d, J, k1)
-    x2 = _la.add(tau_a, f_s_t(R, Omega, R_d, Omega_d, dOmega_d, J, k1))  # (11)
+def estimator_t(R, Omega, R_d, Omega_d, dOmega_d, tau_a, xbar1, dbar, e, p):
+    """The estimator half of the law: x1 (9), x2 = tau_a + f_s (11) and the differentiator (15) on them.
+    Returns (x1, x2, dx̄1/dt, v1 = dd̄/dt, de/dt); p needs J, k1, kaL, kbL, kcL. The ablation
+    ``ablation_estimator_pd`` runs this half alone."""
+    x1 = x1_t(R, Omega, R_d, Omega_d, p.J, p.k1)
+    x2 = _la.add(tau_a, f_s_t(R, Omega, R_d, Omega_d, dOmega_d, p.J, p.k1))  # (11)
     dxbar1, v1, de = levant(x1, x2, xbar1, dbar, e, p.kaL, p.kbL, p.kcL)  # (15)
+    return x1, x2, dxbar1, v1, de
+
+
+@jit
+def sliding_rate_t(R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau, tau_a, x1, x2, dbar, v1, p):
+    """The terminal-sliding-mode half of the law: dtau/dt (16)-(19) for the estimate d̄ and its rate
+    v1, and s (16). Returns (dtau/dt, s); p needs J, Jinv, k1, k_o, ab, xi, k_aw. The ablation
+    ``ablation_sliding_only`` runs it with d̄ = v1 = 0."""
+    J, k1, k_o = p.J, p.k1, p.k_o
     z = _la.add(x2, dbar)
     sig_z, sig_z_rest = _la.sig_pair3(z, p.ab)  # sig(z, a/b) and sig(z, 2 − a/b)
     s = _la.axpy(k_o, x1, sig_z)  # (16)
@@ -113,6 +117,19 @@ def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, a
     # anti-windup (not in the paper; zero unless the actuators cannot deliver tau): pull the
     # integrated torque back to what is applied, so it cannot wind up while saturated
     dtau = _la.axpy(p.k_aw, _la.sub(tau_a, tau), dtau)
+    return dtau, s
+
+
+@jit
+def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
+    """Torque tau (the state), and d/dt of (tau, x̄1, d̄, e) into dc, by (15)-(19): the estimator
+    half (``estimator_t``) feeding the sliding-mode half (``sliding_rate_t``)."""
+    tau = _la.vec_at(c, 0)  # the commanded torque, a state
+    tau_a = tau_applied  # the torque the body receives (= tau without actuator limits)
+    dbar = _la.vec_at(c, 6)
+    x1, x2, dxbar1, v1, de = estimator_t(R, Omega, R_d, Omega_d, dOmega_d, tau_a, _la.vec_at(c, 3), dbar,
+                                         _la.vec_at(c, 9), p)
+    dtau, s = sliding_rate_t(R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau, tau_a, x1, x2, dbar, v1, p)
 
     _la.store(dc, 0, dtau)
     _la.store(dc, 3, dxbar1)
@@ -123,6 +140,26 @@ def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, a
     _la.store(aux, 6, s)  # for the monitor of Theorem 1 (``monitor``)
     _la.store(aux, 9, x1)
     return tau
+
+
+def check_sliding_gains(g) -> None:
+    """The rules on a, b, ξ of (16), (18), for the gains of this law and of its ablation."""
+    for name in ("a", "b"):
+        v = getattr(g, name)
+        if v != int(v) or v <= 0 or int(v) % 2 == 0:
+            raise InputError(f"`gains.{name}` must be a positive odd integer, got {v:g} "
+                             "(e.g. a = 11, b = 7 as in the paper)")
+    if not 1.0 < g.a / g.b < 2.0:
+        raise InputError(f"`gains.a`/`gains.b` must lie in (1, 2), got {g.a:g}/{g.b:g} = "
+                         f"{g.a / g.b:.3g}; e.g. a = 11, b = 7")
+    if not 0.0 < g.xi < 1.0:
+        raise InputError(f"`gains.xi` must lie in (0, 1), got {g.xi:g}; the paper uses 0.5")
+
+
+def check_levant_gains(g) -> None:
+    if g.k_c <= 1.0:
+        warn(f"`gains.k_c` = {g.k_c:g} ≤ 1: Levant's differentiator needs k_c > 1 to converge "
+             "(the paper's printed preset has 0.01; Levant's standard value is 1.1)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -142,20 +179,8 @@ class ContinuousSMCGains(Gains):
 
     def __post_init__(self):
         self._validate(positive=("k1", "k_o", "k_a", "k_b", "k_c", "L"), nonnegative=("k_aw",))
-        for name in ("a", "b"):
-            v = getattr(self, name)
-            if v != int(v) or v <= 0 or int(v) % 2 == 0:
-                raise InputError(f"`gains.{name}` must be a positive odd integer, got {v:g} "
-                                 "(e.g. a = 11, b = 7 as in the paper)")
-        if not 1.0 < self.a / self.b < 2.0:
-            raise InputError(f"`gains.a`/`gains.b` must lie in (1, 2), got {self.a:g}/{self.b:g} = "
-                             f"{self.a / self.b:.3g}; e.g. a = 11, b = 7")
-        if not 0.0 < self.xi < 1.0:
-            raise InputError(f"`gains.xi` must lie in (0, 1), got {self.xi:g}; the paper uses 0.5")
-        if self.k_c <= 1.0:
-            warn(f"`gains.k_c` = {self.k_c:g} ≤ 1: Levant's differentiator needs k_c > 1 to converge "
-                 "(the paper's printed preset has 0.01; Levant's standard value is 1.1)")
-
+        check_sliding_gains(self)
+        check_levant_gains(self)
 
 _PAPER = dict(k1=1.2, k_o=8.0, a=11, b=7, xi=0.5, k_a=2.5, k_b=0.01, k_c=0.01, L=1.0)
 
