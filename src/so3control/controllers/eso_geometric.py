@@ -1,0 +1,91 @@
+"""Lee's geometric PD with a linear extended-state observer of the rate dynamics (ADRC).
+
+The rate dynamics J dOmega/dt = tau + d − Omega × J Omega, written with the total disturbance
+f = J⁻¹ d [rad/s²] as an extended state, dOmega/dt = J⁻¹ (tau − Omega × J Omega) + f, df/dt ≈ 0,
+are observed per axis by the linear ESO of Gao ("Scaling and bandwidth-parameterization based
+controller tuning", American Control Conference 2003), with both observer poles at −omega_o:
+
+=============  ==================================================================================
+symbol         meaning
+=============  ==================================================================================
+z1             estimate of Omega [rad/s]
+z2             estimate of f = J⁻¹ d [rad/s²]
+dz1/dt         z2 + J⁻¹ (tau − Omega × J Omega) + 2 omega_o (Omega − z1)        (β1 = 2 ω_o)
+dz2/dt         omega_o² (Omega − z1)                                           (β2 = ω_o²)
+d̄              J z2 [N·m], the estimate of d (aux[3:6])
+tau            −k_R e_R − k_Omega e_Omega + Omega × J Omega
+               − J (hat(Omega) R_c Omega_d − R_c dOmega_d) − J z2    (Lee et al. 2010, eq. (11), − d̄)
+=============  ==================================================================================
+
+R maps body to inertial, Omega is the body rate (the gyro, when sampled), e_R, e_Omega of (2),
+R_c = Rᵀ R_d, SI units. With the model exact, the estimation errors (Omega − z1, f − z2) obey
+s² + 2ω_o s + ω_o² = (s + ω_o)², whatever the control law: after a step Δd of a constant d the
+error of d̄ is Δd (1 + ω_o t) e^(−ω_o t) (tests/test_practitioner_laws.py checks it). Where J is
+wrong, f absorbs the mismatch (that is the "total" disturbance). State: (z1, z2), z1 = Omega(0),
+z2 = 0 at the start. The observer is fed the commanded torque (it is not told the applied one).
+
+Default gains (preset ``lee2010_gao``): k_R = 8.81 N·m/rad, k_Omega = 2.54 N·m·s/rad of
+``geometric_pd`` (Lee, Leok and McClamroch, CDC 2010), so that this entry minus the PD is the
+observer's contribution; omega_o = 50 rad/s, chosen here by Gao's rule of thumb (observer 3-10
+times faster than the loop): the PD loop's natural frequency on the paper's body is
+√(k_R/J) ≈ 9.4 rad/s, and 50 rad/s keeps ω_o T = 0.1 at 500 Hz sampling, well inside the
+stability of the explicit Euler step (ω_o T < 2) with room for gyro noise, which d̄ passes with a
+gain growing like ω_o².
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from so3control import _la
+from so3control._jit import jit
+from so3control.controllers import geometric_pd
+from so3control.controllers.base import Controller, Gains
+
+
+@jit
+def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
+    """Torque [N·m]: geometric PD − J z2; d/dt of (z1, z2) into dc[0:6]."""
+    J, w = p.J, p.omega_o
+    z1 = _la.vec_at(c, 0)
+    z2 = _la.vec_at(c, 3)
+    dbar = _la.matvec(J, z2)
+    tau = _la.sub(geometric_pd.pd_torque_t(R, Omega, R_d, Omega_d, dOmega_d, J, p.k_R, p.k_Omega), dbar)
+    e1 = _la.sub(Omega, z1)
+    model = _la.matvec(p.Jinv, _la.sub(tau, _la.cross(Omega, _la.matvec(J, Omega))))
+    _la.store(dc, 0, _la.axpy(2.0 * w, e1, _la.add(z2, model)))
+    _la.store(dc, 3, _la.scale(w * w, e1))
+    _la.store(aux, 3, dbar)
+    return tau
+
+
+@dataclasses.dataclass(frozen=True)
+class ESOGeometricGains(Gains):
+    k_R: float  # [N·m/rad]
+    k_Omega: float  # [N·m·s/rad]
+    omega_o: float  # [rad/s] observer bandwidth: both poles at −omega_o
+
+    def __post_init__(self):
+        self._validate(positive=("k_R", "k_Omega", "omega_o"), defaults=_PRESET)
+
+
+_PRESET = dict(**geometric_pd.GeometricPD.PRESETS["lee2010"], omega_o=50.0)
+
+
+class ESOGeometric(Controller):
+    """Geometric PD on SO(3) plus a bandwidth-tuned linear ESO cancelling the total disturbance."""
+
+    name = "eso_geometric"
+    law = law
+    state_size = 6
+    GainsType = ESOGeometricGains
+    PRESETS = {"lee2010_gao": _PRESET}
+    DEFAULT_PRESET = "lee2010_gao"
+    GAINS_SOURCE = "the PD gains of Lee et al. (2010); ω_o = 50 rad/s by Gao's (2003) bandwidth rule (chosen here)"
+
+    def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
+        c = np.zeros(6)
+        c[0:3] = np.asarray(Omega, dtype=float).reshape(3)
+        return c
