@@ -1,5 +1,5 @@
 """The baseline controllers: geometric PD/PID, PX4 cascade, sliding mode (sign, boundary layer),
-super-twisting, beside the paper's controller, on the paper's scenario (EQUATIONS.md)."""
+super-twisting, INDI, geometric PD + ESO and the two ablations of the paper's law, beside the paper's controller, on the paper's scenario (EQUATIONS.md)."""
 
 import math
 
@@ -12,7 +12,9 @@ from tests.conftest import J_PAPER, RD_PRINTED
 
 BASELINES = [("continuous_smc", "levant"), ("geometric_pd", None), ("geometric_pid", None),
              ("px4_cascade", None), ("sliding_mode", "sign"), ("sliding_mode", "boundary_layer"),
-             ("super_twisting", None)]
+             ("super_twisting", None), ("indi", None), ("eso_geometric", None), ("ablation_estimator_pd", None),
+             ("ablation_sliding_only", None)]
+ESTIMATORS = {"continuous_smc", "super_twisting", "indi", "eso_geometric", "ablation_estimator_pd"}  # write d̄
 DT = 1e-4
 
 
@@ -199,6 +201,8 @@ def test_px4_recovers_from_a_half_turn_in_simulation():
     ("px4_cascade", "roll_p", 0.0), ("px4_cascade", "yaw_weight", 1.5), ("px4_cascade", "rr_int_lim", -0.1),
     ("px4_cascade", "accel_scale", -5.0), ("sliding_mode", "K", 0.0), ("sliding_mode", "phi", -0.1),
     ("super_twisting", "k2", -1.0), ("super_twisting", "lam", "fast"),
+    ("indi", "f_cut", 0.0), ("indi", "tau_act", -0.03), ("eso_geometric", "omega_o", -50.0),
+    ("ablation_sliding_only", "xi", 1.5), ("ablation_sliding_only", "a", 10.0), ("ablation_estimator_pd", "L", 0.0),
 ])  # fmt: skip
 def test_invalid_gains_raise_an_input_error_naming_the_field(name, gain, value):
     with pytest.raises(InputError, match=f"`gains.{gain}`"):
@@ -220,4 +224,4 @@ def test_user_loop_api_stabilises(name, preset):
     assert math.degrees(so3.rotation_angle(R_d.T @ R)) < 0.5
     assert ctrl.state.shape == (ctrl.state_size,)
     assert ctrl.dtau.shape == ctrl.dhat.shape == (3,)
-    assert np.all(np.isfinite(ctrl.dhat)) == (name in {"continuous_smc", "super_twisting"})  # the estimators
+    assert np.all(np.isfinite(ctrl.dhat)) == (name in ESTIMATORS)

@@ -97,11 +97,16 @@ def test_standard_suite_covers_the_issue():
     assert "standard" in builtin_suites()
     s = load_suite("standard")
     assert {c.type for c in s.controllers} == {"continuous_smc", "geometric_pd", "geometric_pid", "px4_cascade",
-                                               "sliding_mode", "super_twisting"}
+                                               "sliding_mode", "super_twisting", "indi", "eso_geometric",
+                                               "ablation_estimator_pd", "ablation_sliding_only"}
     names = {x.label for x in s.scenarios}
-    assert names == {"paper", "step_torque", "gusts_noise", "tracking", "large_angle", "saturation_mismatch"}
+    assert names == {"paper", "step_torque", "gusts_noise", "tracking", "large_angle", "saturation_mismatch",
+                     "paper_flight"}
     scen = {x.label: x.scenario for x in s.scenarios}
     assert scen["gusts_noise"].control == "sampled" and scen["gusts_noise"].control_rate == 500
     assert not scen["gusts_noise"].sensors.ideal
     assert scen["large_angle"].raw["initial"]["quat_wxyz"][0] == pytest.approx(0.0871557)  # cos(85°): 170°
     assert scen["saturation_mismatch"].raw["controller"]["J_scale"] == 0.7
+    flight = scen["paper_flight"]
+    assert flight.control == "sampled" and flight.control_rate == 500 and not flight.sensors.ideal
+    assert flight.actuator.motor_time_constant == 0.03 and flight.raw["controller"]["J_scale"] == 0.7

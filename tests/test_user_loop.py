@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from so3control import ConstantAttitude, ContinuousSMC, EulerZYXProfile, GeometricPD, SineTerm, Sinusoid, simulate, so3
+from so3control import (ConstantAttitude, ContinuousSMC, EulerZYXProfile, GeometricPD, SineTerm, Sinusoid, make_controller,
+                        simulate, so3)
 from tests.conftest import J_PAPER
 
 REF = EulerZYXProfile([0.2, 0.1, 0.0], [0.3, 0.0, 0.0], (SineTerm("roll", 0.4, 0.5),))
@@ -25,7 +26,11 @@ def plant_rk4(R, W, tau, dt, J):
     return so3.nearest_rotation(R), W
 
 
-@pytest.mark.parametrize("make", [lambda: ContinuousSMC(J_PAPER, "levant"), lambda: GeometricPD(J_PAPER)])
+@pytest.mark.parametrize("make", [lambda: ContinuousSMC(J_PAPER, "levant"), lambda: GeometricPD(J_PAPER)]
+                         + [lambda n=n: make_controller(n, J_PAPER) for n in
+                            ("indi", "eso_geometric", "ablation_estimator_pd", "ablation_sliding_only")],
+                         ids=["continuous_smc", "geometric_pd", "indi", "eso_geometric", "ablation_estimator_pd",
+                              "ablation_sliding_only"])
 def test_user_loop_matches_the_simulators_sampled_mode(make):
     T, dt, n_ctrl = 2e-3, 5e-4, 250  # 500 Hz control, plant at 2 kHz, 0.5 s
     R, W = so3.exp([0.3, -0.2, 0.1]), np.zeros(3)

@@ -1,0 +1,170 @@
+"""What practitioners fly for disturbance rejection, against facts: INDI's increment, the ESO's
+bandwidth, and the ablation of the paper's law into its estimator and its sliding mode."""
+
+import math
+
+import numpy as np
+import pytest
+
+from so3control import Constant, ConstantAttitude, make_controller, simulate, so3
+from so3control.controllers import ablation_estimator_pd, ablation_sliding_only, continuous_smc
+from tests.conftest import J_PAPER
+
+# -- INDI ---------------------------------------------------------------------------------------
+
+
+def indi_step_run(tau_model, tau_true, d0=0.2, t0=0.05, duration=1.0, dt=1e-4):
+    """INDI (crazyflie preset, actuator model tau_model) holding the identity on the paper's body
+    whose actuators lag the command with time constant tau_true; d = (d0, 0, 0) from t0. One axis,
+    about a principal axis, so Omega × J Omega = 0. Returns t, d̄_x, the residual r_x and the gains.
+
+    r = d + tau_applied − A(J alpha_ref): the part of d that reaches the body uncancelled, with
+    J alpha_ref = tau + d̄ (the law's tau = u_f + J (alpha_ref − a_f), d̄ = J a_f − u_f) and A the
+    true actuators' lag, integrated here beside the plant."""
+    ctrl = make_controller("indi", J_PAPER, tau_act=tau_model)
+    Jinv = np.linalg.inv(J_PAPER)
+    R, W, tau_a, y = np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3)
+    ctrl.reset(0.0, R, W, R_d=np.eye(3))
+    n = round(duration / dt)
+    t, dbar, r = np.zeros(n), np.zeros(n), np.zeros(n)
+    for k in range(n):
+        tk = k * dt
+        d = np.array([d0, 0.0, 0.0]) if tk >= t0 else np.zeros(3)
+        tau = ctrl.update(tk, R, W, dt, R_d=np.eye(3))
+        t[k], dbar[k], r[k] = tk, ctrl.dhat[0], d[0] + tau_a[0] - y[0]
+        y = y + dt / tau_true * (tau + ctrl.dhat - y)  # A(J alpha_ref)
+        W_next = W + dt * Jinv @ (tau_a + d - np.cross(W, J_PAPER @ W))
+        tau_a = tau_a + dt / tau_true * (tau - tau_a)  # the plant's actuators: Euler, as the model
+        R, W = R @ so3.exp(dt * W), W_next
+    return t, dbar, r, ctrl.gains, ctrl.params.omega_f
+
+
+def butterworth_step(t, w):
+    """Step response of ω²/(s² + √2 ω s + ω²)."""
+    z = 1 / math.sqrt(2)
+    wd = w * math.sqrt(1 - z * z)
+    return 1 - np.exp(-z * w * t) * (np.cos(wd * t) + z / math.sqrt(1 - z * z) * np.sin(wd * t))
+
+
+def test_indi_estimate_is_the_butterworth_filtered_disturbance():
+    """With the actuator model exact, J a_f − u_f = F(d): the increment sees d through the filter only."""
+    g = make_controller("indi", J_PAPER).gains
+    t, dbar, _, _, w = indi_step_run(g.tau_act, g.tau_act)
+    after = t >= 0.05
+    expected = 0.2 * butterworth_step(t[after] - 0.05, w)
+    assert np.max(np.abs(dbar[after] - expected)) < 0.01 * 0.2  # one-step lags of the Euler loop
+    assert np.max(np.abs(dbar[~after])) < 1e-12
+
+
+def test_indi_cancels_a_torque_step_within_one_actuator_time_constant_and_the_filter_delay():
+    """∫ r dt = d (tau_act + √2/ω_f) (the mean delay of actuator lag × Butterworth), and r → 0."""
+    g = make_controller("indi", J_PAPER).gains
+    t, _, r, _, w = indi_step_run(g.tau_act, g.tau_act)
+    delay = g.tau_act + math.sqrt(2) / w  # 62.5 ms + 28.1 ms
+    after = t >= 0.05
+    assert np.sum(r[after]) * 1e-4 == pytest.approx(0.2 * delay, rel=0.02)
+    assert abs(r[t >= 0.05 + 5 * delay]).max() < 0.02 * 0.2
+    assert r[after][0] == pytest.approx(0.2, rel=1e-9)  # nothing cancelled at the instant of the step
+
+
+def test_indi_with_a_wrong_actuator_model_no_longer_has_that_delay():
+    """The check can fail: a model 3x too slow changes the residual's integral."""
+    g = make_controller("indi", J_PAPER).gains
+    t, _, r, _, w = indi_step_run(3 * g.tau_act, g.tau_act)
+    after = t >= 0.05
+    delay = g.tau_act + math.sqrt(2) / w
+    assert abs(np.sum(r[after]) * 1e-4 / (0.2 * delay) - 1.0) > 0.1
+
+
+# -- ESO ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("omega_o", [20.0, 50.0])
+def test_eso_estimate_error_decays_at_its_bandwidth(omega_o):
+    """After a step Δd the error of d̄ is Δd (1 + ω_o τ) e^(−ω_o τ) whatever the motion (exact model)."""
+    dd, onset = np.array([0.08, -0.05, 0.03]), 0.3
+    res = simulate(make_controller("eso_geometric", J_PAPER, omega_o=omega_o),
+                   ConstantAttitude(so3.exp([0.5, -0.4, 0.3])), Constant(dd, onset=onset), J=J_PAPER,
+                   Omega0=[0.3, -0.2, 0.5], dt=1e-4, duration=onset + 8 / omega_o, log_interval=1e-4)
+    tau = res.t - onset
+    after = tau >= 0.0
+    err = dd - res.dhat[after]
+    theory = np.outer((1 + omega_o * tau[after]) * np.exp(-omega_o * tau[after]), dd)
+    assert np.max(np.abs(err - theory)) < 5e-4 * np.abs(dd).max()  # the step onset falls within an RK4 step
+    # the decay rate, first order: the slope of log(|err| / (1 + ω_o τ)) on 2/ω_o ≤ τ ≤ 6/ω_o
+    win = (tau[after] >= 2 / omega_o) & (tau[after] <= 6 / omega_o)
+    slope = np.polyfit(tau[after][win], np.log(np.abs(err[win, 0]) / (1 + omega_o * tau[after][win])), 1)[0]
+    assert -slope == pytest.approx(omega_o, rel=0.01)
+    assert np.max(np.abs(res.dhat[~after])) < 1e-9  # no disturbance, exact model: nothing estimated
+
+
+# -- the ablation: the two halves of the paper's law -------------------------------------------------
+
+
+def random_inputs(rng):
+    R, R_d = so3.exp(rng.normal(size=3)), so3.exp(rng.normal(size=3))
+    Omega, W, dW, ddW = (tuple(rng.normal(size=3)) for _ in range(4))
+    return tuple(R.ravel()), Omega, tuple(R_d.ravel()), W, dW, ddW
+
+
+def call(ctrl, inputs, tau_applied, c):
+    R, Omega, R_d, W, dW, ddW = inputs
+    dc, aux = np.zeros(ctrl.state_size), np.full(12, np.nan)
+    tau = type(ctrl).law(0.0, R, Omega, R_d, W, dW, ddW, tuple(tau_applied), c, ctrl.params, dc, aux)
+    return np.array(tau), dc, aux
+
+
+def test_sliding_only_is_the_papers_law_with_the_estimator_at_rest():
+    """At x̄1 = x1, d̄ = e = 0 (so v1 = 0) the paper's law gives the ablation's dtau/dt, every input."""
+    rng = np.random.default_rng(3)
+    paper = make_controller("continuous_smc", J_PAPER, "levant", k_aw=7.0)
+    only = make_controller("ablation_sliding_only", J_PAPER, k_aw=7.0)
+    for _ in range(50):
+        inputs = random_inputs(rng)
+        tau, tau_a = rng.normal(size=3), rng.normal(size=3)
+        R, Omega, R_d, W = inputs[:4]
+        x1 = continuous_smc.x1_t(R, Omega, R_d, W, paper.params.J, paper.gains.k1)
+        _, dc_p, _ = call(paper, inputs, tau_a, np.concatenate([tau, x1, np.zeros(6)]))
+        _, dc_o, _ = call(only, inputs, tau_a, tau.copy())
+        assert np.array_equal(dc_p[0:3], dc_o)
+        assert np.array_equal(dc_p[6:9], np.zeros(3))  # v1 = 0: the estimate stays at rest
+
+
+def test_estimator_pd_runs_the_papers_differentiator_on_the_same_signals():
+    """The ablation's (x̄1, d̄, e) move exactly as the paper's do when the paper's law applies the
+    same torque; its torque is the PD's minus d̄."""
+    rng = np.random.default_rng(4)
+    paper = make_controller("continuous_smc", J_PAPER, "levant")
+    est = make_controller("ablation_estimator_pd", J_PAPER)
+    pd = make_controller("geometric_pd", J_PAPER)
+    for _ in range(50):
+        inputs = random_inputs(rng)
+        c = rng.normal(size=9)
+        tau, dc_e, aux = call(est, inputs, (0.0, 0.0, 0.0), c.copy())
+        _, dc_p, _ = call(paper, inputs, tau, np.concatenate([tau, c]))
+        assert np.array_equal(dc_e, dc_p[3:12])
+        tau_pd, _, _ = call(pd, inputs, (0.0, 0.0, 0.0), np.zeros(0))
+        assert np.allclose(tau, tau_pd - c[3:6], rtol=0, atol=1e-14)
+        assert np.array_equal(aux[3:6], c[3:6])
+
+
+def test_rejoined_halves_are_the_papers_law_in_closed_loop():
+    """Without a disturbance the estimator stays at rest, so the sliding mode alone flies the paper's
+    trajectory; with one, it does not, and the estimator is what holds the attitude."""
+    from so3control import Sinusoid
+
+    ref = ConstantAttitude(so3.exp([0.4, -0.3, 0.5]))
+    kw = dict(J=J_PAPER, dt=1e-4, duration=3.0, log_interval=1e-2)
+    a = simulate(make_controller("continuous_smc", J_PAPER, "levant"), ref, **kw)
+    b = simulate(make_controller("ablation_sliding_only", J_PAPER), ref, **kw)
+    assert np.allclose(a.quat_wxyz, b.quat_wxyz, atol=1e-6)
+    assert np.allclose(a.tau, b.tau, atol=1e-5)
+    d = Sinusoid(0.1, 0.5, onset=1.0)
+    a = simulate(make_controller("continuous_smc", J_PAPER, "levant"), ref, d, **kw)
+    b = simulate(make_controller("ablation_sliding_only", J_PAPER), ref, d, **kw)
+    assert b.loop_metrics["peak_error_after_onset_deg"] > 3 * a.loop_metrics["peak_error_after_onset_deg"]
+
+
+def test_the_ablations_reuse_the_papers_functions():
+    assert ablation_sliding_only.sliding_rate_t is continuous_smc.sliding_rate_t
+    assert ablation_estimator_pd.estimator_t is continuous_smc.estimator_t
