@@ -10,10 +10,14 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
+from so3control.controllers.ablation_estimator_pd import EstimatorPD
+from so3control.controllers.ablation_sliding_only import SlidingOnly
 from so3control.controllers.base import Controller, Gains
 from so3control.controllers.continuous_smc import ContinuousSMC
+from so3control.controllers.eso_geometric import ESOGeometric
 from so3control.controllers.geometric_pd import GeometricPD
 from so3control.controllers.geometric_pid import GeometricPID
+from so3control.controllers.indi import INDI
 from so3control.controllers.open_loop import OpenLoop
 from so3control.controllers.px4_cascade import PX4Cascade
 from so3control.controllers.sliding_mode import SlidingMode
@@ -60,6 +64,7 @@ def make_controller(name, J, preset: str | None = None, **gains) -> Controller:
 
 
 __all__ = [
-    "CONTROLLERS", "Controller", "ContinuousSMC", "Gains", "GeometricPD", "GeometricPID", "OpenLoop", "PX4Cascade",
-    "SlidingMode", "SuperTwisting", "controller_class", "make_controller",
+    "CONTROLLERS", "Controller", "ContinuousSMC", "ESOGeometric", "EstimatorPD", "Gains", "GeometricPD", "GeometricPID",
+    "INDI", "OpenLoop", "PX4Cascade", "SlidingMode", "SlidingOnly", "SuperTwisting", "controller_class",
+    "make_controller",
 ]  # fmt: skip
