@@ -201,7 +201,7 @@ def test_px4_recovers_from_a_half_turn_in_simulation():
     ("px4_cascade", "roll_p", 0.0), ("px4_cascade", "yaw_weight", 1.5), ("px4_cascade", "rr_int_lim", -0.1),
     ("px4_cascade", "accel_scale", -5.0), ("sliding_mode", "K", 0.0), ("sliding_mode", "phi", -0.1),
     ("super_twisting", "k2", -1.0), ("super_twisting", "lam", "fast"),
-    ("indi", "f_cut", 0.0), ("indi", "tau_act", -0.03), ("eso_geometric", "omega_o", -50.0),
+    ("indi", "f_cut", 0.0), ("indi", "tau_act", -0.03), ("indi", "k_fb", 1.5), ("eso_geometric", "omega_o", -50.0),
     ("ablation_sliding_only", "xi", 1.5), ("ablation_sliding_only", "a", 10.0), ("ablation_estimator_pd", "L", 0.0),
 ])  # fmt: skip
 def test_invalid_gains_raise_an_input_error_naming_the_field(name, gain, value):

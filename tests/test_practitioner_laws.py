@@ -76,6 +76,20 @@ def test_indi_with_a_wrong_actuator_model_no_longer_has_that_delay():
     assert abs(np.sum(r[after]) * 1e-4 / (0.2 * delay) - 1.0) > 0.1
 
 
+def test_indi_fed_the_applied_torque_does_not_wind_up_behind_a_saturation():
+    """The firmware's model knows no saturation: behind ±0.1 N·m its u_f winds up and the body tumbles;
+    fed the torque the actuators deliver (k_fb = 1) the increment starts from what is applied."""
+    from so3control import scenario as sc
+
+    scen = sc.load("saturation_mismatch").with_overrides({"simulation.dt": 1e-3, "simulation.duration": 12.0})
+    runs = {}
+    for preset in ("crazyflie", "crazyflie_feedback"):
+        s = scen.with_overrides({"controller.type": "indi", "controller.preset": preset})
+        runs[preset] = s.run().loop_metrics
+    assert runs["crazyflie_feedback"]["final_error_deg"] < 1.0
+    assert runs["crazyflie"]["final_error_deg"] > 10.0
+
+
 # -- ESO ----------------------------------------------------------------------------------------
 
 

@@ -20,7 +20,9 @@ w_f, a_f       F(Omega) and its derivative: the gyro through the 2nd-order Butte
                acceleration measurement [rad/s²]
 u_act          the actuator model: du_act/dt = (tau − u_act) / tau_act, the torque the
                actuators are believed to deliver [N·m]
-u_f            F(u_act), the same filter on the modelled torque (synchronisation) [N·m]
+u_in           u_act + k_fb (tau_applied − u_act): the filter's input, the model (k_fb = 0, the
+               firmware) or the torque the actuators report (k_fb = 1) [N·m]
+u_f            F(u_in), the same filter on the actuators' torque (synchronisation) [N·m]
 tau            u_f + J (alpha_ref − a_f)                   the increment (effectiveness G = J⁻¹)
 d̄              J a_f − u_f + Omega × J Omega ≈ F(d) [N·m], what the increment cancels (aux[3:6])
 =============  ==================================================================================
@@ -32,6 +34,14 @@ the increment cancels any torque disturbance through the filter and the actuator
 it. After a step of d, the part left uncancelled at the body is d − A(F(d)) (A the actuators' lag),
 whose integral is d (tau_act + √2/ω_f), one actuator time constant plus the filter's delay
 (tests/test_practitioner_laws.py checks both facts).
+
+Actuator feedback (``k_fb``, not in the firmware, whose model knows no saturation): the loop tells
+the law the torque the actuators deliver for u_act (``torque_state_index`` = 6, as it tells the
+paper's law for its torque): on the ``quad_x`` mixer with motor lag, the torque of the rotors'
+actual speeds (INDI with rotor-speed feedback, as in Tal and Karaman, IEEE Trans. Control Systems
+Technology 2021), behind a saturation the clipped model. With k_fb = 1 the increment is taken from
+what the body really receives, so a saturated command does not wind up through u_f; on ideal
+actuators k_fb changes nothing.
 
 State (15): w_f, a_f, u_act, u_f, du_f/dt; w_f = Omega(0), the rest zero at the start (the
 firmware's reset). Sampled, the loop advances them by one explicit Euler step per control period:
@@ -65,6 +75,7 @@ from so3control import _la
 from so3control._jit import jit
 from so3control.controllers.base import Controller, Gains
 from so3control.controllers.px4_cascade import qcanonical, qconj, qmul
+from so3control.exceptions import InputError
 from so3control.so3 import quat_from_R_t
 
 SQRT2 = math.sqrt(2.0)
@@ -99,7 +110,8 @@ def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, a
     tau = _la.add(u_f, _la.matvec(J, _la.sub(alpha_ref, a_f)))  # the increment
 
     dw, da = butterworth2_rates(Omega, w_f, a_f, w)
-    du, ddu = butterworth2_rates(u_act, u_f, du_f, w)
+    u_in = _la.axpy(p.k_fb, _la.sub(tau_applied, u_act), u_act)
+    du, ddu = butterworth2_rates(u_in, u_f, du_f, w)
     _la.store(dc, 0, dw)
     _la.store(dc, 3, da)
     _la.store(dc, 6, _la.scale(1.0 / p.tau_act, _la.sub(tau, u_act)))
@@ -115,14 +127,18 @@ class INDIGains(Gains):
     k_rate: float  # [1/s] rate error → angular-acceleration reference (REF_RATE)
     f_cut: float  # [Hz] cutoff of the Butterworth filter on gyro and actuator model (FILT_CUTOFF)
     tau_act: float  # [s] time constant of the first-order actuator model (from ACT_DYN)
+    k_fb: float = 0.0  # [-] in [0, 1]: weight of the reported actuator torque in the filter's input
 
     def __post_init__(self):
-        self._validate(positive=("k_att", "k_rate", "f_cut", "tau_act"), defaults=_CRAZYFLIE)
+        self._validate(positive=("k_att", "k_rate", "f_cut", "tau_act"), nonnegative=("k_fb",), defaults=_CRAZYFLIE)
+        if self.k_fb > 1.0:
+            raise InputError(f"`gains.k_fb` must lie in [0, 1], got {self.k_fb:g}; 0 is the firmware's model, "
+                             "1 the actuators' reported torque")
 
 
 ATTITUDE_RATE = 500.0  # [Hz] the firmware's attitude loop rate, at which ACT_DYN is stated
 ACT_DYN = 0.03149  # the firmware's discrete actuator-model coefficient per sample
-_CRAZYFLIE = dict(k_att=5.0, k_rate=24.0, f_cut=8.0, tau_act=-1.0 / (ATTITUDE_RATE * math.log(1.0 - ACT_DYN)))
+_CRAZYFLIE = dict(k_att=5.0, k_rate=24.0, f_cut=8.0, tau_act=-1.0 / (ATTITUDE_RATE * math.log(1.0 - ACT_DYN)), k_fb=0.0)
 
 
 class INDI(Controller):
@@ -131,9 +147,10 @@ class INDI(Controller):
     name = "indi"
     law = law
     state_size = 15
+    torque_state_index = 6  # u_act: the loop reports the torque the actuators deliver for it (k_fb)
     GainsType = INDIGains
     DERIVED = ("omega_f",)
-    PRESETS = {"crazyflie": _CRAZYFLIE}
+    PRESETS = {"crazyflie": _CRAZYFLIE, "crazyflie_feedback": {**_CRAZYFLIE, "k_fb": 1.0}}
     DEFAULT_PRESET = "crazyflie"
     GAINS_SOURCE = ("the Crazyflie firmware's controller_indi.h defaults (REF_ERR 5, REF_RATE 24, FILT_CUTOFF 8 Hz, "
                     "ACT_DYN 0.03149 at 500 Hz → τ_act = 62.5 ms)")
