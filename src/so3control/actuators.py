@@ -16,7 +16,10 @@ Body axes of the mixer: x forward, y left, z up, thrust along +z. Rotors (PX4's 
 
     [F, tau_x, tau_y, tau_z]ᵀ = M f,   M = [[1, 1, 1, 1], [y_i], [−x_i], [s_i k_m/k_f]]
 
-Each actuator is a component of the compiled loop: two compiled functions,
+The three share one compiled law pair (``builtin_applied``, ``builtin_rates``; their parameters one
+float array whose first entry is the kind), so that runs with any of them share one compiled loop
+per controller: a user's actuator brings laws of its own. Each actuator is a component of the
+compiled loop: two compiled functions,
 ``applied_law(tau_cmd, x, i, p)`` (the torque [N·m] the body receives, with the actuator's state
 x[i:i+state_size], the rotor speeds) and ``rates_law(tau_cmd, x, dx, i, p)`` (d/dt of that state
 into dx[i:...]), and ``params()``.
@@ -32,8 +35,11 @@ import numpy as np
 from so3control._jit import jit
 from so3control.exceptions import InputError, finite_array, positive
 
-# packed parameters of QUAD_X: M (16), M⁻¹ (16), collective F, thrust_min, thrust_max, k_f, tau_m
-_MINV, _F, _TMIN, _TMAX, _KF, _TAU = 16, 32, 33, 34, 35, 36
+# The built-in actuators share one compiled law pair (``builtin_applied``, ``builtin_rates``), so that
+# runs with any of them share one compiled loop: their parameters are one float array, p[0] the kind.
+SATURATION, QUAD_X = 0.0, 1.0
+# packed parameters of QUAD_X after the kind: M (16), M⁻¹ (16), collective F, thrust_min, thrust_max, k_f, tau_m
+_M, _MINV, _F, _TMIN, _TMAX, _KF, _TAU = 1, 17, 33, 34, 35, 36, 37
 
 
 @jit
@@ -52,10 +58,11 @@ def _rotor_commands(ap, tau):
 
 @jit
 def _mix_torque(ap, f0, f1, f2, f3):
+    m = _M + 4  # rows 1-3 of M: the torque
     return (
-        ap[4] * f0 + ap[5] * f1 + ap[6] * f2 + ap[7] * f3,
-        ap[8] * f0 + ap[9] * f1 + ap[10] * f2 + ap[11] * f3,
-        ap[12] * f0 + ap[13] * f1 + ap[14] * f2 + ap[15] * f3,
+        ap[m] * f0 + ap[m + 1] * f1 + ap[m + 2] * f2 + ap[m + 3] * f3,
+        ap[m + 4] * f0 + ap[m + 5] * f1 + ap[m + 6] * f2 + ap[m + 7] * f3,
+        ap[m + 8] * f0 + ap[m + 9] * f1 + ap[m + 10] * f2 + ap[m + 11] * f3,
     )
 
 
@@ -72,8 +79,24 @@ def no_rates(tau_cmd, x, dx, i, p):
 
 @jit
 def saturation_applied(tau_cmd, x, i, p):
-    """Per-axis clip to ±tau_max, p = tau_max (3-tuple) [N·m]."""
-    return (min(max(tau_cmd[0], -p[0]), p[0]), min(max(tau_cmd[1], -p[1]), p[1]), min(max(tau_cmd[2], -p[2]), p[2]))
+    """Per-axis clip to ±tau_max, p = (SATURATION, tau_max (3)) [N·m]."""
+    return (min(max(tau_cmd[0], -p[1]), p[1]), min(max(tau_cmd[1], -p[2]), p[2]), min(max(tau_cmd[2], -p[3]), p[3]))
+
+
+@jit
+def builtin_applied(tau_cmd, x, i, p):
+    """The applied torque of a built-in actuator (p[0]: SATURATION, which is also the ideal one at
+    ±inf, or QUAD_X)."""
+    if p[0] == QUAD_X:
+        return quad_x_applied(tau_cmd, x, i, p)
+    return saturation_applied(tau_cmd, x, i, p)
+
+
+@jit
+def builtin_rates(tau_cmd, x, dx, i, p):
+    """d/dt of a built-in actuator's state: the rotors' lag of QUAD_X; none for the others."""
+    if p[0] == QUAD_X:
+        quad_x_rates(tau_cmd, x, dx, i, p)
 
 
 @jit
@@ -119,12 +142,13 @@ class Actuator:
 
 class IdealActuator(Actuator):
     """Applied torque = commanded torque: the saturation's law at infinite limits (a clip to ±inf
-    returns every finite torque exactly), so runs with either actuator share one compiled loop."""
+    returns every finite torque exactly); the built-in actuators share one compiled loop."""
 
-    applied_law = saturation_applied
+    applied_law = builtin_applied
+    rates_law = builtin_rates
 
-    def params(self):
-        return (math.inf, math.inf, math.inf)
+    def params(self) -> np.ndarray:
+        return np.array([SATURATION, math.inf, math.inf, math.inf])
 
 
 @dataclass(frozen=True)
@@ -132,7 +156,8 @@ class TorqueSaturation(Actuator):
     """Per-axis clip of the torque to ±tau_max [N·m] (3,)."""
 
     tau_max: np.ndarray
-    applied_law = saturation_applied
+    applied_law = builtin_applied
+    rates_law = builtin_rates
 
     def __post_init__(self):
         a = finite_array("actuators.tau_max", self.tau_max)
@@ -142,8 +167,8 @@ class TorqueSaturation(Actuator):
                              f"got {self.tau_max!r}")
         object.__setattr__(self, "tau_max", a)
 
-    def params(self):
-        return tuple(float(v) for v in self.tau_max)
+    def params(self) -> np.ndarray:
+        return np.concatenate([[SATURATION], self.tau_max])
 
 
 @dataclass(frozen=True)
@@ -161,8 +186,8 @@ class QuadXMixer(Actuator):
     thrust_max: float = 8.0
     motor_time_constant: float = 0.03
     collective_thrust: float = 14.7
-    applied_law = quad_x_applied
-    rates_law = quad_x_rates
+    applied_law = builtin_applied
+    rates_law = builtin_rates
 
     def __post_init__(self):
         for name in ("arm_length", "thrust_coefficient", "drag_coefficient", "thrust_max", "collective_thrust"):
@@ -195,7 +220,7 @@ class QuadXMixer(Actuator):
 
     def params(self) -> np.ndarray:
         M = self.mixer_matrix
-        return np.concatenate([M.ravel(), np.linalg.inv(M).ravel(),
+        return np.concatenate([[QUAD_X], M.ravel(), np.linalg.inv(M).ravel(),
                                [self.collective_thrust, self.thrust_min, self.thrust_max,
                                 self.thrust_coefficient, self.motor_time_constant]])
 

@@ -174,7 +174,7 @@ def cmd_compare(args) -> int:
         print(f"gains tuned in {args.tuned}: {', '.join(labels)}")
     n = len(list(suite.runs()))
     print(f"suite {suite.name}: {len(suite.controllers)} controllers × {len(suite.scenarios)} scenarios, {n} runs")
-    rows = run_suite(suite, out, progress=not args.no_progress, tuned=tuned)
+    rows = run_suite(suite, out, progress=not args.no_progress, tuned=tuned, workers=args.workers)
     bad = [r for r in rows if r["status"] != "ok"]
     print(f"wrote {out}/results.csv, {out}/report.md and plots" + (f"; {len(bad)} run(s) diverged" if bad else ""))
     return EXIT_DIVERGED if bad else 0
@@ -261,6 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="output directory")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.add_argument("--tuned", metavar="DIR", help="use the gains of a `so3control tune` output directory")
+    s.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: all cores)")
     s.set_defaults(func=cmd_compare)
 
     s = sub.add_parser("reproduce", help="reproduce the paper's simulation and test its claims")

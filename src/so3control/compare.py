@@ -25,8 +25,10 @@ plots per scenario.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
+import sys
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -35,6 +37,7 @@ from pathlib import Path
 from so3control import _files
 from so3control import scenario as sc
 from so3control.controllers import controller_class
+from so3control.disturbances import Term
 from so3control.exceptions import InputError, check_keys
 from so3control.progress import Progress
 
@@ -182,29 +185,83 @@ def measure(res, scen: sc.Scenario) -> dict:
     return row
 
 
-def run_suite(suite: Suite, out_dir, progress=True, tuned=None) -> list[dict]:
-    """Run every controller × scenario; write results.csv, report.md and plots into out_dir.
+PLOT_ROWS = 4000  # rows of a run's log kept for the overlay figures (the metrics use the whole log)
 
-    tuned: (tuning directory, labels of the controllers whose gains come from it), for the report."""
-    from so3control.plotting import overlay
 
-    output = _files.Output(out_dir, "compare")
+def _kernel_group(scen: sc.Scenario) -> tuple:
+    """What decides the compiled loop a run needs (``_kernel``): runs with the same key share it."""
+    act, ref = type(scen.actuator), type(scen.reference)
+    laws = tuple(type(d).law for d in scen.disturbance if not isinstance(d, Term))
+    return (type(scen.controller), act.applied_law, act.rates_law, getattr(ref, "law", None), laws)
+
+
+def _run_pieces(suite: Suite, order: list[int], start: int, stop: int) -> list[tuple]:
+    """Runs ``order[start:stop]`` of ``suite.runs()``: (index, metrics row, the result with its log
+    thinned to ``PLOT_ROWS`` for the figures). A module-level function: the pool's workers call it."""
     runs = list(suite.runs())
-    bar = Progress(len(runs), unit="runs") if progress else None
-    rows, by_scenario = [], {}
-    t0 = time.perf_counter()
-    for c, s in runs:
+    out = []
+    for k in order[start:stop]:
+        c, s = runs[k]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             scen = with_controller(s.scenario, c)
         res = scen.run()
         row = {"controller": c.label, "scenario": s.label, **measure(res, scen)}
-        rows.append(row)
-        by_scenario.setdefault(s.label, {})[c.label] = res
-        if bar:
-            bar.advance(1, res.info["steps"])
+        every = max(1, math.ceil(len(res.data) / PLOT_ROWS))
+        thin = dataclasses.replace(res, data=res.data[::every].copy())
+        out.append((k, row, thin, res.info["steps"]))
+    return out
+
+
+def run_suite(suite: Suite, out_dir, progress=True, tuned=None, workers: int | None = None) -> list[dict]:
+    """Run every controller × scenario; write results.csv, report.md and plots into out_dir.
+
+    workers: processes (default: every core). The runs are grouped by the compiled loop they need
+    and each group goes to one worker, so on an empty compile cache the groups compile side by side
+    and no loop is compiled twice; the first group runs here first (the workers, forked, inherit
+    what it compiled: the package's own functions). tuned: (tuning directory, labels of the
+    controllers whose gains come from it), for the report."""
+    from so3control.plotting import overlay
+    from so3control.sweep import executors
+
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise InputError(f"--workers must be a whole number ≥ 1, got {workers!r}")
+    output = _files.Output(out_dir, "compare")
+    runs = list(suite.runs())
+    groups: dict[tuple, list[int]] = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for k, (c, s) in enumerate(runs):
+            groups.setdefault(_kernel_group(with_controller(s.scenario, c)), []).append(k)
+    ordered = sorted(groups.values(), key=len, reverse=True)
+    order = [k for g in ordered for k in g]
+    pieces, a = [], 0
+    for g in ordered:
+        pieces.append((a, a + len(g)))
+        a += len(g)
+    bar = Progress(len(runs), unit="runs") if progress else None
+    found: dict[int, tuple] = {}
+
+    def done(items):
+        for k, row, res, steps in items:
+            found[k] = (row, res)
+            if bar:
+                bar.advance(1, steps)
+
+    t0 = time.perf_counter()
+    n = min(workers or executors.cpu_count(), len(pieces))
+    if n <= 1:
+        executors.run_serial(_run_pieces, (suite, order), pieces, done)
+    else:
+        done(_run_pieces(suite, order, *pieces[0]))  # compiles the package's functions once, before the fork
+        executors.run_pool(_run_pieces, (suite, order), pieces[1:], n, done, sys.stderr)
     if bar:
         bar.close()
+    rows, by_scenario = [], {}
+    for k, (c, s) in enumerate(runs):
+        row, res = found[k]
+        rows.append(row)
+        by_scenario.setdefault(s.label, {})[c.label] = res
     elapsed = time.perf_counter() - t0
     _write_csv(output.path("results.csv"), rows)
     files = _files.distinct_names(by_scenario, "scenario")
