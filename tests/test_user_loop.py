@@ -3,8 +3,17 @@
 import numpy as np
 import pytest
 
-from so3control import (ConstantAttitude, ContinuousSMC, EulerZYXProfile, GeometricPD, SineTerm, Sinusoid, make_controller,
-                        simulate, so3)
+from so3control import (
+    ConstantAttitude,
+    ContinuousSMC,
+    EulerZYXProfile,
+    GeometricPD,
+    SineTerm,
+    Sinusoid,
+    make_controller,
+    simulate,
+    so3,
+)
 from tests.conftest import J_PAPER
 
 REF = EulerZYXProfile([0.2, 0.1, 0.0], [0.3, 0.0, 0.0], (SineTerm("roll", 0.4, 0.5),))
