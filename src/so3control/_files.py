@@ -88,22 +88,38 @@ class _Uninterrupted:
         return False
 
 
-def atomic_write(path: Path, write) -> None:
-    """write(file) into a temporary file beside ``path``, flushed to disk, then renamed over it."""
+def atomic_write(path: Path, write, durable: bool = True) -> None:
+    """write(file) into a temporary file beside ``path``, flushed to disk (``durable``: whole after a
+    power loss too, as a sweep's chunks must be), then renamed over it."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
     with _Uninterrupted():
         try:
             with open(tmp, "wb") as f:
                 write(f)
-                f.flush()
-                os.fsync(f.fileno())
+                if durable:
+                    f.flush()
+                    os.fsync(f.fileno())
             os.replace(tmp, path)
         finally:
             tmp.unlink(missing_ok=True)
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    atomic_write(path, lambda f: f.write(data))
+def atomic_write_to(path: Path, write_path) -> None:
+    """write_path(tmp) writes a temporary file beside ``path`` by its name (a library's own fast
+    writer), then it is renamed over ``path``; removed when the write fails. Not flushed to disk:
+    whole or absent after a kill of the process, not after a power loss (what a one-shot result
+    needs; the sweeps' chunks use ``atomic_write``)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    with _Uninterrupted():
+        try:
+            write_path(str(tmp))
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+
+
+def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
+    atomic_write(path, lambda f: f.write(data), durable)
 
 
 def atomic_write_table(path: Path, table) -> None:
@@ -172,7 +188,7 @@ class Output:
 
     def write_text(self, name: str, text: str) -> Path:
         path = self.path(name)
-        atomic_write_bytes(path, text.encode())
+        atomic_write_bytes(path, text.encode(), durable=False)
         return path
 
     def done(self) -> None:
@@ -182,4 +198,4 @@ class Output:
         from so3control import __version__
 
         body = {"command": self.command, "complete": complete, "version": __version__, "files": self.files}
-        atomic_write_bytes(self.out / self.MANIFEST, (json.dumps(body, indent=1) + "\n").encode())
+        atomic_write_bytes(self.out / self.MANIFEST, (json.dumps(body, indent=1) + "\n").encode(), durable=False)

@@ -159,18 +159,18 @@ class SimulationResult:
             from so3control.exceptions import InputError
 
             raise InputError(f"log format {fmt!r} is not one of {', '.join(LOG_FORMATS)}")
-        from so3control._files import atomic_write
+        from so3control._files import atomic_write_to
 
         path.parent.mkdir(parents=True, exist_ok=True)
         table = self.to_arrow()
         if fmt == "parquet":
             import pyarrow.parquet as pq
 
-            atomic_write(path, lambda f: pq.write_table(table, f))
+            atomic_write_to(path, lambda tmp: pq.write_table(table, tmp))
         else:
             import pyarrow.csv as pacsv
 
-            atomic_write(path, lambda f: pacsv.write_csv(table, f))
+            atomic_write_to(path, lambda tmp: pacsv.write_csv(table, tmp))
         return path
 
     def to_csv(self, path) -> Path:
@@ -208,7 +208,7 @@ class SimulationResult:
         from so3control._files import atomic_write_bytes
 
         path = Path(path)
-        atomic_write_bytes(path, (json.dumps(_jsonable(self.summary()), indent=2) + "\n").encode())
+        atomic_write_bytes(path, (json.dumps(_jsonable(self.summary()), indent=2) + "\n").encode(), durable=False)
         return path
 
 

@@ -95,7 +95,8 @@ import numpy as np
 from rotorpy.controllers.quadrotor_control import SE3Control
 from rotorpy.vehicles.multirotor import Multirotor
 
-from so3control import so3
+from so3control import _la, so3
+from so3control._jit import jit
 from so3control.controllers import make_controller
 from so3control.exceptions import InputError, positive, suggest
 
@@ -118,42 +119,66 @@ def applied_torque(rotor_speeds, f_to_TM, k_eta) -> np.ndarray:
     return f_to_TM[1:4] @ (k_eta * w * w)
 
 
-def _unit_derivatives(v, dv, ddv):
-    """u = v/|v| and its first two time derivatives, from those of v (each (3,))."""
-    n = np.linalg.norm(v)
-    u = v / n
-    n1 = u @ dv
-    du = (dv - n1 * u) / n
-    n2 = du @ dv + u @ ddv
-    ddu = (ddv - n2 * u - 2.0 * n1 * du) / n
+@jit
+def _unit_derivatives_t(v, dv, ddv):
+    """u = v/|v| and its first two time derivatives, from those of v (3-tuples)."""
+    n = _la.norm(v)
+    u = _la.scale(1.0 / n, v)
+    n1 = _la.dot(u, dv)
+    du = _la.scale(1.0 / n, _la.axpy(-n1, u, dv))
+    n2 = _la.dot(du, dv) + _la.dot(u, ddv)
+    ddu = _la.scale(1.0 / n, _la.axpy(-2.0 * n1, du, _la.axpy(-n2, u, ddv)))
     return u, du, ddu
+
+
+@jit
+def _columns(a, b, c):
+    """The 3x3 matrix (row-major 9-tuple) with columns a, b, c."""
+    return (a[0], b[0], c[0], a[1], b[1], c[1], a[2], b[2], c[2])
+
+
+@jit
+def attitude_from_force_t(F, dF, ddF, yaw, dyaw, ddyaw):
+    """``attitude_from_force`` on tuples (compiled: this runs at the control rate)."""
+    b3, db3, ddb3 = _unit_derivatives_t(F, dF, ddF)
+    c, s = math.cos(yaw), math.sin(yaw)
+    c1 = (c, s, 0.0)
+    dc1 = (-dyaw * s, dyaw * c, 0.0)
+    ddc1 = (-ddyaw * s - dyaw * dyaw * c, ddyaw * c - dyaw * dyaw * s, 0.0)
+    v = _la.cross(b3, c1)
+    dv = _la.add(_la.cross(db3, c1), _la.cross(b3, dc1))
+    ddv = _la.add(_la.add(_la.cross(ddb3, c1), _la.scale(2.0, _la.cross(db3, dc1))), _la.cross(b3, ddc1))
+    b2, db2, ddb2 = _unit_derivatives_t(v, dv, ddv)
+    b1 = _la.cross(b2, b3)
+    db1 = _la.add(_la.cross(db2, b3), _la.cross(b2, db3))
+    ddb1 = _la.add(_la.add(_la.cross(ddb2, b3), _la.scale(2.0, _la.cross(db2, db3))), _la.cross(b2, ddb3))
+    return _columns(b1, b2, b3), _columns(db1, db2, db3), _columns(ddb1, ddb2, ddb3)
 
 
 def attitude_from_force(F, dF, ddF, yaw, dyaw, ddyaw):
     """SE3's desired attitude R_d (3, 3), body → world, from the desired force F [N] (3,) (world)
     and yaw ψ [rad], with dR_d and d²R_d from the derivatives of F and ψ: b₃ = F/|F|,
     b₂ = b₃ × c₁/|b₃ × c₁| with c₁ = (cos ψ, sin ψ, 0), b₁ = b₂ × b₃, R_d = [b₁ b₂ b₃]."""
-    b3, db3, ddb3 = _unit_derivatives(F, dF, ddF)
-    c, s = math.cos(yaw), math.sin(yaw)
-    c1 = np.array([c, s, 0.0])
-    dc1 = dyaw * np.array([-s, c, 0.0])
-    ddc1 = ddyaw * np.array([-s, c, 0.0]) - dyaw * dyaw * c1
-    v = np.cross(b3, c1)
-    dv = np.cross(db3, c1) + np.cross(b3, dc1)
-    ddv = np.cross(ddb3, c1) + 2.0 * np.cross(db3, dc1) + np.cross(b3, ddc1)
-    b2, db2, ddb2 = _unit_derivatives(v, dv, ddv)
-    b1 = np.cross(b2, b3)
-    db1 = np.cross(db2, b3) + np.cross(b2, db3)
-    ddb1 = np.cross(ddb2, b3) + 2.0 * np.cross(db2, db3) + np.cross(b2, ddb3)
-    return (np.column_stack([b1, b2, b3]), np.column_stack([db1, db2, db3]), np.column_stack([ddb1, ddb2, ddb3]))
+    t = tuple(map(float, F)), tuple(map(float, dF)), tuple(map(float, ddF))
+    R, dR, ddR = attitude_from_force_t(*t, float(yaw), float(dyaw), float(ddyaw))
+    return _la.as_array(R), _la.as_array(dR), _la.as_array(ddR)
+
+
+@jit
+def rates_from_derivatives_t(R, dR, ddR):
+    """``rates_from_derivatives`` on 9-tuples (compiled)."""
+    A = _la.matTmul(R, dR)
+    W = _la.vee(_la.mscale(0.5, _la.msub(A, _la.transpose(A))))
+    hW = _la.hat(W)
+    H = _la.msub(_la.matTmul(R, ddR), _la.matmul(hW, hW))
+    return W, _la.vee(_la.mscale(0.5, _la.msub(H, _la.transpose(H))))
 
 
 def rates_from_derivatives(R, dR, ddR):
     """Ω = vee(Rᵀ dR) and dΩ = vee(Rᵀ d²R − hat(Ω)²) [rad/s, rad/s²] (body frame), from
     R = R hat(Ω)' … i.e. dR = R hat(Ω), d²R = R (hat(Ω)² + hat(dΩ))."""
-    W = so3.vee(0.5 * ((R.T @ dR) - (R.T @ dR).T))
-    H = R.T @ ddR - so3.hat(W) @ so3.hat(W)
-    return W, so3.vee(0.5 * (H - H.T))
+    W, dW = rates_from_derivatives_t(_la.mat(R), _la.mat(dR), _la.mat(ddR))
+    return np.array(W), np.array(dW)
 
 
 class FilteredDifference:
