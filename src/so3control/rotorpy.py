@@ -181,6 +181,49 @@ def rates_from_derivatives(R, dR, ddR):
     return np.array(W), np.array(dW)
 
 
+def _t3(v) -> tuple:
+    """A 3-vector (array, list, number for all three) as the 3-tuple of floats the compiled code takes."""
+    if isinstance(v, np.ndarray) and v.shape == (3,):
+        return tuple(v.astype(float, copy=False).tolist())
+    a = np.broadcast_to(np.asarray(v, dtype=float), (3,))
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
+def _R_xyzw(q) -> np.ndarray:
+    """R (3, 3) of RotorPy's scalar-last quaternion [x, y, z, w] (its state["q"], SE3's cmd_q, unit
+    up to round-off): ``so3.R_from_quat_xyzw`` without its argument checks, at the control rate."""
+    x, y, z, w = np.asarray(q, dtype=float).tolist()
+    return np.array(so3.R_from_quat_t((w, x, y, z))).reshape(3, 3)
+
+
+@jit
+def _diag_times(k, v):
+    """diag(k) v for a gain k (3,) of SE3Control (kp_pos, kd_pos: per axis)."""
+    return (k[0] * v[0], k[1] * v[1], k[2] * v[2])
+
+
+@jit
+def flatness_rates_t(R, w, x, v, thrust, dthrust, mass, kp, kd, acc_aero, jerk_aero, x_ref, v_ref, a_ref, j_ref,
+                     s_ref, yaw, dyaw, ddyaw, R_d):
+    """The flatness rates of ``SO3AttitudeControl.flatness_rates``, compiled: the vehicle's
+    acceleration and jerk from its thrust along b₃ (plus the aerodynamic force and its rate, given),
+    SE3's position loop F = m(−k_p e_x − k_d e_v + ẍ_ref + g e₃) and its two derivatives, then
+    R_d's rates in R_d's frame."""
+    b3 = (R[2], R[5], R[8])
+    acc = _la.add(_la.scale(thrust / mass, b3), (acc_aero[0], acc_aero[1], acc_aero[2] - G))
+    wxe3 = (w[1], -w[0], 0.0)  # w × e₃
+    jerk = _la.add(_la.add(_la.scale(dthrust / mass, b3), _la.scale(thrust / mass, _la.matvec(R, wxe3))), jerk_aero)
+    e_x, e_v = _la.sub(x, x_ref), _la.sub(v, v_ref)
+    e_a, e_j = _la.sub(acc, a_ref), _la.sub(jerk, j_ref)
+    F = _la.scale(mass, _la.add(_la.sub(_la.scale(-1.0, _diag_times(kp, e_x)), _diag_times(kd, e_v)),
+                                (a_ref[0], a_ref[1], a_ref[2] + G)))
+    dF = _la.scale(mass, _la.add(_la.sub(_la.scale(-1.0, _diag_times(kp, e_v)), _diag_times(kd, e_a)), j_ref))
+    ddF = _la.scale(mass, _la.add(_la.sub(_la.scale(-1.0, _diag_times(kp, e_a)), _diag_times(kd, e_j)), s_ref))
+    _, dR, ddR = attitude_from_force_t(F, dF, ddF, yaw, dyaw, ddyaw)
+    # the force's attitude equals SE3's R_d up to round-off; the rates are expressed in R_d's frame
+    return rates_from_derivatives_t(R_d, dR, ddR)
+
+
 class FilteredDifference:
     """Ω_d, dΩ_d, d²Ω_d of a sampled R_d(t) by backward differences on SO(3), each through a
     first-order low-pass of time constant ``tau`` [s] (0: the raw differences)."""
@@ -283,35 +326,31 @@ class SO3AttitudeControl(SE3Control):
     def flatness_rates(self, state, flat_output, R_d):
         """Ω_d, dΩ_d of SE3's R_d by differential flatness (module docstring, trap 1)."""
         speeds = np.asarray(state["rotor_speeds"], dtype=float)
-        R = so3.R_from_quat_xyzw(state["q"])
+        R = _R_xyzw(state["q"])
         thrust = self.k_eta * float(np.sum(speeds * speeds))  # [N]
         if self._cmd_speeds is None:
             dthrust = 0.0
         else:
             cmd = np.clip(self._cmd_speeds, self.rotor_speed_min, self.rotor_speed_max)
             dthrust = 2.0 * self.k_eta * float(speeds @ ((cmd - speeds) / self.tau_m))  # motor lag
-        b3 = R @ E3
-        acc = thrust / self.mass * b3 - G * E3
-        jerk = dthrust / self.mass * b3 + thrust / self.mass * (R @ np.cross(state["w"], E3))
+        acc_aero = jerk_aero = (0.0, 0.0, 0.0)
         if self.body.aero:  # the aerodynamic force from RotorPy's own model; its rate by a backward difference
+            b3 = R @ E3
             airspeed = R.T @ (np.asarray(state["v"], dtype=float) - np.asarray(state["wind"], dtype=float))
             F_body, _ = self.body.compute_body_wrench(np.asarray(state["w"], dtype=float), speeds, airspeed)
-            acc_aero = (R @ F_body) / self.mass - G * E3 - acc
+            acc = (R @ F_body) / self.mass - G * E3 - (thrust / self.mass * b3 - G * E3)
             if self._acc_aero is not None and self._t_prev_rates is not None and self._t_now > self._t_prev_rates:
-                jerk = jerk + (acc_aero - self._acc_aero) / (self._t_now - self._t_prev_rates)
-            self._acc_aero = acc_aero
-            acc = acc + acc_aero
-        e_v = state["v"] - flat_output["x_dot"]
-        e_a = acc - flat_output["x_ddot"]
-        e_j = jerk - flat_output["x_dddot"]
-        e_x = state["x"] - flat_output["x"]
-        F = self.mass * (-self.kp_pos * e_x - self.kd_pos * e_v + flat_output["x_ddot"] + G * E3)
-        dF = self.mass * (-self.kp_pos * e_v - self.kd_pos * e_a + flat_output["x_dddot"])
-        ddF = self.mass * (-self.kp_pos * e_a - self.kd_pos * e_j + flat_output["x_ddddot"])
-        Rf, dR, ddR = attitude_from_force(F, dF, ddF, float(flat_output["yaw"]), float(flat_output.get("yaw_dot", 0.0)),
-                                          float(flat_output.get("yaw_ddot", 0.0)))
-        # Rf equals SE3's R_d up to round-off; the rates are expressed in R_d's frame
-        return rates_from_derivatives(R_d, dR, ddR)
+                jerk_aero = tuple((acc - self._acc_aero) / (self._t_now - self._t_prev_rates))
+            self._acc_aero = acc
+            acc_aero = tuple(acc)
+        f = flat_output
+        vec = _t3
+        W, dW = flatness_rates_t(_la.mat(R), vec(state["w"]), vec(state["x"]), vec(state["v"]), thrust, dthrust,
+                                 float(self.mass), vec(self.kp_pos), vec(self.kd_pos), acc_aero, jerk_aero, vec(f["x"]),
+                                 vec(f["x_dot"]), vec(f["x_ddot"]), vec(f["x_dddot"]), vec(f["x_ddddot"]),
+                                 float(f["yaw"]), float(f.get("yaw_dot", 0.0)), float(f.get("yaw_ddot", 0.0)),
+                                 _la.mat(R_d))
+        return np.array(W), np.array(dW)
 
     def _reference_rates(self, t, state, flat_output, R_d):
         self._t_prev_rates, self._t_now = self._t_last, t
@@ -329,8 +368,8 @@ class SO3AttitudeControl(SE3Control):
         if self._t_last is not None and t < self._t_last:
             self.reset()  # a new flight with the same controller object
         se3 = super().update(t, state, flat_output)  # SE3's position loop, thrust and R_d
-        R = so3.R_from_quat_xyzw(state["q"])  # RotorPy's q is [x, y, z, w]
-        R_d = so3.R_from_quat_xyzw(se3["cmd_q"])  # SE3's R_d, [x, y, z, w] (scipy's as_quat)
+        R = _R_xyzw(state["q"])  # RotorPy's q is [x, y, z, w]
+        R_d = _R_xyzw(se3["cmd_q"])  # SE3's R_d, [x, y, z, w] (scipy's as_quat)
         Omega = np.asarray(state["w"], dtype=float)
         W, dW, ddW = self._reference_rates(t, state, flat_output, R_d)
         ref = dict(R_d=R_d, Omega_d=W, dOmega_d=dW, ddOmega_d=ddW)

@@ -56,6 +56,7 @@ import numpy as np
 
 from so3control import _la
 from so3control import monitor as _monitor
+from so3control._jit import jit
 from so3control.exceptions import InputError, finite_array, spd_matrix, suggest
 
 
@@ -237,16 +238,15 @@ class Controller:
                                  "call reset() to start again")
             if self._pending:
                 self._advance(t - self._t_last, "the time since the previous call")
-        R = _rotation("R", R)
-        Omega = _vector("Omega", Omega)
-        R_d, W, dW, ddW = _reference_at(t, reference, ref)
+        R = _rotation_t("R", R)
+        Omega = _vector_t("Omega", Omega)
+        R_d, W, dW, ddW = _reference_t(t, reference, ref)
         a = self.alpha
         applied = (0.0, 0.0, 0.0)
         if self.torque_state_index >= 0:
             i = self.torque_state_index
             applied = _as_t(self.state[i:i + 3] if tau_applied is None else _vector("tau_applied", tau_applied) / a)
-        tau = type(self).law(t, _la.mat(R), _as_t(Omega), _la.mat(R_d), _as_t(W), _as_t(dW), _as_t(ddW), applied,
-                             self.state, self.params, self._dc, self._aux)
+        tau = type(self).law(t, R, Omega, R_d, W, dW, ddW, applied, self.state, self.params, self._dc, self._aux)
         if not np.isfinite(tau).all():
             raise InputError(f"the law's torque at t = {t:g} s is not finite (state {self.state!r}); "
                              "check the inputs and the gains, or call reset()")
@@ -320,6 +320,60 @@ def _rotation(name: str, R, tol: float = 1e-6) -> np.ndarray:
         raise InputError(f"`{name}` is not a rotation (max |RᵀR − I| = {err:.3g}, det = {np.linalg.det(a):.4g}); "
                          "pass a rotation matrix (so3.nearest_rotation projects one)")
     return a
+
+
+@jit
+def _rotation_residuals_t(R):
+    """(max |RᵀR − I|, det R) of a 9-tuple; NaN when an entry is not finite."""
+    A = _la.matTmul(R, R)
+    err = 0.0
+    for k in range(9):
+        v = abs(A[k] - (1.0 if k % 4 == 0 else 0.0))
+        if not v <= err:  # NaN stays
+            err = v
+    det = (R[0] * (R[4] * R[8] - R[5] * R[7]) - R[1] * (R[3] * R[8] - R[5] * R[6])
+           + R[2] * (R[3] * R[7] - R[4] * R[6]))
+    return err, det
+
+
+def _rotation_t(name: str, R, tol: float = 1e-6) -> tuple:
+    """``_rotation`` for the control rate: the 9-tuple the law takes, checked by one compiled call."""
+    try:
+        a = np.asarray(R, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"`{name}` must be a finite 3x3 rotation matrix, got {R!r}") from None
+    if a.shape != (3, 3):
+        raise InputError(f"`{name}` must be a finite 3x3 rotation matrix, got {R!r}")
+    t = tuple(a.ravel().tolist())
+    err, det = _rotation_residuals_t(t)
+    if not (err <= tol and det > 0.0):
+        _rotation(name, a, tol)  # the full check, for its message
+    return t
+
+
+def _vector_t(name: str, v) -> tuple:
+    """``_vector`` for the control rate: the 3-tuple the law takes."""
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"`{name}` must be 3 finite numbers, got {v!r}") from None
+    if a.shape != (3,):
+        raise InputError(f"`{name}` must be 3 finite numbers, got {v!r}")
+    t = tuple(a.tolist())
+    if not (math.isfinite(t[0]) and math.isfinite(t[1]) and math.isfinite(t[2])):
+        raise InputError(f"`{name}` must be 3 finite numbers, got {v!r}")
+    return t
+
+
+def _reference_t(t, reference, ref: dict):
+    """``_reference_at`` as the tuples the law takes."""
+    if reference is not None or set(ref) - {"R_d", "Omega_d", "dOmega_d", "ddOmega_d"}:
+        R_d, W, dW, ddW = _reference_at(t, reference, ref)
+        return _la.mat(R_d), _as_t(W), _as_t(dW), _as_t(ddW)
+    z = (0.0, 0.0, 0.0)
+    R_d = ref.get("R_d")
+    return (_rotation_t("R_d", R_d) if R_d is not None else (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+            *(_vector_t(k, ref[k]) if ref.get(k) is not None else z for k in ("Omega_d", "dOmega_d", "ddOmega_d")))
 
 
 def _reference_at(t, reference, ref: dict):
