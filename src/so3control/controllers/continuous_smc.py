@@ -87,6 +87,14 @@ def x1_t(R, Omega, R_d, Omega_d, J, k1):
 
 
 @jit
+def init_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, p, c):
+    """The initial state into c (12 entries): tau = 0, x̄1 = x1(0), d̄ = e = 0."""
+    for i in range(12):
+        c[i] = 0.0
+    _la.store(c, 3, x1_t(R, Omega, R_d, Omega_d, p.J, p.k1))
+
+
+@jit
 def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
     """Torque tau (the state), and d/dt of (tau, x̄1, d̄, e) into dc, by (15)-(19)."""
     J, k1, k_o = p.J, p.k1, p.k_o
@@ -169,6 +177,7 @@ class ContinuousSMC(Controller):
 
     name = "continuous_smc"
     law = law
+    init_law = init_law  # the initial state, compiled (and exported to C with the law)
     state_size = 12
     torque_state_index = 0
     GainsType = ContinuousSMCGains
@@ -203,6 +212,10 @@ class ContinuousSMC(Controller):
 
     def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
         c = np.zeros(12)
-        c[3:6] = x1_t(_la.mat(R), tuple(map(float, Omega)), _la.mat(R_d), tuple(map(float, Omega_d)),
-                      _la.mat(self.J_law), self.gains.k1)
+        init_law(float(t), _la.mat(R), _as3(Omega), _la.mat(R_d), _as3(Omega_d), _as3(dOmega_d), _as3(ddOmega_d),
+                 self.params, c)
         return c
+
+
+def _as3(v) -> tuple:
+    return tuple(float(x) for x in np.asarray(v, dtype=float).reshape(3))

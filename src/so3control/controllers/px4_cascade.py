@@ -135,6 +135,13 @@ def attitude_rate_setpoint_t(R, R_d, P, yaw_weight):
 
 
 @jit
+def init_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, p, c):
+    """The initial state into c: I = 0, w_f = Omega (the filter at rest: alpha_hat(0) = 0)."""
+    _la.store(c, 0, (0.0, 0.0, 0.0))
+    _la.store(c, 3, Omega)
+
+
+@jit
 def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
     """Torque [N·m] of the cascade; d/dt of (I, w_f) into dc[0:6]."""
     J = p.J
@@ -235,6 +242,7 @@ class PX4Cascade(Controller):
 
     name = "px4_cascade"
     law = law
+    init_law = init_law  # the initial state, compiled (and exported to C with the law)
     state_size = 6
     GainsType = PX4CascadeGains
     PRESETS = {"px4": _PX4}
@@ -244,5 +252,7 @@ class PX4Cascade(Controller):
 
     def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
         c = np.zeros(6)
-        c[3:6] = np.asarray(Omega, dtype=float).reshape(3)  # filter at rest: alpha_hat(0) = 0
+        z = (0.0, 0.0, 0.0)
+        W = tuple(float(x) for x in np.asarray(Omega, dtype=float).reshape(3))
+        init_law(float(t), _la.mat(R), W, _la.mat(R_d), z, z, z, self.params, c)  # filter at rest
         return c
