@@ -9,6 +9,8 @@
     so3control flights                    list the built-in RotorPy flights (`show NAME` prints one)
     so3control fly FLIGHT --out DIR       fly RotorPy's quadrotor (--compare: SE3 and every listed law)
     so3control tune SPEC --out DIR        tune a controller's gains (resumable; --trials, --workers, --scheduler)
+    so3control export SCENARIO --target c --out DIR [--precision float|double]
+                                          the scenario's controller as a C99 library (README, Makefile)
 
 Known errors (bad input) print one line and exit 2; a diverged simulation exits 1 after writing
 what it computed; anything else keeps its traceback.
@@ -173,6 +175,20 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from so3control import scenario as sc
+    from so3control.export import export
+
+    out = writable_out(args.out)
+    scen = sc.load(args.scenario)
+    written = export(scen, out, target=args.target, precision=args.precision)
+    c = scen.controller
+    print(f"exported {c.name} ({c.preset}) of {scen.name} as C99, {args.precision}: "
+          f"{', '.join(p.name for p in written)}")
+    print(f"wrote {out}/; build with `make -C {out}` (see {out}/README.md)")
+    return 0
+
+
 # -- RotorPy flights (so3control.flight) --------------------------------------------------------
 
 
@@ -279,6 +295,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scheduler", metavar="ADDRESS", help="evaluate the candidates on this Dask scheduler")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.set_defaults(func=cmd_tune)
+
+    s = sub.add_parser("export", help="write a scenario's controller as a C99 library (README, Makefile)")
+    s.add_argument("scenario", help="a .toml file or a built-in name (see `so3control scenarios`)")
+    s.add_argument("--target", choices=("c",), default="c", help="what to write (default c)")
+    s.add_argument("--out", required=True, help="output directory")
+    s.add_argument("--precision", choices=("float", "double"), default="double",
+                   help="real type of the C code (default double; float for a flight controller's FPU)")
+    s.set_defaults(func=cmd_export)
     return p
 
 

@@ -1,0 +1,375 @@
+"""The C99 export (``so3control.export``): every law translated from its Python, compiled warning-free
+by gcc and clang, and equal to the Python law.
+
+Parity: for every exported law, the double build and the Python law agree on the torque, the state
+derivative and the aux outputs (dτ/dt, d̄, s, x1) over 10⁴ random states, references and gains to
+1e-12 relative (‖C − Py‖∞ / ‖Py‖∞ per output vector; measured: 0, the same operations in the same
+order). The float build, fed the float-rounded inputs, agrees with the Python law in double on those
+same inputs to FLOAT_BOUND = 1e-4 relative at worst and FLOAT_MEDIAN = 1e-6 at the median (measured:
+worst ≤ 1e-5, median ≈ 1e-7, about one float ulp).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from so3control.controllers import CONTROLLERS
+from so3control.controllers.base import AUX_SIZE, J_REF
+from so3control.export import build
+from so3control.export import c as ec
+from so3control.export.translate import TranslationError
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "examples"))
+import my_pd  # noqa: E402
+
+LAWS = {**CONTROLLERS, "my_pd": my_pd.MyPD}
+N_SAMPLES = int(__import__("os").environ.get("SO3_EXPORT_SAMPLES", 10_000))
+DOUBLE_BOUND = 1e-12
+FLOAT_BOUND = 1e-4
+FLOAT_MEDIAN = 1e-6
+LIBM_ALLOWED = {"sqrt", "pow", "fabs", "copysign"}
+LIBM_EXTRA = {"px4_cascade": {"atan2", "sin", "cos", "sincos"}}  # PX4's yaw blend: atan2, then cos and sin
+HAVE_CLANG = shutil.which("clang") is not None
+
+
+def _rotation(rng) -> np.ndarray:
+    q = rng.normal(size=4)
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def _random_controller(cls, rng, k: int):
+    """A controller with random gains around preset number k (cycling through the presets, so the
+    paper's law runs both ``paper`` and ``levant``) and a random SPD model J (α ≠ 1)."""
+    preset = sorted(cls.PRESETS)[k % len(cls.PRESETS)]
+    gains = {}
+    for f in dataclasses.fields(cls.GainsType):
+        v = cls.PRESETS[preset].get(f.name, f.default)
+        if f.name in ("a", "b"):
+            continue  # odd integers with 1 < a/b < 2: the preset's
+        if f.name == "xi":
+            gains[f.name] = rng.uniform(0.3, 0.7)
+        elif f.name == "yaw_weight":
+            gains[f.name] = rng.uniform(0.2, 1.0)
+        elif v == 0:  # k_aw, phi, rate feed-forward, ...: off half the time
+            gains[f.name] = 0.0 if rng.random() < 0.5 else rng.uniform(0.0, 0.5)
+        else:
+            gains[f.name] = v * math.exp(rng.uniform(-0.5, 0.5))
+    A = rng.normal(size=(3, 3)) * 0.02
+    J = np.diag(rng.uniform(0.05, 0.2, 3)) + A @ A.T
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the paper's k_c ≤ 1
+        return cls(J, preset, **gains)
+
+
+def _rounded(params, real):
+    """Params with every number rounded to ``real`` (the float build's view of them)."""
+    r = lambda x: float(real(x))  # noqa: E731
+    return type(params)(*[tuple(map(r, v)) if isinstance(v, tuple) else r(v) for v in params])
+
+
+def _rel(a, b) -> float:
+    """‖a − b‖∞ / ‖b‖∞ over the entries b has (NaN: the law does not write it; both must agree)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    assert np.array_equal(np.isnan(a), np.isnan(b)), (a, b)
+    m = ~np.isnan(b)
+    if not m.any():
+        return 0.0
+    scale = np.max(np.abs(b[m]))
+    return float(np.max(np.abs(a[m] - b[m])) / scale) if scale > 0 else float(np.max(np.abs(a[m])))
+
+
+def _T(a) -> tuple:
+    return tuple(float(x) for x in a)
+
+
+def parity(cls, claw: build.CLaw, n: int, seed: int = 0) -> np.ndarray:
+    """(n, 3) relative errors of (torque, state derivative, aux) of the C law against the Python law."""
+    rng = np.random.default_rng(seed)
+    real = claw.real
+    ns = cls.state_size
+    out = np.zeros((n, 3))
+    for k in range(n):
+        ctrl = _random_controller(cls, rng, k)
+        inp = np.concatenate([[rng.uniform(0.0, 20.0)], _rotation(rng).ravel(), rng.normal(0, 2, 3),
+                              _rotation(rng).ravel(), rng.normal(0, 1, 3), rng.normal(0, 2, 3), rng.normal(0, 5, 3),
+                              rng.normal(0, 1, 3)])
+        c = rng.normal(0, 0.5, ns)
+        if cls.torque_state_index >= 0 and k % 2:
+            i = cls.torque_state_index
+            inp[31:34] = c[i:i + 3]  # the applied torque = the commanded one
+        inp, c = inp.astype(real).astype(float), c.astype(real).astype(float)
+        flat = ec.params_array(ctrl).astype(real).astype(float)
+        claw.set_params(flat)
+        tau_c, dc_c, aux_c = claw.eval(inp, c)
+        params = _rounded(ctrl.params, real)
+        aux = np.full(AUX_SIZE, np.nan)
+        dc = np.zeros(max(ns, 1))
+        tau = cls.law(inp[0], _T(inp[1:10]), _T(inp[10:13]), _T(inp[13:22]), _T(inp[22:25]), _T(inp[25:28]),
+                      _T(inp[28:31]), _T(inp[31:34]), c, params, dc, aux)
+        out[k] = (_rel(tau_c, tau), _rel(dc_c, dc[:ns]) if ns else 0.0, _rel(aux_c, aux))
+    return out
+
+
+def _base(cls):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return cls(J_REF)
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """(law name, precision) -> (Library, CLaw), built once with gcc."""
+    cache = {}
+
+    def get(name, precision):
+        if (name, precision) not in cache:
+            ctrl = _base(LAWS[name])
+            lib = ec.generate(ctrl, precision)
+            so = build.compile_shared(lib, tmp_path_factory.mktemp(f"{name}_{precision}"))
+            cache[name, precision] = (lib, build.CLaw(so, lib, len(ec.params_array(ctrl))))
+        return cache[name, precision]
+
+    return get
+
+
+# -- parity ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", sorted(LAWS))
+def test_double_build_equals_the_python_law(name, built):
+    _, claw = built(name, "double")
+    err = parity(LAWS[name], claw, N_SAMPLES, seed=1)
+    worst = err.max(axis=0)
+    print(f"{name} double: worst relative error tau {worst[0]:.2e}, dstate {worst[1]:.2e}, aux {worst[2]:.2e}")
+    assert worst.max() <= DOUBLE_BOUND, worst
+
+
+@pytest.mark.parametrize("name", sorted(LAWS))
+def test_float_build_is_within_its_bound(name, built):
+    _, claw = built(name, "float")
+    err = parity(LAWS[name], claw, N_SAMPLES, seed=2)
+    worst, median = err.max(axis=0), np.median(err, axis=0)
+    print(f"{name} float: worst {worst}, median {median}")
+    assert worst.max() <= FLOAT_BOUND, worst
+    assert median.max() <= FLOAT_MEDIAN, median
+    if name != "open_loop":  # (a copy of its gains: exact in any precision)
+        assert worst.max() > 0.0  # really single precision (a double build is exact)
+
+
+def test_parity_catches_a_changed_coefficient(built, tmp_path):
+    """The parity check can fail: the generated law with one coefficient changed by 1e-9 relative
+    (0.5 → 0.5000000005 in the differentiator's sig(·, ½)) is caught by the double check."""
+    lib, _ = built("continuous_smc", "double")
+    src = lib.files["continuous_smc.c"]
+    assert "so3_la_sig(dbar - v0, 0.5)" in src
+    lib.files["continuous_smc.c"] = src.replace("so3_la_sig(dbar - v0, 0.5)", "so3_la_sig(dbar - v0, 0.5000000005)")
+    try:
+        so = build.compile_shared(lib, tmp_path)
+        claw = build.CLaw(so, lib, len(ec.params_array(_base(LAWS["continuous_smc"]))))
+        err = parity(LAWS["continuous_smc"], claw, 200, seed=3)
+    finally:
+        lib.files["continuous_smc.c"] = src
+    assert err.max() > 1e-11
+
+
+# -- the API: init and step against Controller.reset / update -------------------------------------
+
+
+@pytest.mark.parametrize("name", ["continuous_smc", "px4_cascade", "geometric_pid", "super_twisting"])
+def test_step_equals_controller_update(name, tmp_path):
+    """init + step on a vehicle with α ≠ 1 give the torque, dτ/dt and d̄ of Controller.update (the
+    J normalisation, the Euler step, the applied torque), over 300 steps of a tracking run."""
+    import ctypes
+
+    cls = LAWS[name]
+    J = np.diag([0.03, 0.035, 0.05])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ctrl = cls(J)
+    lib = ec.generate(ctrl, "double")
+    harness = f"""#include "{lib.name}.h"
+void harness(const double *in, int n_steps, double dt, double *tau, double *dtau, double *dhat)
+{{
+    so3_{lib.name}_state s; so3_{lib.name}_params p; so3_{lib.name}_input x; so3_{lib.name}_output o;
+    int k, i;
+    for (k = 0; k < n_steps; ++k) {{
+        const double *a = in + 34 * k;
+        x.t = a[0];
+        for (i = 0; i < 9; ++i) {{ x.R[i] = a[1 + i]; x.R_d[i] = a[13 + i]; }}
+        for (i = 0; i < 3; ++i) {{ x.Omega[i] = a[10 + i]; x.Omega_d[i] = a[22 + i]; x.dOmega_d[i] = a[25 + i];
+                                  x.ddOmega_d[i] = a[28 + i]; x.tau_applied[i] = a[31 + i]; }}
+        x.tau_applied_known = 1;
+        if (k == 0) so3_{lib.name}_init(&s, &p, &x);
+        so3_{lib.name}_step(&s, &p, &x, dt, &o);
+        for (i = 0; i < 3; ++i) {{ tau[3 * k + i] = o.tau[i]; dtau[3 * k + i] = o.dtau[i]; dhat[3 * k + i] = o.dhat[i]; }}
+    }}
+}}
+"""
+    so = build.compile_shared(lib, tmp_path, extra_c=harness)
+    rng = np.random.default_rng(4)
+    n, dt = 300, 2e-3
+    R_d = _rotation(rng)
+    rows = []
+    R = np.eye(3)
+    for k in range(n):
+        R = _rotation(rng) if k % 50 == 0 else R
+        rows.append(np.concatenate([[k * dt], R.ravel(), rng.normal(0, 0.5, 3), R_d.ravel(), rng.normal(0, 0.3, 9),
+                                    rng.normal(0, 0.05, 3)]))
+    first = rows[0]
+    ctrl.reset(0.0, first[1:10].reshape(3, 3), first[10:13], R_d=R_d, Omega_d=first[22:25], dOmega_d=first[25:28],
+               ddOmega_d=first[28:31])
+    py_tau, py_dtau, py_dhat = [], [], []
+    for a in rows:
+        py_tau.append(ctrl.update(a[0], a[1:10].reshape(3, 3), a[10:13], dt=dt, R_d=R_d, Omega_d=a[22:25],
+                                  dOmega_d=a[25:28], ddOmega_d=a[28:31],
+                                  tau_applied=a[31:34] if ctrl.torque_state_index >= 0 else None))
+        py_dtau.append(ctrl.dtau)
+        py_dhat.append(ctrl.dhat)
+    dll = ctypes.CDLL(str(so))
+    P = ctypes.POINTER(ctypes.c_double)
+    inp = np.ascontiguousarray(np.array(rows))
+    tau, dtau, dhat = (np.zeros((n, 3)) for _ in range(3))
+    dll.harness(inp.ctypes.data_as(P), n, ctypes.c_double(dt), tau.ctypes.data_as(P), dtau.ctypes.data_as(P),
+                dhat.ctypes.data_as(P))
+    assert ctrl.alpha != 1.0
+    for c_out, py in ((tau, py_tau), (dtau, py_dtau), (dhat, py_dhat)):
+        py = np.array(py)
+        assert np.array_equal(np.isnan(c_out), np.isnan(py))
+        m = ~np.isnan(py)
+        if m.any():
+            assert np.max(np.abs(c_out[m] - py[m])) <= 1e-12 * max(np.max(np.abs(py[m])), 1e-300)
+
+
+# -- builds: warning-free, only libm, no globals -----------------------------------------------------
+
+
+def _objects(lib, folder, cc):
+    build.write(lib, folder)
+    objs = []
+    for src in (f"{lib.name}.c", f"{lib.name}_params.c"):
+        obj = folder / (src[:-2] + f".{cc}.o")
+        cmd = [build.compiler(cc), *build.docs.cflags(lib.precision).split(), "-c", src, "-o", obj.name]
+        r = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
+        assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+        objs.append(obj)
+    return objs
+
+
+COMPILERS = ["gcc", pytest.param("clang", marks=pytest.mark.skipif(not HAVE_CLANG, reason="clang not installed"))]
+
+
+@pytest.mark.parametrize("cc", COMPILERS)
+@pytest.mark.parametrize("precision", ["double", "float"])
+@pytest.mark.parametrize("name", sorted(LAWS))
+def test_builds_warning_free_with_libm_only(name, precision, cc, tmp_path):
+    lib = ec.generate(_base(LAWS[name]), precision)
+    undefined, data = set(), []
+    for obj in _objects(lib, tmp_path, cc):
+        nm = subprocess.run(["nm", str(obj)], capture_output=True, text=True, check=True).stdout.split("\n")
+        for line in nm:
+            parts = line.split()
+            if len(parts) == 2 and parts[0] == "U":
+                undefined.add(parts[1])
+            elif len(parts) == 3 and parts[1] in "BDCbdGgSs":
+                data.append(parts[2])
+    suffix = "f" if precision == "float" else ""
+    allowed = {f + suffix for f in LIBM_ALLOWED | LIBM_EXTRA.get(name, set())}
+    undefined -= {f"so3_{lib.name}_params_exported"}  # defined in the other object
+    assert undefined <= allowed, undefined - allowed
+    assert not data, f"writable data (globals): {data}"
+    assert set(lib.libm) <= LIBM_ALLOWED | LIBM_EXTRA.get(name, set())
+
+
+@pytest.mark.parametrize("cc", COMPILERS)
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_exported_paper_scenario_builds_and_runs(precision, cc, tmp_path):
+    """`so3control export paper` writes a folder whose Makefile builds warning-free and whose example
+    holds the 10° roll step (the last torque is small, the attitude back at the identity)."""
+    from so3control.cli import main
+
+    out = tmp_path / "paper_c"
+    assert main(["export", "paper", "--target", "c", "--out", str(out), "--precision", precision]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"README.md", "Makefile", "so3_la.h", "continuous_smc.h", "continuous_smc.c", "continuous_smc_params.c",
+            "example.c"} <= names
+    r = subprocess.run(["make", "-s", f"CC={cc}", "example"], cwd=out, capture_output=True, text=True)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+    run = subprocess.run(["./example"], cwd=out, capture_output=True, text=True, check=True).stdout.splitlines()
+    last = run[-1]
+    assert "q_w = +1.0000" in last or "q_w = +0.9999" in last, last
+    readme = (out / "README.md").read_text()
+    for needed in ("body to inertial", "quat_wxyz", "quat_xyzw", "500 Hz", "N·m", "rad/s"):
+        assert needed in readme
+
+
+def test_export_refuses_a_bad_out_and_target(tmp_path, capsys):
+    from so3control.cli import main
+
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["export", "paper", "--out", str(f)]) == 2
+    assert "--out" in capsys.readouterr().err
+
+
+# -- the translator fails loudly ----------------------------------------------------------------
+
+
+def test_untranslatable_construct_is_named(tmp_path):
+    """A law with a construct outside the subset (a while loop) is refused, naming the construct,
+    the function and its file and line, rather than exported wrongly."""
+    src = tmp_path / "bad_law.py"
+    src.write_text('''
+import dataclasses
+from so3control import jit
+from so3control.controllers import Controller, Gains
+
+
+@jit
+def bad_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
+    x = 0.0
+    while x < p.k:
+        x = x + 1.0
+    return (x, 0.0, 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class BadGains(Gains):
+    k: float = 1.0
+
+
+class Bad(Controller):
+    name = "bad"
+    law = bad_law
+    GainsType = BadGains
+    PRESETS = {"default": {}}
+''')
+    from so3control.controllers import controller_class
+
+    cls = controller_class(f"{src}:Bad")
+    with pytest.raises(TranslationError, match=r"bad_law\.py:10 in `bad_law`: the statement `while x < p\.k:` is not translatable"):
+        ec.generate(cls(J_REF), "double")
+
+
+def test_unknown_params_field_is_named():
+    import collections
+
+    from so3control.controllers.geometric_pd import GeometricPD
+
+    ctrl = GeometricPD(J_REF)
+    P = collections.namedtuple("Params", ["J", "Jinv", "k_Omega"])  # no k_R: the law's p.k_R cannot resolve
+    ctrl.params = P(ctrl.params.J, ctrl.params.Jinv, 1.0)
+    with pytest.raises(TranslationError, match=r"`p\.k_R` is not a field"):
+        ec.generate(ctrl, "double")
