@@ -10,6 +10,8 @@ A suite file (TOML):
     preset = "levant"
     gains = { k_aw = 50.0 }         # optional overrides of the defaults
     only = ["saturation_mismatch"]  # optional: run on these scenarios only
+    implementation = "c"            # optional: the law exported to C, in the loop (sampled scenarios)
+    precision = "float"             # optional, with implementation = "c": its real type
     [[scenario]]                    # one table per scenario
     name = "paper"                  # a built-in scenario or a .toml path (relative to the suite)
     label = "paper"                 # optional
@@ -38,7 +40,7 @@ from so3control.exceptions import InputError, check_keys
 from so3control.progress import Progress
 
 SUITE_KEYS = {"name", "description", "controller", "scenario"}
-CONTROLLER_KEYS = {"label", "type", "preset", "gains", "only"}
+CONTROLLER_KEYS = {"label", "type", "preset", "gains", "only", "implementation", "precision"}
 SCENARIO_KEYS = {"name", "label", "overrides"}
 
 # (column, unit, description); every metric is better when smaller
@@ -62,6 +64,8 @@ class ControllerSpec:
     preset: str | None = None
     gains: dict = field(default_factory=dict)
     only: tuple[str, ...] | None = None
+    implementation: str | None = None  # "python" | "c" (``scenario``'s controller.implementation)
+    precision: str | None = None
 
 
 @dataclass
@@ -99,7 +103,8 @@ def suite_from_dict(raw: dict, base_dir: Path, source: str) -> Suite:
         label = c.get("label") or "/".join(x for x in (c["type"], c.get("preset")) if x)
         only = c.get("only")
         specs.append(ControllerSpec(label, c["type"], c.get("preset"), dict(c.get("gains", {})),
-                                    tuple(only) if only is not None else None))
+                                    tuple(only) if only is not None else None, c.get("implementation"),
+                                    c.get("precision")))
     labels = [s.label for s in specs]
     if len(set(labels)) != len(labels):
         raise InputError(f"controller labels must be unique, got {labels}; set `label` on each")
@@ -153,6 +158,9 @@ def with_controller(scen: sc.Scenario, c: ControllerSpec) -> sc.Scenario:
         ctrl["preset"] = c.preset
     if c.gains:
         ctrl["gains"] = dict(c.gains)
+    for key in ("implementation", "precision"):
+        if getattr(c, key, None) is not None:
+            ctrl[key] = getattr(c, key)
     raw["controller"] = ctrl
     return sc.from_dict(raw, source=f"{scen.name} × {c.label}")
 

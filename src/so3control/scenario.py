@@ -18,7 +18,10 @@ Sections and keys (SI units; angles in degrees only where the key says ``_deg``)
                   std, is required)
     [controller]  type = a name in ``CONTROLLERS``, preset, J (the controller's model; default the
                   plant's) or J_scale (number or 3: the controller's J = J_scale · plant J, e.g. 0.7
-                  for −30 % mismatch), [controller.gains] any gain of that controller
+                  for −30 % mismatch), [controller.gains] any gain of that controller;
+                  implementation = "python" (default) | "c": the law exported to C (``export``),
+                  compiled and run in the loop at the control rate (needs control = "sampled"),
+                  precision = "double" (default) | "float" (the C law's real type)
     [sensors]     gyro_noise_std [rad/s], gyro_bias [rad/s], gyro_bias_walk [rad/s/√s],
                   attitude_noise_std_deg, delay_periods, seed (sampled control only)
     [actuators]   type = "ideal" | "saturation" (tau_max [N·m]) | "quad_x" (arm_length [m],
@@ -81,7 +84,7 @@ SECTION_KEYS = {
     "plant": {"J"},
     "initial": {"R", "quat_wxyz", "euler_zyx_deg", "Omega", "project"},
     "simulation": {"integrator", "dt", "duration", "control", "control_rate_hz", "log_interval"},
-    "controller": {"type", "preset", "J", "J_scale", "gains"},
+    "controller": {"type", "preset", "J", "J_scale", "gains", "implementation", "precision"},
     "proof": {"tol_d", "tol_s", "tol_x1", "psi_floor"},
     "sensors": {"gyro_noise_std", "gyro_bias", "gyro_bias_walk", "attitude_noise_std_deg", "delay_periods", "seed"},
 }
@@ -127,7 +130,7 @@ SETTING_NAMES = {"dt": "simulation.dt", "duration": "simulation.duration", "meth
                  "log_interval": "simulation.log_interval"}
 
 # value types by key (anything else is a number or an array of numbers)
-STRING_KEYS = {"name", "description", "type", "preset", "axis", "integrator", "control"}
+STRING_KEYS = {"name", "description", "type", "preset", "axis", "integrator", "control", "implementation", "precision"}
 BOOL_KEYS = {"project"}
 WHOLE_KEYS = {"seed", "delay_periods"}
 TABLE_KEYS = {"plant", "initial", "reference", "controller", "simulation", "sensors", "actuators", "gains", "proof"}
@@ -601,6 +604,7 @@ def _build(raw: dict) -> _Parts:
         sim["log_interval"] = sim["dt"] * max(1, math.ceil(SIMULATION_DEFAULTS["log_interval"] / sim["dt"] - 1e-9))
     settings = Settings.check(sim["dt"], sim["duration"], sim["integrator"], sim["control"], sim["control_rate_hz"],
                               sim["log_interval"], names=SETTING_NAMES)
+    controller = _implementation(csec, controller, settings)
     actuator = _actuator(_table(raw, "actuators"))
     sens = _table(raw, "sensors")
     seed = sens.get("seed", 0)
@@ -617,6 +621,30 @@ def _build(raw: dict) -> _Parts:
     proof = Tolerances(**{k: float(finite_array(f"proof.{k}", v, ())) for k, v in _table(raw, "proof").items()})
     return _Parts(J=J, R0=R0, Omega0=Omega0, reference=reference, disturbance=disturbance, controller=controller,
                   settings=settings, actuator=actuator, sensors=sensors, seed=seed, proof=proof)
+
+
+def _implementation(csec: dict, controller: Controller, settings: Settings) -> Controller:
+    """The controller as ``controller.implementation`` asks: its Python law, or the law exported to C
+    and compiled (``export.sil``), in ``controller.precision``, at the control rate."""
+    impl = csec.get("implementation", "python")
+    precision = csec.get("precision")
+    if impl not in ("python", "c"):
+        raise InputError(f"unknown `controller.implementation` {impl!r}" + suggest(impl, ("python", "c"))
+                         + "; choose 'python' or 'c'")
+    if precision is not None and precision not in ("double", "float"):
+        raise InputError(f"unknown `controller.precision` {precision!r}" + suggest(precision, ("double", "float"))
+                         + "; choose 'double' or 'float'")
+    if impl == "python":
+        if precision is not None:
+            raise InputError("`controller.precision` is the real type of the C law: it needs "
+                             "`controller.implementation = 'c'`; add that, or remove precision")
+        return controller
+    if not settings.sampled:
+        raise InputError("`controller.implementation = 'c'` runs the compiled C law at the control rate: set "
+                         "`simulation.control = 'sampled'` and `simulation.control_rate_hz` (e.g. 500)")
+    from so3control.export.sil import c_controller
+
+    return c_controller(controller, precision or "double", settings.control_period)
 
 
 def _actuator(sec: dict):

@@ -135,6 +135,12 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     sampled = settings.sampled
     sample_every = settings.sample_every if sampled else 1
     T_ctrl = settings.control_period if sampled else dt
+    built_for = getattr(type(controller), "control_period", None)  # a compiled C law (export.sil)
+    if built_for is not None and (not sampled or abs(built_for - T_ctrl) > 1e-9 * built_for):
+        raise InputError(f"the controller's C law was built for a control period of {built_for:g} s, and this run "
+                         + (f"samples at {T_ctrl:g} s" if sampled else "is in continuous time")
+                         + "; build it for the run's rate (in a scenario: simulation.control = 'sampled', "
+                         "control_rate_hz)")
     R0 = np.eye(3) if R0 is None else rotation_matrix("R0", R0)
     Omega0 = np.zeros(3) if Omega0 is None else finite_array("Omega0", Omega0, (3,))
     actuator = actuator or IdealActuator()
