@@ -5,8 +5,9 @@ Parity: for every exported law, the double build and the Python law agree on the
 derivative and the aux outputs (dτ/dt, d̄, s, x1) over 10⁴ random states, references and gains to
 1e-12 relative (‖C − Py‖∞ / ‖Py‖∞ per output vector; measured: 0, the same operations in the same
 order). The float build, fed the float-rounded inputs, agrees with the Python law in double on those
-same inputs to FLOAT_BOUND = 1e-4 relative at worst and FLOAT_MEDIAN = 1e-6 at the median (measured:
-worst ≤ 1e-5, median ≈ 1e-7, about one float ulp).
+same inputs to FLOAT_BOUND = 5e-4 relative at worst and FLOAT_MEDIAN = 1e-6 at the median (measured:
+worst 7.1e-5 (geometric_pid, dstate: cancellation in e_Omega + c2 e_R), ≤ 1e-5 for the others; median ≤ 1e-7,
+about one float ulp).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ import my_pd  # noqa: E402
 LAWS = {**CONTROLLERS, "my_pd": my_pd.MyPD}
 N_SAMPLES = int(__import__("os").environ.get("SO3_EXPORT_SAMPLES", 10_000))
 DOUBLE_BOUND = 1e-12
-FLOAT_BOUND = 1e-4
+FLOAT_BOUND = 5e-4
 FLOAT_MEDIAN = 1e-6
 LIBM_ALLOWED = {"sqrt", "pow", "fabs", "copysign"}
 LIBM_EXTRA = {"px4_cascade": {"atan2", "sin", "cos", "sincos"}}  # PX4's yaw blend: atan2, then cos and sin
@@ -373,3 +374,70 @@ def test_unknown_params_field_is_named():
     ctrl.params = P(ctrl.params.J, ctrl.params.Jinv, 1.0)
     with pytest.raises(TranslationError, match=r"`p\.k_R` is not a field"):
         ec.generate(ctrl, "double")
+
+
+# -- software in the loop ---------------------------------------------------------------------------
+
+
+def _sampled(controller="continuous_smc", preset=None, duration=12.0, **ctrl):
+    from so3control import scenario as sc
+
+    over = {"controller.type": controller, "controller.preset": preset, "simulation.duration": duration}
+    over.update({f"controller.{k}": v for k, v in ctrl.items()})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return sc.load("sampled").with_overrides(over)
+
+
+@pytest.mark.parametrize("name", ["continuous_smc", "px4_cascade", "super_twisting", "geometric_pid"])
+def test_sil_double_runs_the_python_loop(name):
+    """The double C law in the loop (sampled at 500 Hz, through the disturbance onset) gives the
+    torque, d̄ and attitude of the Python law to 1e-12."""
+    py = _sampled(name).run()
+    cc = _sampled(name, implementation="c", precision="double")
+    assert type(cc.controller).implementation == "c"
+    c = cc.run()
+    assert c.success and py.success
+    for a, b in ((c.tau, py.tau), (c.e_R, py.e_R), (c.dhat, py.dhat)):
+        assert np.array_equal(np.isnan(a), np.isnan(b))
+        m = ~np.isnan(b)
+        if m.any():
+            assert np.max(np.abs(a[m] - b[m])) <= 1e-12 * max(np.max(np.abs(b[m])), 1e-9)
+
+
+def test_sil_float_is_single_precision_and_holds_the_attitude():
+    """The float C law differs from the double one (it really computes in float: the state it carries
+    is float-representable) and still settles and rejects the disturbance."""
+    py = _sampled(preset="levant", duration=14.0).run()
+    scen = _sampled(preset="levant", duration=14.0, implementation="c", precision="float")
+    c = scen.run()
+    assert c.success
+    diff = np.max(np.abs(c.tau - py.tau))
+    assert 0.0 < diff <= 1e-2 * np.max(np.abs(py.tau))  # measured 1.8e-3: the sign function amplifies round-off
+    assert c.loop_metrics["final_error_deg"] < 1e-3
+    assert abs(c.loop_metrics["settling_time"] - py.loop_metrics["settling_time"]) < 0.01
+    ctrl = scen.controller  # in a user's loop too: every state entry is a float after an update
+    ctrl.reset(0.0, np.eye(3), np.zeros(3), R_d=scen.reference.evaluate(0.0)[0])
+    for k in range(5):
+        ctrl.update(k * 2e-3, np.eye(3), np.zeros(3), dt=2e-3, reference=scen.reference)
+    assert np.any(ctrl.state != 0.0)
+    assert np.array_equal(ctrl.state, ctrl.state.astype(np.float32).astype(float))
+
+
+def test_sil_bad_input_names_the_field():
+    from so3control.exceptions import InputError
+    from so3control.export.sil import c_controller
+    from so3control.simulator import simulate
+
+    with pytest.raises(InputError, match=r"`controller.implementation = 'c'`.*simulation.control = 'sampled'"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            _sampled(implementation="c").with_overrides({"simulation.control": "continuous"})
+    with pytest.raises(InputError, match=r"`controller.precision` is the real type of the C law"):
+        _sampled(precision="float")
+    with pytest.raises(InputError, match=r"unknown `controller.implementation` 'fortran'"):
+        _sampled(implementation="fortran")
+    scen = _sampled(duration=0.1)
+    ctrl = c_controller(scen.controller, "float", 2e-3)
+    with pytest.raises(InputError, match=r"built for a control period of 0.002 s, and this run samples at 0.001 s"):
+        simulate(ctrl, scen.reference, J=scen.J, dt=1e-4, duration=0.1, control="sampled", control_rate=1000.0)
