@@ -441,3 +441,26 @@ def test_sil_bad_input_names_the_field():
     ctrl = c_controller(scen.controller, "float", 2e-3)
     with pytest.raises(InputError, match=r"built for a control period of 0.002 s, and this run samples at 0.001 s"):
         simulate(ctrl, scen.reference, J=scen.J, dt=1e-4, duration=0.1, control="sampled", control_rate=1000.0)
+
+
+def test_reproduce_single_precision_section():
+    """`so3control reproduce`'s "In single precision at 500 Hz": the C law in double gives the Python
+    law's claims digit for digit; in float claims 2-4 hold for `levant` as in double, claim 1 holds
+    with its fit stopped at float's round-off floor, and d̄'s floor at 0.5 ms is float's, above double's."""
+    from so3control import reproduce as rp
+    from so3control import scenario as sc
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sp = rp.single_precision(sc.load("paper"), progress=lambda m: None)
+    py, cd, cf = (label for label, _ in rp.SP_IMPLEMENTATIONS)
+    for preset in rp.PRESETS:
+        assert [c.value for c in sp["claims"][preset, cd]] == [c.value for c in sp["claims"][preset, py]]
+    levant_float = {c.number: c.holds for c in sp["claims"]["levant", cf]}
+    assert levant_float[2] and levant_float[3] and levant_float[4]
+    assert sp["claim1_float_floor"]["levant", cf].holds
+    floor = sp["floor"]
+    assert floor[cd] == pytest.approx(floor[py], rel=1e-9)
+    assert floor[cf][0] > 2.0 * floor[py][0]  # at T = 0.5 ms float's own floor dominates
+    text = "\n".join(rp._single_precision_section(sp))
+    assert "## In single precision at 500 Hz" in text and "float / double" in text

@@ -125,8 +125,10 @@ The implementation regroups (12)-(13) as d f_s/dt = G + H dΩ/dt (f_o = G − H 
 f_τ = H J⁻¹ τ, f_d = H J⁻¹ d), checked against finite differences in the tests."""
 
 
-def reproduce(out_dir="results/reproduce", dt=None, progress=print) -> dict:
-    """Run the paper's scenario with both presets, write figures, CSVs and ``report.md``."""
+def reproduce(out_dir="results/reproduce", dt=None, progress=print, single=True) -> dict:
+    """Run the paper's scenario with both presets, write figures, CSVs and ``report.md``; with
+    ``single`` also the section "In single precision at 500 Hz" (``single_precision``: the C law
+    exported and compiled, which needs a C compiler, gcc by default)."""
     from so3control.plotting import paper_figures
 
     out = Path(out_dir)
@@ -156,7 +158,14 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=print) -> dict:
     grid = proof.reaching_grid(levant_scen, dt=dt, duration=ONSET)
     theorem = {"tolerances": tolerances, "levant_accuracy": dataclasses.asdict(accuracy),
                "reaching_grid": dataclasses.asdict(grid), **{p: summary[p]["theorem1"] for p in PRESETS}}
-    report = _report(rows, summary, base, dt, steps, tolerances, accuracy, grid)
+    sp = single_precision(base, progress) if single else None
+    if sp is not None:
+        summary_sp = {f"{p} / {label}": {"claims": {c.number: bool(c.holds) for c in sp["claims"][p, label]},
+                                         "status": sp["status"][p, label]}
+                      for p in PRESETS for label, _ in SP_IMPLEMENTATIONS}
+        (out / "single_precision.json").write_text(json.dumps(
+            {"claims": summary_sp, "dhat_floor": {"periods": list(SP_PERIODS), **sp["floor"]}}, indent=2) + "\n")
+    report = _report(rows, summary, base, dt, steps, tolerances, accuracy, grid, sp)
     (out / "report.md").write_text(report)
     (out / "claims.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "theorem1.json").write_text(json.dumps(_jsonable(theorem), indent=2) + "\n")
@@ -169,6 +178,105 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=print) -> dict:
     progress(f"Levant's order of |d̄ − d|: {accuracy.sampled_order_mid:.2f} sampled (against d at mid-period), "
              f"{accuracy.continuous_order:.2f} continuous; theory {accuracy.theory:g}")
     return summary
+
+
+SP_RATE_HZ = 500.0  # the Crazyflie's ATTITUDE_RATE
+SP_FINE_RATE_HZ = 2000.0  # claim 3's refinement of the control period (×4)
+SP_PERIODS = (5e-4, 1e-3, 2e-3)  # d̄'s accuracy floor against the control period [s]
+# claim 1's fit stops at the round-off floor of |e_R|: 1e-8 in double; the law in float resolves e_R to
+# about 1e-7 (float's 6e-8 relative on R's entries), so its fit is also shown stopped at 1e-6
+SP_FLOAT_CRITERIA = dataclasses.replace(CRITERIA, fit_floor=1e-6)
+SP_IMPLEMENTATIONS = (("Python, double", {}),
+                      ("C, double", {"controller.implementation": "c", "controller.precision": "double"}),
+                      ("C, float", {"controller.implementation": "c", "controller.precision": "float"}))
+
+
+def single_precision(base, progress=print) -> dict:
+    """The four claims with the law sampled at 500 Hz (integration step 1e-4 s), as the Python law in
+    double and as the exported C law (``export``) in double and in float, both presets; and the
+    accuracy floor of d̄ (max |d̄ − d(t + T/2)| over t ≥ 15 s, ``levant``) against the period T."""
+    def sampled(preset, over, rate):
+        return base.with_overrides({"controller.preset": preset, "simulation.control": "sampled",
+                                    "simulation.control_rate_hz": rate, **over})
+
+    claims, status, relaxed = {}, {}, {}
+    for preset in PRESETS:
+        for label, over in SP_IMPLEMENTATIONS:
+            progress(f"[{preset}] {label} law sampled at {SP_RATE_HZ:g} Hz ...")
+            res = sampled(preset, over, SP_RATE_HZ).run()
+            fine = sampled(preset, over, SP_FINE_RATE_HZ).run()
+            rows = evaluate_claims(res, [res, fine], 1.0 / SP_RATE_HZ)
+            rows[2] = dataclasses.replace(
+                rows[2], measure=f"max step change of tau, dtau/dt: T = {1e3 / SP_FINE_RATE_HZ:g} ms vs "
+                                 f"{1e3 / SP_RATE_HZ:g} ms")
+            claims[preset, label] = rows
+            status[preset, label] = res.message
+            relaxed[preset, label] = evaluate_claims(res, [res, fine], 1.0 / SP_RATE_HZ, SP_FLOAT_CRITERIA)[0]
+    floor = {}
+    for label, over in SP_IMPLEMENTATIONS:
+        errs = []
+        for T in SP_PERIODS:
+            progress(f"[levant] d̄'s accuracy floor, {label}, T = {T:g} s ...")
+            scen = sampled("levant", over, 1.0 / T)
+            res = scen.run(log_interval=T)
+            errs.append(proof._steady_error(res, scen.disturbance, 0.5 * T))
+        floor[label] = errs
+    return {"claims": claims, "status": status, "floor": floor, "claim1_float_floor": relaxed}
+
+
+def _single_precision_section(sp) -> list[str]:
+    labels = [label for label, _ in SP_IMPLEMENTATIONS]
+    L = ["## In single precision at 500 Hz", "",
+         f"The paper's scenario with the law sampled at {SP_RATE_HZ:g} Hz (torque held between samples, the plant",
+         "integrated by RK4 at 1e-4 s), as it runs on a flight controller: the Python law in double, and the",
+         "law exported to C by `so3control export` (translated from the same Python, `so3control.export`),",
+         "compiled and run in the loop (`[controller] implementation = \"c\"`) in double and in float. In the",
+         "float build every number the law sees and keeps (inputs, gains, its 12 states) is a float. Claim 3's",
+         f"refinement is of the control period, {1e3 / SP_RATE_HZ:g} ms → {1e3 / SP_FINE_RATE_HZ:g} ms.", ""]
+    for preset in PRESETS:
+        L += [f"### `{preset}` gains", "", "| # | measure | " + " | ".join(labels) + " |",
+              "|---|---|" + "---|" * len(labels)]
+        for i in range(4):
+            cells = []
+            for label in labels:
+                c = sp["claims"][preset, label][i]
+                cells.append(f"{c.value} — **{'holds' if c.holds else 'does not hold'}**".replace("|", "\\|"))
+            L.append(f"| {i + 1} | {sp['claims'][preset, labels[0]][i].measure} | " + " | ".join(cells) + " |")
+        L.append("")
+    L += ["### d̄'s accuracy floor, float against double", "",
+          "max |d̄ − d(t + T/2)| over t ≥ 15 s [N·m], `levant` (sampled: d̄ at t_k estimates the disturbance over",
+          "the coming hold; Levant's bound is ∝ L·T², see Theorem 1 above):", "",
+          "| T [s] | " + " | ".join(labels) + " | float / double |", "|---:|" + "---:|" * (len(labels) + 1)]
+    fl = sp["floor"]
+    for k, T in enumerate(SP_PERIODS):
+        ratio = fl[labels[2]][k] / fl[labels[0]][k]
+        L.append(f"| {T:g} | " + " | ".join(f"{fl[label][k]:.3g}" for label in labels) + f" | {ratio:.2f} |")
+    r = sp["claim1_float_floor"]
+    L += ["", f"Claim 1 with its log-linear fit stopped at {SP_FLOAT_CRITERIA.fit_floor:g} (float's round-off floor of |e_R|) "
+          f"instead of {CRITERIA.fit_floor:g} (double's): " + "; ".join(
+              f"`{p}` " + ", ".join(f"{label}: {r[p, label].value} — {'holds' if r[p, label].holds else 'does not hold'}"
+                                    for label in labels) for p in PRESETS) + "."]
+    held = {(p, label): [c.number for c in sp["claims"][p, label] if c.holds] for p in PRESETS for label in labels}
+    same = all(held[p, labels[2]] == held[p, labels[0]] for p in PRESETS)
+    only_1 = all(set(held[p, labels[0]]) - set(held[p, labels[2]]) <= {1}
+                 and set(held[p, labels[2]]) <= set(held[p, labels[0]])
+                 and (1 not in held[p, labels[0]] or r[p, labels[2]].holds) for p in PRESETS)
+    orders = {label: proof._order(SP_PERIODS, fl[label]) for label in labels}
+    L += ["", "Measured order of the floor in T: " + ", ".join(f"{label} {orders[label]:.2f}" for label in labels)
+          + f". In float the floor stops falling as T² below about 2 ms: at {SP_PERIODS[0]:g} s it is "
+          f"{fl[labels[2]][0]:.2g} N·m, {fl[labels[2]][0] / fl[labels[0]][0]:.1f}× the double one.", "",
+          ("The same claims hold in float as in double for both presets: float32 does not break the law "
+           "at 500 Hz." if same else
+           "By the criteria as fixed for double, float32 changes which claims hold: " + "; ".join(
+               f"`{p}` double {_list(held[p, labels[0]])}, float {_list(held[p, labels[2]])}" for p in PRESETS)
+           + "." + (" Only claim 1's fit is affected, and it holds again with the fit stopped at float's "
+                    "round-off floor: float32 bounds how far e_R falls (`levant`, max ‖e_R‖ on [9, 10] s / ‖e_R(0)‖: "
+                    f"{sp['claims']['levant', labels[2]][0].value.split(';')[0]} in float, "
+                    f"{sp['claims']['levant', labels[0]][0].value.split(';')[0]} in double), not how fast."
+                    if only_1 else "")),
+          "The C law in double reproduces the Python law's loop (the parity tests: the same operations in the",
+          "same order), so the double and float C columns differ by single precision alone.", ""]
+    return L
 
 
 def _f(x, digits=3, unit="") -> str:
@@ -299,7 +407,7 @@ def _theorem_section(steps, tolerances, accuracy, grid) -> list[str]:
     return L
 
 
-def _report(rows, summary, base, dt, steps, tolerances, accuracy, grid) -> str:
+def _report(rows, summary, base, dt, steps, tolerances, accuracy, grid, sp=None) -> str:
     lines = [
         "# Reproduction of the paper's simulation",
         "",
@@ -345,6 +453,8 @@ def _report(rows, summary, base, dt, steps, tolerances, accuracy, grid) -> str:
                      "timeseries.csv, metrics.json")
         lines[-1] += ", theorem1.png"
     lines += [""] + _theorem_section(steps, tolerances, accuracy, grid)
+    if sp is not None:
+        lines += _single_precision_section(sp)
     lines += ["", "## Errata of the paper", "", ERRATA, ""]
     return "\n".join(lines)
 
