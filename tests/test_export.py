@@ -464,3 +464,128 @@ def test_reproduce_single_precision_section():
     assert floor[cf][0] > 2.0 * floor[py][0]  # at T = 0.5 ms float's own floor dominates
     text = "\n".join(rp._single_precision_section(sp))
     assert "## In single precision at 500 Hz" in text and "float / double" in text
+
+
+# -- the Crazyflie app ----------------------------------------------------------------------------
+
+J_CF = np.diag([1.43e-5, 1.43e-5, 2.89e-5])  # [kg·m²] RotorPy's Crazyflie 2.0 (crazyflie_params)
+HAVE_ARM = shutil.which("arm-none-eabi-gcc") is not None
+
+
+def _cf_scenario():
+    from so3control import scenario as sc
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return sc.load("sampled").with_overrides({"plant.J": J_CF.tolist(), "name": "crazyflie"})
+
+
+@pytest.fixture(scope="module")
+def cf_app(tmp_path_factory):
+    from so3control.export import export
+
+    out = tmp_path_factory.mktemp("cf_app")
+    export(_cf_scenario(), out, target="crazyflie", precision="float")
+    r = subprocess.run(["make", "-s", "-f", "Makefile.host", "host_test"], cwd=out, capture_output=True, text=True)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+    return out
+
+
+def _cf(app, case, ticks):
+    line = subprocess.run(["./host_test", case, str(ticks)], cwd=app, capture_output=True, text=True,
+                          check=True).stdout.split()
+    assert line[:2] == [case, str(ticks)]
+    return float(line[2]), np.array([float(x) for x in line[3:6]]), int(line[6])
+
+
+def _py_torque(R, Omega, R_d, steps):
+    """The Python law's torque after ``steps`` updates at 500 Hz, the body held at (R, Omega)."""
+    from so3control.controllers import ContinuousSMC
+
+    ctrl = ContinuousSMC(J_CF, "levant")
+    ctrl.reset(0.0, R, Omega, R_d=R_d)
+    tau = None
+    for k in range(steps):
+        tau = ctrl.update(k * 2e-3, R, Omega, dt=2e-3, R_d=R_d)
+    return tau
+
+
+def _Rx(deg):
+    a = math.radians(deg)
+    return np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+
+
+def _Ry(deg):
+    a = math.radians(deg)
+    return np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
+
+
+def test_crazyflie_app_files(cf_app):
+    for f in ("Makefile", "Kbuild", "src/Kbuild", "app-config", "README.md", "src/so3_cf_controller.c",
+              "src/continuous_smc.c", "src/so3_cf_host.h"):
+        assert (cf_app / f).exists(), f
+    assert "CONFIG_CONTROLLER_OOT=y" in (cf_app / "app-config").read_text()
+    assert "tools/make/oot.mk" in (cf_app / "Makefile").read_text()
+    glue = (cf_app / "src/so3_cf_controller.c").read_text()
+    for name in ("controllerOutOfTreeInit", "controllerOutOfTreeTest", "controllerOutOfTree(control_t *control",
+                 "RATE_DO_EXECUTE(ATTITUDE_RATE, tick)", "controlModeForceTorque"):
+        assert name in glue
+
+
+def test_crazyflie_hover_and_idle(cf_app):
+    thrust, tau, mode = _cf(cf_app, "hover", 200)
+    assert mode == 1  # controlModeForceTorque
+    assert thrust == pytest.approx(30000 / 65535 * 0.6, rel=1e-6)  # setpoint thrust × max thrust (test: 0.6 N)
+    assert np.all(tau == 0.0)
+    thrust, tau, mode = _cf(cf_app, "idle", 200)  # setpoint thrust below 1000: on the ground
+    assert thrust == 0.0 and np.all(tau == 0.0)
+
+
+def test_crazyflie_roll_error_gives_the_laws_torque(cf_app):
+    """Body rolled +10° (quaternion stored x, y, z, w): after 100 law steps (200 ticks of 1 kHz) the
+    torque is the Python law's, about x, restoring (negative)."""
+    _, tau, _ = _cf(cf_app, "roll10", 200)
+    ref = _py_torque(_Rx(10.0), np.zeros(3), np.eye(3), 100)
+    assert tau[0] < 0.0 and ref[0] < 0.0
+    assert tau[0] == pytest.approx(ref[0], rel=1e-3)
+    assert np.all(np.abs(tau[1:]) <= 1e-6 * abs(tau[0]))
+
+
+def test_crazyflie_pitch_conventions(cf_app):
+    """A body pitched +10° (state pitch −10° in the legacy convention) gets a negative torque about y;
+    a setpoint pitch of −10° (legacy) asks +10° about y and gets the law's positive torque."""
+    _, tau, _ = _cf(cf_app, "pitch10", 200)
+    ref = _py_torque(_Ry(10.0), np.zeros(3), np.eye(3), 100)
+    assert tau[1] < 0.0 and tau[1] == pytest.approx(ref[1], rel=1e-3)
+    _, tau, _ = _cf(cf_app, "sp_pitch10", 200)
+    ref = _py_torque(np.eye(3), np.zeros(3), _Ry(10.0), 100)
+    assert tau[1] > 0.0 and tau[1] == pytest.approx(ref[1], rel=1e-3)
+    assert abs(tau[0]) <= 1e-6 * tau[1] and abs(tau[2]) <= 1e-6 * tau[1]
+
+
+def test_crazyflie_gyro_in_degrees_per_second(cf_app):
+    """gyro.x = 57.3 deg/s is 1 rad/s: the law's damping torque for Ω = (1, 0, 0) rad/s."""
+    _, tau, _ = _cf(cf_app, "gyro", 200)
+    ref = _py_torque(np.eye(3), np.array([1.0, 0.0, 0.0]), np.eye(3), 100)
+    assert tau[0] < 0.0 and tau[0] == pytest.approx(ref[0], rel=1e-3)
+
+
+def test_crazyflie_law_runs_at_500_hz_in_the_1khz_tick(cf_app):
+    """The law steps on even ticks only: after 199 and 200 ticks (last ticks 198 and 199) the output
+    is the same; tick 200 steps again."""
+    assert np.array_equal(_cf(cf_app, "roll10", 199)[1], _cf(cf_app, "roll10", 200)[1])
+    assert not np.array_equal(_cf(cf_app, "roll10", 200)[1], _cf(cf_app, "roll10", 201)[1])
+
+
+@pytest.mark.skipif(not HAVE_ARM, reason="arm-none-eabi-gcc not installed")
+def test_crazyflie_builds_for_cortex_m4f_without_double(cf_app):
+    from so3control.export.crazyflie import arm_report
+
+    r = subprocess.run(["make", "-s", "-f", "Makefile.host", "arm"], cwd=cf_app, capture_output=True, text=True)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+    rep = arm_report(cf_app)
+    print(f"Cortex-M4F (-O2): sizes (text, data, bss) {rep['sizes']}; deepest stack {rep['stack_bytes']} B "
+          f"along {' -> '.join(rep['stack_path'])} (+ {', '.join(rep['not_counted'])})")
+    assert rep["aeabi_d"] == []  # no software double precision
+    assert set(rep["not_counted"]) <= {"sqrtf", "powf", "sinf", "cosf", "memset", "powerDistributionGetMaxThrust"}
+    assert rep["stack_bytes"] < 1800  # the firmware's stabilizer task stack: 3 × 150 words

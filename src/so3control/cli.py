@@ -298,7 +298,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("export", help="write a scenario's controller as a C99 library (README, Makefile)")
     s.add_argument("scenario", help="a .toml file or a built-in name (see `so3control scenarios`)")
-    s.add_argument("--target", choices=("c",), default="c", help="what to write (default c)")
+    s.add_argument("--target", choices=("c", "crazyflie"), default="c",
+                   help="c: a C99 library; crazyflie: an out-of-tree controller app for its firmware (float)")
     s.add_argument("--out", required=True, help="output directory")
     s.add_argument("--precision", choices=("float", "double"), default="double",
                    help="real type of the C code (default double; float for a flight controller's FPU)")

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from so3control.exceptions import InputError
 
-TARGETS = ("c",)
+TARGETS = ("c", "crazyflie")
 PRECISIONS = ("double", "float")
 DEFAULT_RATE_HZ = 500.0  # the Crazyflie's ATTITUDE_RATE; used when a scenario runs in continuous time
 
@@ -27,12 +27,24 @@ def export(scenario, out, target: str = "c", precision: str = "double") -> list[
     if precision not in PRECISIONS:
         raise InputError(f"unknown `--precision` {precision!r}; choose float or double")
     rate = scenario.control_rate if scenario.control == "sampled" and scenario.control_rate else DEFAULT_RATE_HZ
-    lib = c.generate(scenario.controller, precision, rate_hz=float(rate), scenario=scenario.name)
+    controller = scenario.controller
+    if target == "crazyflie":
+        if precision != "float":
+            raise InputError("`--precision` must be float for `--target crazyflie`: the Crazyflie's Cortex-M4F has a "
+                             "single-precision FPU (double would be emulated in software)")
+        rate = DEFAULT_RATE_HZ  # the firmware's ATTITUDE_RATE
+    lib = c.generate(controller, precision, rate_hz=float(rate), scenario=scenario.name)
+    files = lib.files
+    if target == "crazyflie":
+        from so3control.export import crazyflie
+
+        files = crazyflie.files(lib, {"controller": controller, "scenario": scenario.name})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, text in lib.files.items():
+    for name, text in files.items():
         path = out / name
+        path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)
         written.append(path)
     return written

@@ -125,6 +125,7 @@ def generate(controller, precision: str = "double", rate_hz: float = 500.0, scen
     taken from ``controller.params`` (the normalised body J/α) and ``controller.alpha``."""
     if not isinstance(controller, Controller):
         raise InputError(f"`controller` must be a so3control Controller, got {type(controller).__name__}")
+    controller = getattr(controller, "python_controller", controller)  # a C law in the loop: its Python source
     name = c_name(controller)
     P = f"so3_{name}"
     tr = Translator(precision, params_type=f"{P}_params")

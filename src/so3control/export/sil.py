@@ -213,4 +213,5 @@ def c_controller(controller: Controller, precision: str = "double", control_peri
     out = copy.copy(controller)
     out.__class__ = sub
     out.state = controller.state.copy()
+    out.python_controller = controller  # what ``export`` translates
     return out
