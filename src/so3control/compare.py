@@ -18,8 +18,9 @@ A suite file (TOML):
     overrides = { "simulation.duration" = 12.0 }   # optional dotted overrides
 
 Each scenario keeps its own plant, reference, disturbance, sensors, actuators, integrator and
-control mode, and its controller section's J or J_scale (model mismatch); only the controller's
-type, preset and gains change. ``run_suite`` writes ``results.csv`` (one row per controller ×
+control mode, and its controller section's J or J_scale (model mismatch) and implementation and
+precision (the law exported to C, unless the suite's controller says otherwise); only the
+controller's type, preset and gains change. ``run_suite`` writes ``results.csv`` (one row per controller ×
 scenario), ``report.md`` (a table per scenario, the best value of each column in bold) and overlay
 plots per scenario.
 """
@@ -152,7 +153,10 @@ def load_suite(path_or_name) -> Suite:
 
 def with_controller(scen: sc.Scenario, c: ControllerSpec) -> sc.Scenario:
     raw = dict(scen.raw)
-    ctrl = {k: v for k, v in raw.get("controller", {}).items() if k in ("J", "J_scale")}
+    # the scenario's model (J, J_scale) and how its law runs (implementation, precision) stay
+    ctrl = {k: v for k, v in raw.get("controller", {}).items() if k in ("J", "J_scale", "implementation", "precision")}
+    if getattr(c, "implementation", None) is not None:
+        ctrl.pop("precision", None)  # the spec says how its law runs
     ctrl["type"] = c.type
     if c.preset:
         ctrl["preset"] = c.preset
