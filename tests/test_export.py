@@ -589,3 +589,34 @@ def test_crazyflie_builds_for_cortex_m4f_without_double(cf_app):
     assert rep["aeabi_d"] == []  # no software double precision
     assert set(rep["not_counted"]) <= {"sqrtf", "powf", "sinf", "cosf", "memset", "powerDistributionGetMaxThrust"}
     assert rep["stack_bytes"] < 1800  # the firmware's stabilizer task stack: 3 × 150 words
+
+
+HAVE_QEMU = shutil.which("qemu-system-arm") is not None
+
+
+@pytest.mark.skipif(not (HAVE_ARM and HAVE_QEMU), reason="arm-none-eabi-gcc or qemu-system-arm not installed")
+def test_crazyflie_law_on_an_emulated_cortex_m4(cf_app):
+    """The float law on a bare-metal Cortex-M4F (qemu mps2-an386, semihosting) gives the host's torque
+    bit for bit on a 1000-step case; instructions per step from SysTick under -icount shift=0
+    (calibrated against a loop of known length), as a share of the 2 ms period at 168 MHz."""
+    from so3control.export.crazyflie import N_BENCH_STEPS, QEMU_MACHINE
+
+    for target in ("bench-host", "bench-qemu"):
+        r = subprocess.run(["make", "-s", "-f", "Makefile.host", target], cwd=cf_app, capture_output=True, text=True)
+        assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+    host = subprocess.run(["bench/host_bench", str(N_BENCH_STEPS)], cwd=cf_app, capture_output=True, text=True,
+                          check=True).stdout.split()
+    q = subprocess.run(["qemu-system-arm", "-M", QEMU_MACHINE, "-display", "none", "-monitor", "none", "-serial", "none",
+                        "-semihosting-config", "enable=on,target=native,chardev=sh0", "-chardev", "stdio,id=sh0",
+                        "-icount", "shift=0", "-kernel", "bench/bench.elf"], cwd=cf_app, capture_output=True, text=True,
+                       timeout=120, stdin=subprocess.DEVNULL)
+    assert q.returncode == 0, q.stderr
+    words = q.stdout.split()
+    assert words[:3] == host  # the torque's float bits
+    full, half, calib = (int(w, 16) for w in words[3:6])
+    per_tick = 200_000 / calib  # instructions per SysTick tick (40: 1 GHz of icount over the 25 MHz clock)
+    per_step = (full - half) / (N_BENCH_STEPS - N_BENCH_STEPS // 2) * per_tick
+    share = per_step / (2e-3 * 168e6)
+    print(f"Cortex-M4F (qemu {QEMU_MACHINE}): torque bits {host} = host; {per_step:.0f} instructions per step "
+          f"({per_tick:.1f} per tick), {100 * share:.2f} % of the 2 ms attitude period at 168 MHz at 1 cycle each")
+    assert 100 < per_step < 50_000

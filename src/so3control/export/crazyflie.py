@@ -302,6 +302,8 @@ clean:
 
 .PHONY: arm clean
 """
+    out["Makefile.host"] += qemu_make(lib)
+    out.update(qemu_files(lib))
     out["host_test.c"] = host_test_c(lib)
     out["README.md"] = readme(lib, ctx)
     return out
@@ -346,6 +348,17 @@ prints the torque the law commands for a body rolled by +10° (negative about x,
 | setpoint thrust < {IDLE_THRUST} (on the ground) | zero output; the law restarts (its integrated torque and differentiator from zero) |
 
 The law's torque needs no further scaling: `so3_{name}_step` returns N·m for the vehicle's J.
+
+## Cost on the Cortex-M4F
+
+`make -f Makefile.host arm` compiles the app for the Crazyflie's Cortex-M4F (`{ARM_FLAGS}`,
+with `-fstack-usage -fcallgraph-info=su`: `arm/*.su`, `arm/*.ci`); the objects call no
+double-precision helper (`__aeabi_d*`). `make -f Makefile.host bench-qemu bench-host` runs the law on
+an emulated Cortex-M4 (`qemu-system-arm -M {QEMU_MACHINE} -icount shift=0`, semihosting) and on the
+host, to compare the torque bit for bit and count instructions per step (`tests/test_export.py`).
+The deepest stack of one call (the out-of-tree controller, `step`, the law) is about 1.5 kB
+(without libm's frames), against the firmware's stabilizer task stack of 3 × 150 words = 1.8 kB:
+measure your build (`arm/*.su`) and leave margin.
 """
 
 
@@ -392,3 +405,212 @@ def arm_report(folder, entry: str = "controllerOutOfTree") -> dict:
     external = sorted({g for f in edges for g in edges[f] if g not in frames})
     return {"sizes": sizes, "aeabi_d": aeabi_d, "undefined": undefined, "stack_bytes": stack, "stack_path": path,
             "not_counted": external}
+
+
+# -- on an emulated Cortex-M4 (qemu-system-arm, machine mps2-an386, semihosting) ---------------------
+
+QEMU_MACHINE = "mps2-an386"  # ARM's MPS2 board with the AN386 image: a Cortex-M4 with FPU
+N_BENCH_STEPS = 1000
+
+
+def bench_c(lib: Library) -> str:
+    P = f"so3_{lib.name}"
+    return f"""/* bench.c: the law on a fixed case (a 7 deg error about a tilted axis and a body rate on every axis,
+ * held) for N steps at 500 Hz; the float bits of the last torque, for comparing an emulated Cortex-M4 with the host. */
+#include "{lib.name}.h"
+#include "bench.h"
+
+void so3_bench(int n_steps, unsigned int bits[3])
+{{
+    {P}_state state;
+    {P}_params params;
+    {P}_input in;
+    {P}_output out;
+    const real_t q_xyzw[4] = {{0.05f, -0.04f, 0.03f, 0.99749687f}};  /* 7.1 deg about a tilted axis */
+    union {{ float f; unsigned int u; }} cvt;
+    int i, k;
+    for (i = 0; i < 9; ++i) in.R_d[i] = (i % 4 == 0) ? 1.0f : 0.0f;
+    for (i = 0; i < 3; ++i) {{
+        in.Omega_d[i] = 0; in.dOmega_d[i] = 0; in.ddOmega_d[i] = 0; in.tau_applied[i] = 0;
+    }}
+    in.Omega[0] = 0.1f;  /* [rad/s]: every axis of the law active (no zero short-cuts in sig) */
+    in.Omega[1] = -0.2f;
+    in.Omega[2] = 0.05f;
+    in.tau_applied_known = 0;
+    in.t = 0;
+    {P}_R_from_quat_xyzw(q_xyzw, in.R);
+    {P}_init(&state, &params, &in);
+    for (k = 0; k < n_steps; ++k) {{
+        in.t = (real_t)k * 0.002f;
+        {P}_step(&state, &params, &in, 0.002f, &out);
+    }}
+    for (i = 0; i < 3; ++i) {{
+        cvt.f = out.tau[i];
+        bits[i] = cvt.u;
+    }}
+}}
+"""
+
+
+BENCH_H = """#ifndef SO3_BENCH_H
+#define SO3_BENCH_H
+void so3_bench(int n_steps, unsigned int bits[3]);
+#endif
+"""
+
+HOST_BENCH_C = """/* host_bench.c: bench.c on the host; prints the torque's float bits. */
+#include <stdio.h>
+#include <stdlib.h>
+#include "bench.h"
+
+int main(int argc, char **argv)
+{
+    unsigned int bits[3];
+    so3_bench(argc > 1 ? atoi(argv[1]) : 1000, bits);
+    printf("%08x %08x %08x\\n", bits[0], bits[1], bits[2]);
+    return 0;
+}
+"""
+
+QEMU_MAIN_C = """/* qemu_main.c: bench.c on a bare-metal Cortex-M4 (qemu mps2-an386), output by semihosting. Times
+ * the steps with SysTick: under qemu -icount shift=0 one instruction is 1 ns of virtual time and
+ * SysTick counts the 25 MHz system clock, so one tick is 40 instructions. */
+#include "bench.h"
+
+#define SYST_CSR (*(volatile unsigned int *)0xE000E010u)
+#define SYST_RVR (*(volatile unsigned int *)0xE000E014u)
+#define SYST_CVR (*(volatile unsigned int *)0xE000E018u)
+
+static int semihost(int op, const void *arg)
+{
+    register int r0 __asm__("r0") = op;
+    register const void *r1 __asm__("r1") = arg;
+    __asm__ volatile("bkpt 0xAB" : "+r"(r0) : "r"(r1) : "memory");
+    return r0;
+}
+
+static void put_hex(char *s, unsigned int x)
+{
+    int i;
+    for (i = 7; i >= 0; --i) {
+        unsigned int d = x & 0xFu;
+        s[i] = (char)(d < 10 ? '0' + d : 'a' + d - 10);
+        x >>= 4;
+    }
+}
+
+static unsigned int ticks_of(int n)
+{
+    unsigned int bits[3], t0, t1;
+    SYST_RVR = 0xFFFFFFu;
+    SYST_CVR = 0;
+    SYST_CSR = 5u;  /* enable, processor clock */
+    t0 = SYST_CVR;
+    so3_bench(n, bits);
+    t1 = SYST_CVR;
+    SYST_CSR = 0;
+    return (t0 - t1) & 0xFFFFFFu;  /* it counts down */
+}
+
+static unsigned int ticks_loop(unsigned int n)  /* 2n instructions: subs, bne */
+{
+    unsigned int t0, t1;
+    SYST_RVR = 0xFFFFFFu;
+    SYST_CVR = 0;
+    SYST_CSR = 5u;
+    t0 = SYST_CVR;
+    __asm__ volatile("1: subs %0, %0, #1\\n bne 1b" : "+r"(n) : : "cc");
+    t1 = SYST_CVR;
+    SYST_CSR = 0;
+    return (t0 - t1) & 0xFFFFFFu;
+}
+
+int main(void)
+{
+    char line[64];
+    unsigned int bits[3], a, b, c;
+    int i;
+    so3_bench(N_STEPS, bits);
+    a = ticks_of(N_STEPS);
+    b = ticks_of(N_STEPS / 2);
+    c = ticks_loop(100000u);  /* calibration: 200000 instructions */
+    for (i = 0; i < 3; ++i) {
+        put_hex(line + 9 * i, bits[i]);
+        line[9 * i + 8] = ' ';
+    }
+    put_hex(line + 27, a);
+    line[35] = ' ';
+    put_hex(line + 36, b);
+    line[44] = ' ';
+    put_hex(line + 45, c);
+    line[53] = '\\n';
+    line[54] = 0;
+    semihost(0x04, line);  /* SYS_WRITE0 */
+    return 0;
+}
+"""
+
+STARTUP_C = """/* startup.c: vector table and reset for a bare-metal Cortex-M4F (qemu mps2-an386). */
+extern unsigned int _sidata, _sdata, _edata, _sbss, _ebss, _estack;
+int main(void);
+void Reset_Handler(void);
+static void Default_Handler(void) { for (;;) {} }
+
+__attribute__((section(".isr_vector"), used))
+static void (*const vectors[16])(void) = {
+    (void (*)(void))(&_estack), Reset_Handler, Default_Handler, Default_Handler, Default_Handler,
+    Default_Handler, Default_Handler, 0, 0, 0, 0, Default_Handler, Default_Handler, 0, Default_Handler,
+    Default_Handler,
+};
+
+static void exit_semihost(void)
+{
+    register int r0 __asm__("r0") = 0x18;  /* SYS_EXIT */
+    register int r1 __asm__("r1") = 0x20026;  /* ADP_Stopped_ApplicationExit */
+    __asm__ volatile("bkpt 0xAB" : : "r"(r0), "r"(r1) : "memory");
+}
+
+void Reset_Handler(void)
+{
+    unsigned int *src = &_sidata, *dst = &_sdata;
+    while (dst < &_edata) *dst++ = *src++;
+    for (dst = &_sbss; dst < &_ebss;) *dst++ = 0;
+    *(volatile unsigned int *)0xE000ED88u |= 0xFu << 20;  /* CPACR: enable the FPU (CP10, CP11) */
+    __asm__ volatile("dsb\\n isb");
+    main();
+    exit_semihost();
+    for (;;) {}
+}
+"""
+
+LINK_LD = """/* link.ld: mps2-an386 (Cortex-M4): code in ZBT SSRAM1 at 0, data in SSRAM2/3 at 0x20000000. */
+MEMORY { CODE (rx) : ORIGIN = 0x00000000, LENGTH = 4M  RAM (rwx) : ORIGIN = 0x20000000, LENGTH = 4M }
+_estack = ORIGIN(RAM) + LENGTH(RAM);
+SECTIONS {
+  .text : { KEEP(*(.isr_vector)) *(.text*) *(.rodata*) . = ALIGN(4); } > CODE
+  .ARM.exidx : { *(.ARM.exidx*) } > CODE
+  _sidata = LOADADDR(.data);
+  .data : { _sdata = .; *(.data*) . = ALIGN(4); _edata = .; } > RAM AT > CODE
+  .bss : { _sbss = .; *(.bss*) *(COMMON) . = ALIGN(4); _ebss = .; } > RAM
+}
+"""
+
+
+def qemu_files(lib: Library) -> dict[str, str]:
+    return {"bench/bench.c": bench_c(lib), "bench/bench.h": BENCH_H, "bench/host_bench.c": HOST_BENCH_C,
+            "bench/qemu_main.c": QEMU_MAIN_C, "bench/startup.c": STARTUP_C, "bench/link.ld": LINK_LD}
+
+
+def qemu_make(lib: Library) -> str:
+    name = lib.name
+    return f"""
+# bench: the law on an emulated Cortex-M4 (qemu-system-arm -M {QEMU_MACHINE}) against the host, and its
+# instruction count per step (make -f Makefile.host bench-host bench-qemu)
+BENCH = bench/bench.c src/{name}.c src/{name}_params.c
+bench-host: $(BENCH) bench/host_bench.c
+\t$(CC) $(CFLAGS) -Ibench -o bench/host_bench bench/host_bench.c $(BENCH) -lm
+
+bench-qemu: $(BENCH) bench/qemu_main.c bench/startup.c bench/link.ld
+\t$(ARM_CC) {ARM_FLAGS} -std=c99 -Wall -Wextra -Werror -Wdouble-promotion -DN_STEPS={N_BENCH_STEPS} -Isrc -Ibench \\
+\t  -nostartfiles -T bench/link.ld -o bench/bench.elf bench/startup.c bench/qemu_main.c $(BENCH) -lm -lc -lgcc
+"""
