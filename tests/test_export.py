@@ -620,3 +620,21 @@ def test_crazyflie_law_on_an_emulated_cortex_m4(cf_app):
     print(f"Cortex-M4F (qemu {QEMU_MACHINE}): torque bits {host} = host; {per_step:.0f} instructions per step "
           f"({per_tick:.1f} per tick), {100 * share:.2f} % of the 2 ms attitude period at 168 MHz at 1 cycle each")
     assert 100 < per_step < 50_000
+
+
+@pytest.mark.skipif(not (HAVE_ARM and __import__("os").environ.get("CRAZYFLIE_BASE")),
+                    reason="set CRAZYFLIE_BASE to a Crazyflie firmware checkout to compile against its headers")
+def test_crazyflie_glue_compiles_against_the_firmware_headers(cf_app):
+    """The glue, without the host types, against the firmware's own stabilizer_types.h, controller.h
+    and power_distribution.h (the interface it is written for)."""
+    import os
+
+    src = Path(os.environ["CRAZYFLIE_BASE"]) / "src"
+    dirs = sorted({str(p) for p in src.rglob("*") if p.is_dir() and p.name in ("interface", "lighthouse", "config",
+                                                                            "controller")})
+    from so3control.export.crazyflie import ARM_FLAGS
+
+    cmd = ["arm-none-eabi-gcc", *ARM_FLAGS.split(), "-std=gnu11", "-Wall", "-Wextra", "-Werror", "-Wdouble-promotion",
+           "-Isrc", *(f"-I{d}" for d in dirs), "-c", "src/so3_cf_controller.c", "-o", "glue_fw.o"]
+    r = subprocess.run(cmd, cwd=cf_app, capture_output=True, text=True)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr
