@@ -215,7 +215,9 @@ void harness(const double *in, int n_steps, double dt, double *tau, double *dtau
         x.tau_applied_known = 1;
         if (k == 0) so3_{lib.name}_init(&s, &p, &x);
         so3_{lib.name}_step(&s, &p, &x, dt, &o);
-        for (i = 0; i < 3; ++i) {{ tau[3 * k + i] = o.tau[i]; dtau[3 * k + i] = o.dtau[i]; dhat[3 * k + i] = o.dhat[i]; }}
+        for (i = 0; i < 3; ++i) {{
+            tau[3 * k + i] = o.tau[i]; dtau[3 * k + i] = o.dtau[i]; dhat[3 * k + i] = o.dhat[i];
+        }}
     }}
 }}
 """
@@ -360,7 +362,8 @@ class Bad(Controller):
     from so3control.controllers import controller_class
 
     cls = controller_class(f"{src}:Bad")
-    with pytest.raises(TranslationError, match=r"bad_law\.py:10 in `bad_law`: the statement `while x < p\.k:` is not translatable"):
+    message = r"bad_law\.py:10 in `bad_law`: the statement `while x < p\.k:` is not translatable"
+    with pytest.raises(TranslationError, match=message):
         ec.generate(cls(J_REF), "double")
 
 
@@ -606,10 +609,10 @@ def test_crazyflie_law_on_an_emulated_cortex_m4(cf_app):
         assert r.returncode == 0 and not r.stderr.strip(), r.stderr
     host = subprocess.run(["bench/host_bench", str(N_BENCH_STEPS)], cwd=cf_app, capture_output=True, text=True,
                           check=True).stdout.split()
-    q = subprocess.run(["qemu-system-arm", "-M", QEMU_MACHINE, "-display", "none", "-monitor", "none", "-serial", "none",
-                        "-semihosting-config", "enable=on,target=native,chardev=sh0", "-chardev", "stdio,id=sh0",
-                        "-icount", "shift=0", "-kernel", "bench/bench.elf"], cwd=cf_app, capture_output=True, text=True,
-                       timeout=120, stdin=subprocess.DEVNULL)
+    q = subprocess.run(["qemu-system-arm", "-M", QEMU_MACHINE, "-display", "none", "-monitor", "none",
+                        "-serial", "none", "-semihosting-config", "enable=on,target=native,chardev=sh0",
+                        "-chardev", "stdio,id=sh0", "-icount", "shift=0", "-kernel", "bench/bench.elf"],
+                       cwd=cf_app, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
     assert q.returncode == 0, q.stderr
     words = q.stdout.split()
     assert words[:3] == host  # the torque's float bits

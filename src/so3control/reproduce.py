@@ -252,10 +252,12 @@ def _single_precision_section(sp) -> list[str]:
         ratio = fl[labels[2]][k] / fl[labels[0]][k]
         L.append(f"| {T:g} | " + " | ".join(f"{fl[label][k]:.3g}" for label in labels) + f" | {ratio:.2f} |")
     r = sp["claim1_float_floor"]
-    L += ["", f"Claim 1 with its log-linear fit stopped at {SP_FLOAT_CRITERIA.fit_floor:g} (float's round-off floor of |e_R|) "
-          f"instead of {CRITERIA.fit_floor:g} (double's): " + "; ".join(
-              f"`{p}` " + ", ".join(f"{label}: {r[p, label].value} — {'holds' if r[p, label].holds else 'does not hold'}"
-                                    for label in labels) for p in PRESETS) + "."]
+    def verdict(c):
+        return f"{c.value} — {'holds' if c.holds else 'does not hold'}"
+
+    L += ["", f"Claim 1 with its log-linear fit stopped at {SP_FLOAT_CRITERIA.fit_floor:g} (float's round-off floor "
+          f"of |e_R|) instead of {CRITERIA.fit_floor:g} (double's): " + "; ".join(
+              f"`{p}` " + ", ".join(f"{label}: {verdict(r[p, label])}" for label in labels) for p in PRESETS) + "."]
     held = {(p, label): [c.number for c in sp["claims"][p, label] if c.holds] for p in PRESETS for label in labels}
     same = all(held[p, labels[2]] == held[p, labels[0]] for p in PRESETS)
     only_1 = all(set(held[p, labels[0]]) - set(held[p, labels[2]]) <= {1}

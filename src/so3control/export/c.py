@@ -33,7 +33,7 @@ import numpy as np
 from so3control import _la
 from so3control.controllers.base import AUX_SIZE, Controller
 from so3control.exceptions import InputError
-from so3control.export.translate import LIBM_CORE, PARAMS, PTR, CPTR, REAL, T, Translator, TranslationError, arr
+from so3control.export.translate import CPTR, PARAMS, PTR, REAL, T, TranslationError, Translator, arr
 
 N_INPUT = 1 + 9 + 3 + 9 + 3 + 3 + 3 + 3  # t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied
 LAW_ARGS = (REAL, arr(9), arr(3), arr(9), arr(3), arr(3), arr(3), arr(3), CPTR, PARAMS, PTR, PTR)
@@ -95,7 +95,8 @@ def _init_law(controller):
         overridden = next((k for k in cls.__mro__ if "initial_state" in k.__dict__), Controller) is not Controller
         if overridden:
             raise TranslationError(f"controller {controller.name!r} overrides `initial_state` but has no compiled "
-                                   "`init_law`; give it `init_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, p, c)` "
+                                   "`init_law`; give it "
+                                   "`init_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, p, c)` "
                                    "(writing the initial state into c) and call it from initial_state")
     return init
 
@@ -180,7 +181,6 @@ def _la_h(tr: Translator, ctx) -> str:
 
 
 def _fields_c(tr, ctx) -> str:
-    c = ctx["controller"]
     lines = []
     for name, t in tr.params_fields.items():
         lines.append(f"    {tr.c_type(t)} {name};")
@@ -267,7 +267,7 @@ void {P}_eval(const {P}_params *params, const real_t *in, const real_t *c, real_
 
 
 def _law_c(tr, ctx) -> str:
-    P, n, ts = ctx["P"], ctx["n"], ctx["ts"]
+    P, ts = ctx["P"], ctx["ts"]
     own = "\n".join(f.text for f in tr.functions(shared=False))
     init_call = ""
     if ctx["init"] is not None:

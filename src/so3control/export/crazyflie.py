@@ -220,7 +220,7 @@ void so3_cf_input(const setpoint_t *setpoint, const sensorData_t *sensors, const
 
 
 def host_test_c(lib: Library) -> str:
-    return f"""/* host_test.c: the app on the host, against its conventions. Prints, for each case, the torque after
+    return """/* host_test.c: the app on the host, against its conventions. Prints, for each case, the torque after
  * `ticks` stabilizer ticks (1 kHz). Build: make -f Makefile.host && ./host_test CASE TICKS */
 #include <stdio.h>
 #include <stdlib.h>
@@ -229,10 +229,10 @@ def host_test_c(lib: Library) -> str:
 #include "so3_cf_host.h"
 #include "so3_cf_controller.h"
 
-float powerDistributionGetMaxThrust(void) {{ return 0.6f; }}  /* a test value [N] */
+float powerDistributionGetMaxThrust(void) { return 0.6f; }  /* a test value [N] */
 
 int main(int argc, char **argv)
-{{
+{
     setpoint_t sp;
     sensorData_t sensors;
     state_t state;
@@ -249,10 +249,10 @@ int main(int argc, char **argv)
     state.attitudeQuaternion.w = 1.0f;
     if (strcmp(which, "roll10") == 0) half = 0.5f * 10.0f * 0.017453292519943295f;  /* body rolled +10 deg */
     if (strcmp(which, "pitch10") == 0) half = 0.5f * 10.0f * 0.017453292519943295f;
-    if (strcmp(which, "roll10") == 0) {{ state.attitudeQuaternion.x = sinf(half); state.attitudeQuaternion.w = cosf(half);
-                                         state.attitude.roll = 10.0f; }}
-    if (strcmp(which, "pitch10") == 0) {{ state.attitudeQuaternion.y = sinf(half); state.attitudeQuaternion.w = cosf(half);
-                                          state.attitude.pitch = -10.0f; /* legacy: inverted */ }}
+    if (strcmp(which, "roll10") == 0) { state.attitudeQuaternion.x = sinf(half); state.attitudeQuaternion.w = cosf(half);
+                                         state.attitude.roll = 10.0f; }
+    if (strcmp(which, "pitch10") == 0) { state.attitudeQuaternion.y = sinf(half); state.attitudeQuaternion.w = cosf(half);
+                                          state.attitude.pitch = -10.0f; /* legacy: inverted */ }
     if (strcmp(which, "sp_pitch10") == 0) sp.attitude.pitch = -10.0f;  /* legacy: asks +10 deg about body y */
     if (strcmp(which, "gyro") == 0) sensors.gyro.x = 57.29577951308232f;  /* 1 rad/s about x, in deg/s */
     if (strcmp(which, "idle") == 0) sp.thrust = 500.0f;
@@ -261,14 +261,15 @@ int main(int argc, char **argv)
     printf("%s %d %.9g %.9g %.9g %.9g %d\\n", which, ticks, (double)control.thrustSi, (double)control.torque[0],
            (double)control.torque[1], (double)control.torque[2], (int)control.controlMode);
     return 0;
-}}
+}
 """
 
 
 def files(lib: Library, ctx) -> dict[str, str]:
     """The app's files (paths relative to its folder)."""
     name = lib.name
-    out = {f"src/{k}": v for k, v in lib.files.items() if k in ("so3_la.h", f"{name}.h", f"{name}.c", f"{name}_params.c")}
+    code = ("so3_la.h", f"{name}.h", f"{name}.c", f"{name}_params.c")
+    out = {f"src/{k}": v for k, v in lib.files.items() if k in code}
     out["src/so3_cf_controller.c"] = glue_c(lib)
     out["src/so3_cf_controller.h"] = glue_h(lib)
     out["src/so3_cf_host.h"] = host_h()

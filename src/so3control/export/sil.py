@@ -55,7 +55,8 @@ def _entry_c(lib: ec.Library, digest: str) -> str:
         dc[i] = ((double)next - c[i]) / dt;
     }}"""
     else:
-        update = f"    (void)dt;  /* the loop's Euler step in double is step's own */\n    for (i = 0; i < {n}; ++i) dc[i] = dcs[i];"
+        update = (f"    (void)dt;  /* the loop's Euler step in double is step's own */\n"
+                  f"    for (i = 0; i < {n}; ++i) dc[i] = dcs[i];")
     return f"""/* Software-in-the-loop entry point: doubles in, the law in real_t, doubles out. */
 #include "{lib.name}.h"
 

@@ -199,7 +199,8 @@ class Translator:
         if key in self._specs:
             fn = self._specs[key]
             if fn.ret is None:
-                raise TranslationError(f"{_where(pyfunc)}: `{pyfunc.__name__}` calls itself; recursion is not translated")
+                raise TranslationError(f"{_where(pyfunc)}: `{pyfunc.__name__}` calls itself; "
+                                       "recursion is not translated")
             return fn
         module = pyfunc.__module__
         if c_name is None:
@@ -277,7 +278,8 @@ class _Body:
             self.fail(self.node, "a signature with defaults, *args, **kwargs or keyword-only arguments")
         names = [x.arg for x in a.args]
         if len(names) != len(self.fn.argtypes):
-            raise TranslationError(f"{_where(self.py)}: called with {len(self.fn.argtypes)} arguments, takes {len(names)}")
+            raise TranslationError(f"{_where(self.py)}: called with {len(self.fn.argtypes)} arguments, "
+                                   f"takes {len(names)}")
         for n, t in zip(names, self.fn.argtypes):
             self.env[n] = t
         self.args = names
@@ -362,7 +364,8 @@ class _Body:
         ind = "    " * depth
         it = s.iter
         if (not isinstance(s.target, ast.Name) or s.orelse or not isinstance(it, ast.Call)
-                or not isinstance(it.func, ast.Name) or it.func.id != "range" or it.keywords or len(it.args) not in (1, 2)):
+                or not isinstance(it.func, ast.Name) or it.func.id != "range" or it.keywords
+                or len(it.args) not in (1, 2)):
             self.fail(s, "a `for` loop other than `for k in range(n)` / `range(a, b)`")
         bounds = [self.expr(a) for a in it.args]
         for b in bounds:
@@ -404,7 +407,8 @@ class _Body:
         if isinstance(target, ast.Subscript):
             base = self.expr(target.value)
             if base.t.kind != "ptr" or base.t.const:
-                self.fail(node, f"assigning into an element of a {base.t!r} (only the law's dc and aux arrays are written)")
+                self.fail(node, f"assigning into an element of a {base.t!r} "
+                                "(only the law's dc and aux arrays are written)")
             idx = self.index(target.slice, node)
             v = self.expr(value)
             if v.t not in (REAL, INT):
@@ -629,7 +633,8 @@ class _Body:
         if py is None and getattr(obj, "_so3control_jit", False):
             py = obj
         if py is None:
-            self.fail(node, f"the call of `{ast.unparse(func)}` (not a compiled function: decorate it with so3control.jit)")
+            self.fail(node, f"the call of `{ast.unparse(func)}` "
+                            "(not a compiled function: decorate it with so3control.jit)")
         argtypes = [a.t for a in args]
         fn = self.tr.function(py, argtypes)
         if fn.ret.kind == "void" and not statement:
