@@ -444,6 +444,9 @@ def test_sil_bad_input_names_the_field():
     ctrl = c_controller(scen.controller, "float", 2e-3)
     with pytest.raises(InputError, match=r"built for a control period of 0.002 s, and this run samples at 0.001 s"):
         simulate(ctrl, scen.reference, J=scen.J, dt=1e-4, duration=0.1, control="sampled", control_rate=1000.0)
+    ctrl.reset(0.0)
+    with pytest.raises(InputError, match=r"`dt` must be the control period the C law was built for, 0.002 s"):
+        ctrl.update(0.0, np.eye(3), np.zeros(3), dt=1e-3)
 
 
 def test_reproduce_single_precision_section():

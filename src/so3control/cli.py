@@ -9,8 +9,9 @@
     so3control flights                    list the built-in RotorPy flights (`show NAME` prints one)
     so3control fly FLIGHT --out DIR       fly RotorPy's quadrotor (--compare: SE3 and every listed law)
     so3control tune SPEC --out DIR        tune a controller's gains (resumable; --trials, --workers, --scheduler)
-    so3control export SCENARIO --target c --out DIR [--precision float|double]
+    so3control export SCENARIO --target c|crazyflie --out DIR [--precision float|double]
                                           the scenario's controller as a C99 library (README, Makefile)
+                                          or a Crazyflie out-of-tree controller app
 
 Known errors (bad input) print one line and exit 2; a diverged simulation exits 1 after writing
 what it computed; anything else keeps its traceback.

@@ -203,9 +203,16 @@ def c_controller(controller: Controller, precision: str = "double", control_peri
     key = (cls, module.__name__)
     sub = _CLASSES.get(key)
     if sub is None:
+        def update(self, t, R, Omega, dt=None, reference=None, tau_applied=None, **ref):
+            """``Controller.update`` at the period the C law was built for (``control_period``)."""
+            if dt is None or abs(float(dt) - self.control_period) > 1e-9 * self.control_period:
+                raise InputError(f"`dt` must be the control period the C law was built for, "
+                                 f"{self.control_period:g} s, got {dt!r}; build it for your rate with c_controller")
+            return cls.update(self, t, R, Omega, dt=dt, reference=reference, tau_applied=tau_applied, **ref)
+
         sub = type(f"C{cls.__name__}", (cls,), {
             "law": module.law, "implementation": "c", "precision": precision, "control_period": float(control_period),
-            "__module__": cls.__module__,
+            "update": update, "__module__": cls.__module__,
             "__doc__": f"{cls.__name__} with its law compiled from the exported C ({precision}).",
         })
         _CLASSES[key] = sub
