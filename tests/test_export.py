@@ -644,3 +644,50 @@ def test_crazyflie_glue_compiles_against_the_firmware_headers(cf_app):
            "-Isrc", *(f"-I{d}" for d in dirs), "-c", "src/so3_cf_controller.c", "-o", "glue_fw.o"]
     r = subprocess.run(cmd, cwd=cf_app, capture_output=True, text=True)
     assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+
+
+def test_c_names_and_numbers_of_a_users_law(tmp_path):
+    """Locals named like C keywords or libm functions are renamed, and a name bound to an integer
+    that later takes a real stays real (no truncation): the double build equals the Python."""
+    src = tmp_path / "names_law.py"
+    src.write_text('''
+import dataclasses
+import math
+from so3control import jit, la
+from so3control.controllers import Controller, Gains
+
+
+@jit
+def names_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
+    default = 0
+    default = default + 0.5 * p.k
+    pow = Omega[0] ** 2 + abs(Omega[1]) ** 1.5
+    so3_x = math.sqrt(pow + 1.0)
+    a, b = (default, so3_x)
+    return la.scale(-p.k, (a * Omega[0], b * Omega[1], pow))
+
+
+@dataclasses.dataclass(frozen=True)
+class NamesGains(Gains):
+    k: float = 1.3
+
+
+class Names(Controller):
+    name = "names"
+    law = names_law
+    GainsType = NamesGains
+    PRESETS = {"default": {}}
+''')
+    from so3control.controllers import controller_class
+
+    cls = controller_class(f"{src}:Names")
+    ctrl = cls(J_REF)
+    lib = ec.generate(ctrl, "double")
+    assert "real_t default_ = 0;" in lib.files["names.c"] and "real_t pow_ =" in lib.files["names.c"]
+    claw = build.CLaw(build.compile_shared(lib, tmp_path / "build"), lib, len(ec.params_array(ctrl)))
+    claw.set_params(ec.params_array(ctrl))
+    inp = np.concatenate([[0.0], np.eye(3).ravel(), [0.3, -0.7, 0.2], np.eye(3).ravel(), np.zeros(12)])
+    tau_c, _, _ = claw.eval(inp, np.zeros(0))
+    tau = cls.law(0.0, _T(inp[1:10]), _T(inp[10:13]), _T(inp[13:22]), (0.0,) * 3, (0.0,) * 3, (0.0,) * 3,
+                  (0.0,) * 3, np.zeros(0), ctrl.params, np.zeros(1), np.full(AUX_SIZE, np.nan))
+    assert np.array_equal(tau_c, np.array(tau)) and tau[0] != 0.0

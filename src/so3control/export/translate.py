@@ -34,6 +34,19 @@ from dataclasses import dataclass
 from so3control.exceptions import InputError
 
 
+C_RESERVED = frozenset("""auto break case char const continue default do double else enum extern float for goto if
+inline int long register restrict return short signed sizeof static struct switch typedef union unsigned void
+volatile while _Bool _Complex _Imaginary real_t NAN INFINITY main""".split()) | frozenset(
+    name for pair in (("sqrt", "sqrtf"), ("pow", "powf"), ("fabs", "fabsf"), ("copysign", "copysignf"),
+                      ("atan2", "atan2f"), ("sin", "sinf"), ("cos", "cosf")) for name in pair)
+
+
+def c_ident(name: str) -> str:
+    """The C name of a Python local: itself, or with '_' appended where it would clash with a C
+    keyword, a libm function or a generated name (so3_...)."""
+    return f"{name}_" if name in C_RESERVED or name.startswith("so3_") else name
+
+
 class TranslationError(InputError):
     """A construct of a law that the C translator does not handle (named, with where it is)."""
 
@@ -266,6 +279,7 @@ class _Body:
         self.env: dict[str, T] = {}
         self.declared_top: dict[str, T] = {}  # hoisted (first assigned inside a block)
         self.tmp = 0
+        self.internal: set[str] = set()  # the translator's own temporaries
         self.returns: list[T] = []
 
     def fail(self, node, what: str):
@@ -294,10 +308,11 @@ class _Body:
         self.fn.ret = ret if ret is not None else VOID
         ret = self.fn.ret
         tr = self.tr
-        params = ", ".join(f"{tr.c_type(t)}{'' if tr.c_type(t).endswith('*') else ' '}{n}"
+        params = ", ".join(f"{tr.c_type(t)}{'' if tr.c_type(t).endswith('*') else ' '}{c_ident(n)}"
                            for n, t in zip(names, self.fn.argtypes))
-        decls = [f"    {tr.c_type(t)} {n} = {tr.zero(t)};" for n, t in self.declared_top.items()]
-        unused = [f"    (void){n};" for n in names if not self._uses(n)]
+        decls = [f"    {tr.c_type(t)} {n if n in self.internal else c_ident(n)} = {tr.zero(t)};"
+                 for n, t in self.declared_top.items()]
+        unused = [f"    (void){c_ident(n)};" for n in names if not self._uses(n)]
         storage = "static inline" if self.fn.shared else "static"
         doc = (ast.get_docstring(self.node) or "").strip().splitlines()
         summary = (": " + doc[0].replace("*/", "* /").replace("/*", "/ *")) if doc else ""
@@ -378,7 +393,8 @@ class _Body:
         fresh = k not in self.env
         self.env[k] = INT
         body = self.block(s.body, depth + 1)
-        head = f"{ind}for ({'int ' if fresh else ''}{k} = {lo}; {k} < {hi}; ++{k}) {{"
+        ck = c_ident(k)
+        head = f"{ind}for ({'int ' if fresh else ''}{ck} = {lo}; {ck} < {hi}; ++{ck}) {{"
         if fresh:
             del self.env[k]
         return [head, *body, f"{ind}}}"]
@@ -393,7 +409,8 @@ class _Body:
             if v.t.kind not in ("a", "t") or v.t.n != len(target.elts):
                 self.fail(node, f"unpacking {len(target.elts)} names from a {v.t!r}")
             self.tmp += 1
-            tmp = f"tmp_{self.tmp}"
+            tmp = f"so3_tmp_{self.tmp}"  # (a Python name so3_... is renamed: no clash)
+            self.internal.add(tmp)
             lines = [f"{ind}{self.tr.c_type(v.t)} {tmp} = {v.c};"] if top else []
             if not top:  # a temporary inside a block: declare it at the top
                 self.declared_top[tmp] = v.t
@@ -417,13 +434,14 @@ class _Body:
         self.fail(node, f"assigning to `{ast.unparse(target)}`")
 
     def _bind(self, name, v: _Val, ind, top, node):
-        t = REAL if v.t == INT and name in self.env and self.env[name] == REAL else v.t
-        if v.t == INT and name not in self.env:
-            t = INT
+        cn = c_ident(name)
+        # a number bound to a name is a real (as numba unifies `n = 0` with a later `n = n + 0.5`);
+        # only loop variables are integers
+        t = REAL if v.t == INT and not (name in self.env and self.env[name] == INT) else v.t
         if t.kind in ("ptr", "params"):
             if name not in self.env and top:
                 self.env[name] = t
-                return f"{ind}{self.tr.c_type(t)}{name} = {v.c};"
+                return f"{ind}{self.tr.c_type(t)}{cn} = {v.c};"
             self.fail(node, f"rebinding `{name}` to an array")
         if name in self.env:
             if name in self.args and self.env[name] != t:
@@ -433,12 +451,12 @@ class _Body:
                     t = self.env[name]
                 else:
                     self.fail(node, f"`{name}` is a {self.env[name]!r} and then a {t!r}; use a new name")
-            return f"{ind}{name} = {v.c};"
+            return f"{ind}{cn} = {v.c};"
         self.env[name] = t
         if top:
-            return f"{ind}{self.tr.c_type(t)} {name} = {v.c};"
+            return f"{ind}{self.tr.c_type(t)} {cn} = {v.c};"
         self.declared_top[name] = t
-        return f"{ind}{name} = {v.c};"
+        return f"{ind}{cn} = {v.c};"
 
     # -- expressions ------------------------------------------------------------------------
 
@@ -470,7 +488,7 @@ class _Body:
             self.fail(node, f"the constant {x!r}")
         if isinstance(node, ast.Name):
             if node.id in self.env:
-                return _Val(node.id, self.env[node.id])
+                return _Val(c_ident(node.id), self.env[node.id])
             return self.global_value(node, self.resolve(node))
         if isinstance(node, ast.Attribute):
             base = node.value
