@@ -594,7 +594,7 @@ def test_crazyflie_builds_for_cortex_m4f_without_double(cf_app):
           f"along {' -> '.join(rep['stack_path'])} (+ {', '.join(rep['not_counted'])})")
     assert rep["aeabi_d"] == []  # no software double precision
     assert set(rep["not_counted"]) <= {"sqrtf", "powf", "sinf", "cosf", "memset", "powerDistributionGetMaxThrust"}
-    assert rep["stack_bytes"] < 1800  # the firmware's stabilizer task stack: 3 × 150 words
+    assert rep["stack_bytes"] < 1200  # measured 832; the firmware's stabilizer task stack is 3 × 150 words = 1.8 kB
 
 
 HAVE_QEMU = shutil.which("qemu-system-arm") is not None

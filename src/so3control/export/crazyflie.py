@@ -357,9 +357,9 @@ with `-fstack-usage -fcallgraph-info=su`: `arm/*.su`, `arm/*.ci`); the objects c
 double-precision helper (`__aeabi_d*`). `make -f Makefile.host bench-qemu bench-host` runs the law on
 an emulated Cortex-M4 (`qemu-system-arm -M {QEMU_MACHINE} -icount shift=0`, semihosting) and on the
 host, to compare the torque bit for bit and count instructions per step (`tests/test_export.py`).
-The deepest stack of one call (the out-of-tree controller, `step`, the law) is about 1.5 kB
-(without libm's frames), against the firmware's stabilizer task stack of 3 × 150 words = 1.8 kB:
-measure your build (`arm/*.su`) and leave margin.
+The deepest stack of one call (the out-of-tree controller, then `step` with the whole law inlined,
+`SO3_FLATTEN`) is about 0.8 kB for the paper's law (without libm's frames), in the firmware's
+stabilizer task whose stack is 3 × 150 words = 1.8 kB: measure your build (`arm/*.su`).
 """
 
 
