@@ -182,11 +182,16 @@ def cmd_export(args) -> int:
 
     out = writable_out(args.out)
     scen = sc.load(args.scenario)
-    written = export(scen, out, target=args.target, precision=args.precision)
+    precision = args.precision or ("float" if args.target == "crazyflie" else "double")
+    written = export(scen, out, target=args.target, precision=precision)
     c = scen.controller
-    print(f"exported {c.name} ({c.preset}) of {scen.name} as C99, {args.precision}: "
-          f"{', '.join(p.name for p in written)}")
-    print(f"wrote {out}/; build with `make -C {out}` (see {out}/README.md)")
+    print(f"exported {c.name} ({c.preset}) of {scen.name} as C99, {precision}: "
+          f"{', '.join(str(p.relative_to(out)) for p in written)}")
+    if args.target == "crazyflie":
+        print(f"wrote {out}/; build with `make -C {out} CRAZYFLIE_BASE=/path/to/crazyflie-firmware`, test on the host "
+              f"with `make -C {out} -f Makefile.host host_test` (see {out}/README.md)")
+    else:
+        print(f"wrote {out}/; build with `make -C {out}` (see {out}/README.md)")
     return 0
 
 
@@ -302,8 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--target", choices=("c", "crazyflie"), default="c",
                    help="c: a C99 library; crazyflie: an out-of-tree controller app for its firmware (float)")
     s.add_argument("--out", required=True, help="output directory")
-    s.add_argument("--precision", choices=("float", "double"), default="double",
-                   help="real type of the C code (default double; float for a flight controller's FPU)")
+    s.add_argument("--precision", choices=("float", "double"),
+                   help="real type of the C code (default: double for c, float for crazyflie)")
     s.set_defaults(func=cmd_export)
     return p
 

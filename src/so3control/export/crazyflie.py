@@ -280,8 +280,9 @@ def files(lib: Library, ctx) -> dict[str, str]:
     out["Makefile"] = f"""# The out-of-tree controller `{name}` for the Crazyflie: built by the firmware's own build system.
 # CRAZYFLIE_BASE: your checkout of the Crazyflie firmware.
 CRAZYFLIE_BASE ?= ../crazyflie-firmware
-OOT_CONFIG := $(PWD)/app-config
-EXTRA_CFLAGS += -I$(PWD)/src
+OOT := $(CURDIR)
+OOT_CONFIG := $(CURDIR)/app-config
+EXTRA_CFLAGS += -I$(CURDIR)/src
 include $(CRAZYFLIE_BASE)/tools/make/oot.mk
 """
     out["Makefile.host"] = f"""# The app on the host (its conventions, tests) and for the Cortex-M4F without the firmware (size, stack).
