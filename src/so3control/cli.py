@@ -9,6 +9,9 @@
     so3control flights                    list the built-in RotorPy flights (`show NAME` prints one)
     so3control fly FLIGHT --out DIR       fly RotorPy's quadrotor (--compare: SE3 and every listed law)
     so3control tune SPEC --out DIR        tune a controller's gains (resumable; --trials, --workers, --scheduler)
+    so3control export SCENARIO --target c|crazyflie --out DIR [--precision float|double]
+                                          the scenario's controller as a C99 library (README, Makefile)
+                                          or a Crazyflie out-of-tree controller app
 
 Exit codes: 0 done; 1 a simulation diverged (what it computed is written); 2 bad input (one line,
 before any work); 3 a file could not be read or written (out of space, permissions: one line, no
@@ -180,6 +183,25 @@ def cmd_compare(args) -> int:
     return EXIT_DIVERGED if bad else 0
 
 
+def cmd_export(args) -> int:
+    from so3control import scenario as sc
+    from so3control.export import export
+
+    out = writable_out(args.out)
+    scen = sc.load(args.scenario)
+    precision = args.precision or ("float" if args.target == "crazyflie" else "double")
+    written = export(scen, out, target=args.target, precision=precision)
+    c = scen.controller
+    print(f"exported {c.name} ({c.preset}) of {scen.name} as C99, {precision}: "
+          f"{', '.join(str(p.relative_to(out)) for p in written)}")
+    if args.target == "crazyflie":
+        print(f"wrote {out}/; build with `make -C {out} CRAZYFLIE_BASE=/path/to/crazyflie-firmware`, test on the host "
+              f"with `make -C {out} -f Makefile.host host_test` (see {out}/README.md)")
+    else:
+        print(f"wrote {out}/; build with `make -C {out}` (see {out}/README.md)")
+    return 0
+
+
 # -- RotorPy flights (so3control.flight) --------------------------------------------------------
 
 
@@ -288,6 +310,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scheduler", metavar="ADDRESS", help="evaluate the candidates on this Dask scheduler")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.set_defaults(func=cmd_tune)
+
+    s = sub.add_parser("export", help="write a scenario's controller as a C99 library (README, Makefile)")
+    s.add_argument("scenario", help="a .toml file or a built-in name (see `so3control scenarios`)")
+    s.add_argument("--target", choices=("c", "crazyflie"), default="c",
+                   help="c: a C99 library; crazyflie: an out-of-tree controller app for its firmware (float)")
+    s.add_argument("--out", required=True, help="output directory")
+    s.add_argument("--precision", choices=("float", "double"),
+                   help="real type of the C code (default: double for c, float for crazyflie)")
+    s.set_defaults(func=cmd_export)
     return p
 
 

@@ -10,14 +10,17 @@ A suite file (TOML):
     preset = "levant"
     gains = { k_aw = 50.0 }         # optional overrides of the defaults
     only = ["saturation_mismatch"]  # optional: run on these scenarios only
+    implementation = "c"            # optional: the law exported to C, in the loop (sampled scenarios)
+    precision = "float"             # optional, with implementation = "c": its real type
     [[scenario]]                    # one table per scenario
     name = "paper"                  # a built-in scenario or a .toml path (relative to the suite)
     label = "paper"                 # optional
     overrides = { "simulation.duration" = 12.0 }   # optional dotted overrides
 
 Each scenario keeps its own plant, reference, disturbance, sensors, actuators, integrator and
-control mode, and its controller section's J or J_scale (model mismatch); only the controller's
-type, preset and gains change. ``run_suite`` writes ``results.csv`` (one row per controller ×
+control mode, and its controller section's J or J_scale (model mismatch) and implementation and
+precision (the law exported to C, unless the suite's controller says otherwise); only the
+controller's type, preset and gains change. ``run_suite`` writes ``results.csv`` (one row per controller ×
 scenario), ``report.md`` (a table per scenario, the best value of each column in bold) and overlay
 plots per scenario.
 """
@@ -42,7 +45,7 @@ from so3control.exceptions import InputError, check_keys
 from so3control.progress import Progress
 
 SUITE_KEYS = {"name", "description", "controller", "scenario"}
-CONTROLLER_KEYS = {"label", "type", "preset", "gains", "only"}
+CONTROLLER_KEYS = {"label", "type", "preset", "gains", "only", "implementation", "precision"}
 SCENARIO_KEYS = {"name", "label", "overrides"}
 
 # (column, unit, description); every metric is better when smaller
@@ -66,6 +69,8 @@ class ControllerSpec:
     preset: str | None = None
     gains: dict = field(default_factory=dict)
     only: tuple[str, ...] | None = None
+    implementation: str | None = None  # "python" | "c" (``scenario``'s controller.implementation)
+    precision: str | None = None
 
 
 @dataclass
@@ -103,7 +108,8 @@ def suite_from_dict(raw: dict, base_dir: Path, source: str) -> Suite:
         label = c.get("label") or "/".join(x for x in (c["type"], c.get("preset")) if x)
         only = c.get("only")
         specs.append(ControllerSpec(label, c["type"], c.get("preset"), dict(c.get("gains", {})),
-                                    tuple(only) if only is not None else None))
+                                    tuple(only) if only is not None else None, c.get("implementation"),
+                                    c.get("precision")))
     labels = [s.label for s in specs]
     if len(set(labels)) != len(labels):
         raise InputError(f"controller labels must be unique, got {labels}; set `label` on each")
@@ -151,12 +157,18 @@ def load_suite(path_or_name) -> Suite:
 
 def with_controller(scen: sc.Scenario, c: ControllerSpec) -> sc.Scenario:
     raw = dict(scen.raw)
-    ctrl = {k: v for k, v in raw.get("controller", {}).items() if k in ("J", "J_scale")}
+    # the scenario's model (J, J_scale) and how its law runs (implementation, precision) stay
+    ctrl = {k: v for k, v in raw.get("controller", {}).items() if k in ("J", "J_scale", "implementation", "precision")}
+    if getattr(c, "implementation", None) is not None:
+        ctrl.pop("precision", None)  # the spec says how its law runs
     ctrl["type"] = c.type
     if c.preset:
         ctrl["preset"] = c.preset
     if c.gains:
         ctrl["gains"] = dict(c.gains)
+    for key in ("implementation", "precision"):
+        if getattr(c, key, None) is not None:
+            ctrl[key] = getattr(c, key)
     raw["controller"] = ctrl
     return sc.from_dict(raw, source=f"{scen.name} × {c.label}")
 
