@@ -304,6 +304,16 @@ class SO3AttitudeControl(SE3Control):
         self.difference = FilteredDifference(filter_tau if filter_tau == 0 else positive("filter_tau", filter_tau))
         self.reset()
 
+    @classmethod
+    def from_file(cls, quad_params, path, label: str | None = None, **kwargs) -> SO3AttitudeControl:
+        """The adapter flying the controller of a file's ``[controller]`` table: a scenario, a tune's
+        ``best.toml`` or its folder (``label`` picks one of several), a suite; its gains are stated for
+        the paper's body and carried to this vehicle's J by the normalisation. ``kwargs``: as ``__init__``."""
+        from so3control.controllers import controller_table
+
+        t = controller_table(path, label)
+        return cls(quad_params, t["type"], t["preset"], gains=t["gains"], **kwargs)
+
     def reset(self) -> None:
         """Forget the previous flight (RotorPy reuses controller objects between runs)."""
         self._t_last = None

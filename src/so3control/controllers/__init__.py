@@ -22,6 +22,7 @@ from so3control.controllers.open_loop import OpenLoop
 from so3control.controllers.px4_cascade import PX4Cascade
 from so3control.controllers.sliding_mode import SlidingMode
 from so3control.controllers.super_twisting import SuperTwisting
+from so3control.controllers.from_file import controller_from_file, controller_table
 from so3control.exceptions import InputError, suggest
 
 
@@ -65,6 +66,6 @@ def make_controller(name, J, preset: str | None = None, **gains) -> Controller:
 
 __all__ = [
     "CONTROLLERS", "Controller", "ContinuousSMC", "ESOGeometric", "EstimatorPD", "Gains", "GeometricPD", "GeometricPID",
-    "INDI", "OpenLoop", "PX4Cascade", "SlidingMode", "SlidingOnly", "SuperTwisting", "controller_class",
+    "INDI", "controller_from_file", "controller_table", "OpenLoop", "PX4Cascade", "SlidingMode", "SlidingOnly", "SuperTwisting", "controller_class",
     "make_controller",
 ]  # fmt: skip
