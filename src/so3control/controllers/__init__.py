@@ -15,6 +15,7 @@ from so3control.controllers.ablation_sliding_only import SlidingOnly
 from so3control.controllers.base import Controller, Gains
 from so3control.controllers.continuous_smc import ContinuousSMC
 from so3control.controllers.eso_geometric import ESOGeometric
+from so3control.controllers.from_file import controller_from_file, controller_table
 from so3control.controllers.geometric_pd import GeometricPD
 from so3control.controllers.geometric_pid import GeometricPID
 from so3control.controllers.indi import INDI
@@ -22,7 +23,6 @@ from so3control.controllers.open_loop import OpenLoop
 from so3control.controllers.px4_cascade import PX4Cascade
 from so3control.controllers.sliding_mode import SlidingMode
 from so3control.controllers.super_twisting import SuperTwisting
-from so3control.controllers.from_file import controller_from_file, controller_table
 from so3control.exceptions import InputError, suggest
 
 
