@@ -65,7 +65,7 @@ def make_controller(name, J, preset: str | None = None, **gains) -> Controller:
 
 
 __all__ = [
-    "CONTROLLERS", "Controller", "ContinuousSMC", "ESOGeometric", "EstimatorPD", "Gains", "GeometricPD", "GeometricPID",
-    "INDI", "controller_from_file", "controller_table", "OpenLoop", "PX4Cascade", "SlidingMode", "SlidingOnly", "SuperTwisting", "controller_class",
-    "make_controller",
+    "CONTROLLERS", "Controller", "ContinuousSMC", "ESOGeometric", "EstimatorPD", "Gains", "GeometricPD",
+    "GeometricPID", "INDI", "OpenLoop", "PX4Cascade", "SlidingMode", "SlidingOnly", "SuperTwisting",
+    "controller_class", "controller_from_file", "controller_table", "make_controller",
 ]  # fmt: skip
