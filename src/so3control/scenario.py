@@ -10,6 +10,9 @@ Sections and keys (SI units; angles in degrees only where the key says ``_deg``)
                   type = "euler_zyx": offset_deg, rate_deg_s (yaw, pitch, roll), and
                   [[reference.terms]] axis = "yaw"|"pitch"|"roll", amplitude_deg, frequency_hz, phase_deg
     [[disturbance]] type = "constant": value [N·m] (number or 3), onset [s]
+                  (in [[disturbance]], [reference] and [actuators], type = "module:Class" or
+                  "file.py:Class" names a user's component: a subclass of the slot's base class,
+                  the table's other keys its constructor's arguments; ``_component``)
                   type = "sinusoid": amplitude [N·m], frequency_hz > 0, phase_deg (numbers or 3), onset [s]
                   type = "ramp": slope [N·m/s], onset [s], duration [s] (then held)
                   type = "impulse": impulse [N·m·s], onset [s], width [s]
@@ -66,12 +69,14 @@ import tomli_w
 
 from so3control import _files
 from so3control import disturbances as dist
-from so3control.actuators import IdealActuator, QuadXMixer, TorqueSaturation
+from so3control._component import build as build_component
+from so3control._component import is_user_type
+from so3control.actuators import Actuator, IdealActuator, QuadXMixer, TorqueSaturation
 from so3control.controllers import Controller, controller_class
 from so3control.controllers.base import J_REF
 from so3control.exceptions import InputError, check_keys, finite_array, positive, rotation_matrix, spd_matrix, suggest
 from so3control.monitor import Tolerances
-from so3control.references import ConstantAttitude, EulerZYXProfile, SineTerm
+from so3control.references import ConstantAttitude, EulerZYXProfile, Reference, SineTerm
 from so3control.sensors import Sensors
 from so3control.settings import Settings
 from so3control.simulator import run_budget, simulate
@@ -134,6 +139,7 @@ BOOL_KEYS = {"project"}
 WHOLE_KEYS = {"seed", "delay_periods"}
 TABLE_KEYS = {"plant", "initial", "reference", "controller", "simulation", "sensors", "actuators", "gains", "proof"}
 TABLE_ARRAY_KEYS = {"disturbance", "terms"}
+USER_SLOTS = {"disturbance", "reference", "actuators"}  # tables whose type may be a user's 'module:Class'
 
 
 @dataclass(frozen=True)
@@ -390,6 +396,8 @@ def _check_types(node, where: str, key: str | None) -> None:
     if key is None or key in TABLE_KEYS:
         if not isinstance(node, dict):
             raise InputError(f"`{where}` must be a table ([{where}]), got {_describe(node)}")
+        if key in USER_SLOTS and is_user_type(node.get("type")):
+            return  # a user's component owns its keys (``_component``)
         for k, v in node.items():
             _check_types(v, f"{where}.{k}" if where else k, k)
         return
@@ -397,6 +405,8 @@ def _check_types(node, where: str, key: str | None) -> None:
         if not isinstance(node, list) or not all(isinstance(x, dict) for x in node):
             raise InputError(f"`{where}` must be tables ([[{where}]]), got {_describe(node)}")
         for i, item in enumerate(node):
+            if key in USER_SLOTS and is_user_type(item.get("type")):
+                continue
             for k, v in item.items():
                 _check_types(v, f"{where}[{i}].{k}", k)
         return
@@ -499,6 +509,8 @@ def _attitude(where: str, sec: dict, default_identity: bool) -> np.ndarray:
 
 def _reference(sec: dict):
     kind = sec.get("type", "constant")
+    if is_user_type(kind):
+        return build_component(kind, sec, Reference, "reference")
     if kind not in REFERENCE_KEYS:
         raise InputError(f"unknown `reference.type` {kind!r}" + suggest(kind, REFERENCE_KEYS))
     check_keys("reference.", sec, REFERENCE_KEYS[kind])
@@ -526,6 +538,9 @@ def parse_disturbances(items) -> tuple:
     for i, sec in enumerate(items):
         where = f"disturbance[{i}]"
         kind = sec.get("type")
+        if is_user_type(kind):
+            out.append(build_component(kind, sec, dist.Disturbance, where))
+            continue
         if kind not in DISTURBANCE_KEYS:
             raise InputError(f"`{where}.type` is {kind!r}" + suggest(kind, DISTURBANCE_KEYS))
         check_keys(f"{where}.", sec, DISTURBANCE_KEYS[kind])
@@ -646,6 +661,8 @@ def _implementation(csec: dict, controller: Controller, settings: Settings) -> C
 
 def _actuator(sec: dict):
     kind = sec.get("type", "ideal")
+    if is_user_type(kind):
+        return build_component(kind, sec, Actuator, "actuators")
     if kind not in ACTUATOR_KEYS:
         raise InputError(f"unknown `actuators.type` {kind!r}" + suggest(kind, ACTUATOR_KEYS))
     check_keys("actuators.", sec, ACTUATOR_KEYS[kind])

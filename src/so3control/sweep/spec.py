@@ -21,6 +21,7 @@ import numpy as np
 
 from so3control import _files
 from so3control import scenario as sc
+from so3control._component import is_user_type
 from so3control.exceptions import InputError, check_keys, suggest
 from so3control.simulator import METRIC_NAMES
 from so3control.sweep import sampling
@@ -317,17 +318,26 @@ def _scalar_keys(base: sc.Scenario) -> list[str]:
     for section, allowed in sc.SECTION_KEYS.items():
         keys += [f"{section}.{k}" for k in sorted(allowed) if k not in skip.get(section, ())]
     keys += [f"controller.gains.{f}" for f in base.controller.GainsType.__dataclass_fields__]
+    def own(prefix: str, table: dict) -> list[str]:  # a user's component: its table's numeric keys
+        return [f"{prefix}.{k}" for k, v in sorted(table.items())
+                if k != "type" and isinstance(v, (int, float)) and not isinstance(v, bool)]
+
     for i, d in enumerate(base.raw.get("disturbance", [])):
+        if is_user_type(d.get("type")):
+            keys += own(f"disturbance.{i}", d)
+            continue
         keys += [f"disturbance.{i}.{k}" for k in sorted(sc.DISTURBANCE_KEYS.get(d.get("type"), ())) if k != "type"]
     ref = base.raw.get("reference", {})
     kind = ref.get("type", "constant")
-    keys += [f"reference.{k}" for k in sorted(sc.REFERENCE_KEYS.get(kind, ()))
-             if k not in ("type", "terms", "project", *ATTITUDE_KEYS)]
+    keys += own("reference", ref) if is_user_type(kind) else [
+        f"reference.{k}" for k in sorted(sc.REFERENCE_KEYS.get(kind, ())) if k not in ("type", "terms", "project",
+                                                                                       *ATTITUDE_KEYS)]
     for i, _ in enumerate(ref.get("terms", [])):
         keys += [f"reference.terms.{i}.{k}" for k in ("amplitude_deg", "frequency_hz", "phase_deg")]
     act = base.raw.get("actuators", {})
     act_keys = sc.ACTUATOR_KEYS.get(act.get("type", "ideal"), ())
-    keys += [f"actuators.{k}" for k in sorted(act_keys) if k != "type"]
+    keys += own("actuators", act) if is_user_type(act.get("type")) else [
+        f"actuators.{k}" for k in sorted(act_keys) if k != "type"]
     return keys
 
 

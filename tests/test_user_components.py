@@ -1,0 +1,156 @@
+"""Every slot as open as the controllers: a user's disturbance, reference and actuator named in a
+scenario file (`type = "file.py:Class"`), checked to subclass the slot's base, built from the
+table's keys, compiled into the loop, and reachable by sweeps over their own keys."""
+
+import os
+import textwrap
+
+import numpy as np
+import pytest
+
+from so3control import scenario as sc
+from so3control.exceptions import InputError
+
+PARTS = '''
+import math
+import numpy as np
+import so3control
+from so3control.actuators import Actuator
+from so3control.disturbances import Disturbance
+from so3control.references import Reference
+
+
+@so3control.jit
+def wobble_law(t, R, Omega, p):
+    if t < p[0]:
+        return (0.0, 0.0, 0.0)
+    v = p[1] * math.sin(2.0 * math.pi * p[2] * t)
+    return (v, v, v)
+
+
+class Wobble(Disturbance):
+    """The paper's disturbance, written as a user would: amplitude [N·m] on every axis."""
+    law = wobble_law
+
+    def __init__(self, amplitude, frequency_hz, onset=0.0):
+        self.amplitude, self.frequency, self.onset = float(amplitude), float(frequency_hz), float(onset)
+
+    def params(self):
+        return (self.onset, self.amplitude, self.frequency)
+
+
+@so3control.jit
+def weak_applied(tau_cmd, x, i, p):
+    return (p * tau_cmd[0], p * tau_cmd[1], p * tau_cmd[2])
+
+
+@so3control.jit
+def no_rates(tau_cmd, x, dx, i, p):
+    return
+
+
+class Weak(Actuator):
+    """Every rotor gives a fraction `efficiency` of the torque asked of it."""
+    applied_law = weak_applied
+    rates_law = no_rates
+
+    def __init__(self, efficiency):
+        self.efficiency = float(efficiency)
+
+    def params(self):
+        return self.efficiency
+
+
+@so3control.jit
+def spin_law(t, p):
+    c, s = math.cos(p * t), math.sin(p * t)
+    return (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0), (0.0, 0.0, p), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+
+
+class Spin(Reference):
+    """R_d turning about z at `rate` [rad/s]."""
+    law = spin_law
+
+    def __init__(self, rate):
+        self.rate = float(rate)
+
+    def params(self):
+        return self.rate
+
+
+class NotOne:
+    def __init__(self, **kw):
+        pass
+'''
+
+
+@pytest.fixture(scope="module")
+def parts(tmp_path_factory):
+    """One file for the module: a user's module is imported once, by its name."""
+    path = tmp_path_factory.mktemp("user") / "my_user_parts.py"
+    path.write_text(PARTS)
+    return str(path)
+
+
+def paper(**over):
+    return sc.load("paper").with_overrides({"controller.preset": "levant", **over})
+
+
+def test_a_users_disturbance_from_a_file_is_the_builtin_one_it_mirrors(parts, quiet):
+    mine = paper(disturbance=[{"type": f"{parts}:Wobble", "amplitude": 0.1, "frequency_hz": 0.5, "onset": 10.0}])
+    a, b = mine.run(duration=12.0), paper().run(duration=12.0)
+    assert a.success and b.success
+    assert a.loop_metrics["peak_error_after_onset_deg"] == pytest.approx(b.loop_metrics["peak_error_after_onset_deg"],
+                                                                         rel=1e-6)
+    np.testing.assert_allclose(a.d, b.d, atol=1e-12)
+    assert sc.loads(mine.to_toml()) == mine  # the spec round-trips with the user's keys
+
+
+def test_a_users_actuator_and_reference_from_a_file(parts, quiet):
+    s = paper(actuators={"type": f"{parts}:Weak", "efficiency": 0.8},
+              reference={"type": f"{parts}:Spin", "rate": 0.5}, disturbance=[])
+    r = s.run(duration=3.0)
+    assert r.success
+    np.testing.assert_allclose(r.tau_applied, 0.8 * r.tau, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(r.column("Omegad_z"), 0.5)
+    assert r.loop_metrics["final_error_deg"] < 1.0  # the law tracks the turning R_d despite the weak rotors
+
+
+@pytest.mark.parametrize("table, message", [
+    ({"type": "{p}:Wobble", "amplitude": 0.1, "frequncy_hz": 0.5}, "did you mean 'frequency_hz'"),
+    ({"type": "{p}:Wobble", "amplitude": 0.1}, "needs `frequency_hz`"),
+    ({"type": "{p}:NotOne"}, "not a subclass of so3control.disturbances.Disturbance"),
+    ({"type": "os:system", "command": "true"}, "not a subclass"),
+    ({"type": "{p}:Spin", "rate": 1.0}, "not a subclass of so3control.disturbances.Disturbance"),
+])
+def test_bad_user_components_are_one_line_naming_the_field(parts, table, message, quiet):
+    table = {k: v.format(p=parts) if isinstance(v, str) else v for k, v in table.items()}
+    with pytest.raises(InputError, match=message) as e:
+        paper(disturbance=[table])
+    assert "disturbance[0]" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_sweep_draws_a_users_disturbance_key(parts, tmp_path, quiet):
+    from so3control import sweep as sw
+
+    spec = sw.loads(textwrap.dedent(f"""
+        scenario = "paper"
+        trials = 4
+        [scenario_overrides]
+        "controller.preset" = "levant"
+        "simulation.dt" = 1e-3
+        "simulation.duration" = 3.0
+        "disturbance" = [{{ type = "{parts}:Wobble", amplitude = 0.1, frequency_hz = 0.5, onset = 1.0 }}]
+        [[param]]
+        key = "disturbance.0.amplitude"
+        dist = "uniform"
+        low = 0.05
+        high = 0.2
+    """), source="mine")
+    with open(os.devnull, "w") as null:
+        s = sw.run(spec, tmp_path / "sw", workers=1, report=False, stream=null)
+    assert s["n_trials"] == 4
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(tmp_path / "sw" / "trials.parquet").to_pydict()
+    assert all(0.05 <= a <= 0.2 for a in t["disturbance.0.amplitude"]) and len(set(t["disturbance.0.amplitude"])) == 4
