@@ -1,5 +1,6 @@
 """The baseline controllers: geometric PD/PID, PX4 cascade, sliding mode (sign, boundary layer),
-super-twisting, INDI, geometric PD + ESO and the two ablations of the paper's law, beside the paper's controller, on the paper's scenario (EQUATIONS.md)."""
+super-twisting, INDI, geometric PD + ESO and the two ablations of the paper's law, beside the
+paper's controller, on the paper's scenario (EQUATIONS.md)."""
 
 import math
 

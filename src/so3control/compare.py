@@ -363,7 +363,8 @@ def _report(suite: Suite, rows: list[dict], elapsed: float, tuned=None) -> str:
               "- Results after the transient depend on round-off through the sign functions: compare by bands."]
     types = {c.type for c in suite.controllers}
     if {"ablation_estimator_pd", "ablation_sliding_only"} & types:
-        lines.append("- The ablation of the paper's law: `ablation_estimator_pd` is its Levant differentiator's d̄ fed to "
+        lines.append("- The ablation of the paper's law: `ablation_estimator_pd` is its Levant differentiator's d̄ "
+                     "fed to "
                      "the geometric PD (the estimator without the terminal sliding mode), `ablation_sliding_only` its "
                      "terminal sliding mode with d̄ = 0 (the sliding mode without the estimator), both built from the "
                      "paper's own functions. Against `continuous_smc` and `geometric_pd`, they tell what each half "

@@ -144,7 +144,8 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=print, single=True)
         output.add(paper_figures(res, output.out / preset, title=f"preset {preset}"))
         rows[preset] = evaluate_claims(res, fine, dt)
         steps[preset] = theorem_steps(res)
-        summary[preset] = {"claims": {c.number: bool(c.holds) for c in rows[preset]}, "gains": scen.controller.gains.as_dict(),
+        summary[preset] = {"claims": {c.number: bool(c.holds) for c in rows[preset]},
+                           "gains": scen.controller.gains.as_dict(),
                            "status": res.message,
                            "theorem1": {k: v for k, v in res.loop_metrics.items() if k.startswith("proof_")}}
         tolerances = res.info.get("monitor", {})

@@ -10,12 +10,12 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
+from so3control.controller_file import controller_from_file, controller_table
 from so3control.controllers.ablation_estimator_pd import EstimatorPD
 from so3control.controllers.ablation_sliding_only import SlidingOnly
 from so3control.controllers.base import Controller, Gains
 from so3control.controllers.continuous_smc import ContinuousSMC
 from so3control.controllers.eso_geometric import ESOGeometric
-from so3control.controllers.from_file import controller_from_file, controller_table
 from so3control.controllers.geometric_pd import GeometricPD
 from so3control.controllers.geometric_pid import GeometricPID
 from so3control.controllers.indi import INDI
