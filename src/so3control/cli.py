@@ -139,7 +139,7 @@ def cmd_reproduce(args) -> int:
     out = writable_out(args.out)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the printed preset's k_c ≤ 1 and (35) are the point here
-        summary = reproduce(out, dt=_float_arg("--dt", args.dt))
+        summary = reproduce(out, dt=_float_arg("--dt", args.dt), progress=print)
     for preset, s in summary.items():
         verdict = ", ".join(f"{n}: {'holds' if h else 'does not hold'}" for n, h in s["claims"].items())
         print(f"{preset:7s} claims {verdict}")
@@ -148,19 +148,45 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from so3control.sweep import command
+    import math
+
+    from so3control import sweep
 
     writable_out(args.out)
-    return command(args.spec, out=args.out, trial=args.trial, workers=args.workers, scheduler=args.scheduler,
-                   chunk_size=args.chunk_size, plots=not args.no_plots)
+    spec = sweep.load(args.spec)
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise InputError(f"--chunk-size must be ≥ 1, got {args.chunk_size}")
+    if args.trial is not None:
+        row, res = sweep.run_single(spec, args.trial, args.out, plots=not args.no_plots)
+        print(f"trial {args.trial} (seed {row['seed']}): {row['status']}, "
+              f"{'success' if row['success'] else 'failure'}; final error {row.get('final_error_deg', math.nan):.3g}°, "
+              f"settling time {row.get('settling_time', math.nan):.3g} s; {row['message']}")
+        print(f"wrote {args.out}/: trial.parquet, metrics.json" + (", timeseries.csv" if res is not None else ""))
+        return EXIT_DIVERGED if row["status"] == "diverged" else 0  # as `so3control run` does
+    s = sweep.run(spec, args.out, workers=args.workers, scheduler=args.scheduler, chunk_size=args.chunk_size,
+                  spec_arg=args.spec, plots=not args.no_plots)
+    rate = f"; {s['steps_per_s']:,.0f} trial-steps/s on {s['workers']} worker(s)" if s["computed"] else ""
+    print(f"{s['n_trials']:,} trials ({s['computed']:,} computed now, {s['seconds']:.1f} s{rate}); "
+          f"success rate {100 * s['success_rate']:.2f} %")
+    print(f"wrote {s['table']}" + (f", {s['report']}" if "report" in s else ""))
+    return 0
 
 
 def cmd_tune(args) -> int:
-    from so3control.tune import command
+    from so3control import tune
 
     writable_out(args.out)
-    return command(args.spec, out=args.out, trials=args.trials, workers=args.workers, scheduler=args.scheduler,
-                   plots=not args.no_plots)
+    tune.require_optuna()
+    spec = tune.load(args.spec)
+    if args.trials is not None:
+        spec = spec.with_trials(args.trials)
+    s = tune.run(spec, args.out, workers=args.workers, scheduler=args.scheduler, spec_arg=args.spec,
+                 plots=not args.no_plots)
+    for line in s.get("lines", []):
+        print(line)
+    print(f"wrote {s['out']}/: best.toml, trials.parquet, report.md ({s['seconds']:.1f} s, "
+          f"{s['runs_per_s']:.1f} candidate-runs/s on {s['workers']} worker(s))")
+    return 0
 
 
 def cmd_compare(args) -> int:

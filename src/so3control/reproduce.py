@@ -124,12 +124,13 @@ The implementation regroups (12)-(13) as d f_s/dt = G + H dΩ/dt (f_o = G − H 
 f_τ = H J⁻¹ τ, f_d = H J⁻¹ d), checked against finite differences in the tests."""
 
 
-def reproduce(out_dir="results/reproduce", dt=None, progress=print, single=True) -> dict:
+def reproduce(out_dir="results/reproduce", dt=None, progress=None, single=True) -> dict:
     """Run the paper's scenario with both presets, write figures, CSVs and ``report.md``; with
     ``single`` also the section "In single precision at 500 Hz" (``single_precision``: the C law
     exported and compiled, which needs a C compiler, gcc by default)."""
     from so3control.plotting import paper_figures
 
+    progress = progress or (lambda line: None)  # the library is silent; the CLI passes print
     output = _files.Output(out_dir, "reproduce")
     base = sc.load("paper")
     dt = dt or base.dt
@@ -189,7 +190,7 @@ SP_IMPLEMENTATIONS = (("Python, double", {}),
                       ("C, float", {"controller.implementation": "c", "controller.precision": "float"}))
 
 
-def single_precision(base, progress=print) -> dict:
+def single_precision(base, progress=lambda line: None) -> dict:
     """The four claims with the law sampled at 500 Hz (integration step 1e-4 s), as the Python law in
     double and as the exported C law (``export``) in double and in float, both presets; and the
     accuracy floor of d̄ (max |d̄ − d(t + T/2)| over t ≥ 15 s, ``levant``) against the period T."""

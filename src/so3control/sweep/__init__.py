@@ -17,14 +17,13 @@ One module per concern, each importing only those before it:
     storage     ``ResultsDir``: the manifest, the lock, atomic chunk files, the assembled table
     executors   where chunks run: this process, a pool of forked processes, Dask
     report      ``report.md`` and its figures, from the table alone
-    runner      ``run`` (resumable), ``run_single`` (``--trial K``), ``compute_chunk``, ``command``
+    runner      ``run`` (resumable), ``run_single`` (``--trial K``), ``compute_chunk``
 """
 
 from so3control.sweep.executors import ClusterError, cpu_count
 from so3control.sweep.report import rerun_command, write_report
 from so3control.sweep.runner import (
     TrialRun,
-    command,
     compute_chunk,
     default_chunk_size,
     load_kernels,
@@ -37,7 +36,7 @@ from so3control.sweep.spec import Param, Sweep, builtin_names, from_dict, load, 
 from so3control.sweep.storage import ResultsDir
 
 __all__ = [
-    "ClusterError", "Param", "ResultsDir", "Sweep", "TrialRun", "builtin_names", "command", "compute_chunk",
+    "ClusterError", "Param", "ResultsDir", "Sweep", "TrialRun", "builtin_names", "compute_chunk",
     "cpu_count", "default_chunk_size", "from_dict", "load", "load_kernels", "loads", "metric_names",
     "plan_chunks", "rerun_command", "run", "run_single", "run_trial", "write_report",
 ]  # fmt: skip

@@ -23,7 +23,7 @@ from so3control.exceptions import InputError
 from so3control.progress import Progress
 from so3control.sweep import executors
 from so3control.sweep.report import write_report
-from so3control.sweep.spec import Sweep, from_dict, load, metric_names
+from so3control.sweep.spec import Sweep, from_dict, metric_names
 from so3control.sweep.storage import ResultsDir, atomic_write_bytes, atomic_write_table
 
 
@@ -274,24 +274,3 @@ def run_single(sweep: Sweep, k: int, out, plots: bool = True) -> tuple[dict, obj
 
     atomic_write_bytes(out / "metrics.json", (json.dumps(_jsonable(meta), indent=2) + "\n").encode())
     return row, res
-
-
-def command(spec: str, *, out: str, trial: int | None = None, workers: int | None = None,
-            scheduler: str | None = None, chunk_size: int | None = None, plots: bool = True) -> int:
-    """The ``so3control sweep`` command (the CLI's handler calls this)."""
-    sweep = load(spec)
-    if chunk_size is not None and chunk_size < 1:
-        raise InputError(f"--chunk-size must be ≥ 1, got {chunk_size}")
-    if trial is not None:
-        row, res = run_single(sweep, trial, out, plots=plots)
-        print(f"trial {trial} (seed {row['seed']}): {row['status']}, "
-              f"{'success' if row['success'] else 'failure'}; final error {row.get('final_error_deg', math.nan):.3g}°, "
-              f"settling time {row.get('settling_time', math.nan):.3g} s; {row['message']}")
-        print(f"wrote {out}/: trial.parquet, metrics.json" + (", timeseries.csv" if res is not None else ""))
-        return 1 if row["status"] == "diverged" else 0  # as `so3control run` does
-    s = run(sweep, out, workers=workers, scheduler=scheduler, chunk_size=chunk_size, spec_arg=spec, plots=plots)
-    rate = f"; {s['steps_per_s']:,.0f} trial-steps/s on {s['workers']} worker(s)" if s["computed"] else ""
-    print(f"{s['n_trials']:,} trials ({s['computed']:,} computed now, {s['seconds']:.1f} s{rate}); "
-          f"success rate {100 * s['success_rate']:.2f} %")
-    print(f"wrote {s['table']}" + (f", {s['report']}" if "report" in s else ""))
-    return 0

@@ -17,19 +17,19 @@ One module per concern, each importing only those before it:
     spec        ``Tune``: parsing and validation of a spec, its cases (one sweep per scenario), digest
     evaluate    one run, a piece of a batch (the executors' unit of work), a candidate's score
     study       ``TuneDir``: the manifest, the lock, the Optuna studies; the per-trial seeded sampler
-    runner      ``run`` (ask, evaluate, tell; resumable), ``command``
+    runner      ``run`` (ask, evaluate, tell; resumable)
     outputs     trials.parquet, best.toml, pareto.toml, the validation on fresh samples, the claims
     report      report.md and its figures
     tuned       ``apply_tuned``: a suite's controllers with the gains of a tuning directory
 """
 
 from so3control.tune.objective import ALL_METRICS, STATISTICS, aggregate
-from so3control.tune.runner import command, run
+from so3control.tune.runner import require_optuna, run
 from so3control.tune.space import FreeGain, Space, parse_space
 from so3control.tune.spec import Tune, builtin_names, from_dict, load, loads
 from so3control.tune.tuned import apply_tuned, read_tuned
 
 __all__ = [
-    "ALL_METRICS", "FreeGain", "STATISTICS", "Space", "Tune", "aggregate", "apply_tuned", "builtin_names", "command",
-    "from_dict", "load", "loads", "parse_space", "read_tuned", "run",
+    "ALL_METRICS", "FreeGain", "STATISTICS", "Space", "Tune", "aggregate", "apply_tuned", "builtin_names",
+    "from_dict", "load", "loads", "parse_space", "read_tuned", "require_optuna", "run",
 ]  # fmt: skip

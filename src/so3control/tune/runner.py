@@ -17,7 +17,7 @@ import time
 from so3control.exceptions import InputError
 from so3control.sweep import executors
 from so3control.tune import evaluate as ev
-from so3control.tune.spec import Tune, load
+from so3control.tune.spec import Tune
 from so3control.tune.study import PENALTY, TuneDir, sampler_for, told
 
 
@@ -247,18 +247,3 @@ def require_optuna() -> None:
 
     if importlib.util.find_spec("optuna") is None:
         raise InputError("tuning needs Optuna: pip install 'so3control[tune]' (or pip install optuna)")
-
-
-def command(spec: str, *, out: str, trials: int | None = None, workers: int | None = None,
-            scheduler: str | None = None, plots: bool = True) -> int:
-    """The ``so3control tune`` command (the CLI's handler calls this)."""
-    require_optuna()
-    tune = load(spec)
-    if trials is not None:
-        tune = tune.with_trials(trials)
-    s = run(tune, out, workers=workers, scheduler=scheduler, spec_arg=spec, plots=plots)
-    for line in s.get("lines", []):
-        print(line)
-    print(f"wrote {s['out']}/: best.toml, trials.parquet, report.md ({s['seconds']:.1f} s, "
-          f"{s['runs_per_s']:.1f} candidate-runs/s on {s['workers']} worker(s))")
-    return 0
