@@ -64,6 +64,8 @@ def _random_controller(cls, rng, k: int):
             gains[f.name] = rng.uniform(0.3, 0.7)
         elif f.name == "yaw_weight":
             gains[f.name] = rng.uniform(0.2, 1.0)
+        elif f.name == "k_fb":  # INDI's actuator feedback, a blend in [0, 1]
+            gains[f.name] = rng.uniform(0.0, 1.0)
         elif v == 0:  # k_aw, phi, rate feed-forward, ...: off half the time
             gains[f.name] = 0.0 if rng.random() < 0.5 else rng.uniform(0.0, 0.5)
         else:

@@ -46,12 +46,20 @@ from so3control.differentiator import levant_constants
 
 
 @jit
+def init_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, p, c):
+    """The initial state into c (9 entries): x̄1 = x1(0) (9), d̄ = e = 0, as the paper's law starts."""
+    for i in range(9):
+        c[i] = 0.0
+    _la.store(c, 0, x1_t(R, Omega, R_d, Omega_d, p.J, p.k1))
+
+
+@jit
 def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
     """Torque [N·m]: geometric PD − d̄; d/dt of (x̄1, d̄, e) into dc[0:9]."""
     dbar = _la.vec_at(c, 3)
     tau = _la.sub(geometric_pd.pd_torque_t(R, Omega, R_d, Omega_d, dOmega_d, p.J, p.k_R, p.k_Omega), dbar)
-    x1, x2, dxbar1, v1, de = estimator_t(R, Omega, R_d, Omega_d, dOmega_d, tau, _la.vec_at(c, 0), dbar,
-                                         _la.vec_at(c, 6), p)
+    _, _, dxbar1, v1, de = estimator_t(R, Omega, R_d, Omega_d, dOmega_d, tau, _la.vec_at(c, 0), dbar,
+                                       _la.vec_at(c, 6), p)  # x1, x2: the sliding mode's, not used here
     _la.store(dc, 0, dxbar1)
     _la.store(dc, 3, v1)
     _la.store(dc, 6, de)
@@ -83,6 +91,7 @@ class EstimatorPD(Controller):
 
     name = "ablation_estimator_pd"
     law = law
+    init_law = init_law  # the initial state, compiled (and exported to C with the law)
     state_size = 9
     GainsType = EstimatorPDGains
     DERIVED = ("kaL", "kbL", "kcL")
@@ -96,6 +105,7 @@ class EstimatorPD(Controller):
 
     def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
         c = np.zeros(9)
-        c[0:3] = x1_t(_la.mat(R), tuple(map(float, Omega)), _la.mat(R_d), tuple(map(float, Omega_d)),
-                      _la.mat(self.J_law), self.gains.k1)
+        z = (0.0, 0.0, 0.0)
+        init_law(float(t), _la.mat(R), tuple(map(float, Omega)), _la.mat(R_d), tuple(map(float, Omega_d)), z, z,
+                 self.params, c)
         return c

@@ -36,8 +36,6 @@ from so3control._jit import jit
 from so3control.controllers.base import Controller, Gains
 from so3control.controllers.continuous_smc import _PAPER, check_sliding_gains, f_s_t, sliding_rate_t, x1_t
 
-ZERO = (0.0, 0.0, 0.0)
-
 
 @jit
 def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
@@ -46,7 +44,8 @@ def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, a
     tau_a = tau_applied
     x1 = x1_t(R, Omega, R_d, Omega_d, p.J, p.k1)
     x2 = _la.add(tau_a, f_s_t(R, Omega, R_d, Omega_d, dOmega_d, p.J, p.k1))
-    dtau, s = sliding_rate_t(R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau, tau_a, x1, x2, ZERO, ZERO, p)
+    z = (0.0, 0.0, 0.0)  # d̄ and its rate held at zero: the sliding mode without the estimator
+    dtau, _ = sliding_rate_t(R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau, tau_a, x1, x2, z, z, p)
     _la.store(dc, 0, dtau)
     _la.store(aux, 0, dtau)
     return tau

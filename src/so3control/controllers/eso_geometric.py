@@ -46,6 +46,15 @@ from so3control.controllers.base import Controller, Gains
 
 
 @jit
+def init_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, p, c):
+    """The initial state into c (6 entries): the observer's rate estimate on the measured rate, its
+    disturbance estimate zero."""
+    for i in range(6):
+        c[i] = 0.0
+    _la.store(c, 0, Omega)
+
+
+@jit
 def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
     """Torque [N·m]: geometric PD − J z2; d/dt of (z1, z2) into dc[0:6]."""
     J, w = p.J, p.omega_o
@@ -79,6 +88,7 @@ class ESOGeometric(Controller):
 
     name = "eso_geometric"
     law = law
+    init_law = init_law  # the initial state, compiled (and exported to C with the law)
     state_size = 6
     GainsType = ESOGeometricGains
     PRESETS = {"lee2010_gao": _PRESET}
@@ -87,5 +97,7 @@ class ESOGeometric(Controller):
 
     def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
         c = np.zeros(6)
-        c[0:3] = np.asarray(Omega, dtype=float).reshape(3)
+        W = tuple(float(x) for x in np.asarray(Omega, dtype=float).reshape(3))
+        z = (0.0, 0.0, 0.0)
+        init_law(float(t), _la.mat(R), W, _la.mat(R_d), z, z, z, self.params, c)
         return c

@@ -95,6 +95,15 @@ def butterworth2_rates(u, x, v, w):
 
 
 @jit
+def init_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, p, c):
+    """The initial state into c (15 entries): the gyro filter at rest on the gyro (w_f = Omega), the
+    rest zero (the firmware's reset)."""
+    for i in range(15):
+        c[i] = 0.0
+    _la.store(c, 0, Omega)
+
+
+@jit
 def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
     """Torque [N·m] by the increment; d/dt of (w_f, a_f, u_act, u_f, du_f) into dc[0:15]."""
     J, w = p.J, p.omega_f
@@ -146,6 +155,7 @@ class INDI(Controller):
 
     name = "indi"
     law = law
+    init_law = init_law  # the initial state, compiled (and exported to C with the law)
     state_size = 15
     torque_state_index = 6  # u_act: the loop reports the torque the actuators deliver for it (k_fb)
     GainsType = INDIGains
@@ -160,5 +170,10 @@ class INDI(Controller):
 
     def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
         c = np.zeros(15)
-        c[0:3] = np.asarray(Omega, dtype=float).reshape(3)  # the filter at rest on the gyro
+        init_law(float(t), _la.mat(R), _t3(Omega), _la.mat(R_d), _t3(Omega_d), _t3(dOmega_d), _t3(ddOmega_d),
+                 self.params, c)
         return c
+
+
+def _t3(v) -> tuple:
+    return tuple(float(x) for x in np.asarray(v, dtype=float).reshape(3))

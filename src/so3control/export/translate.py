@@ -417,6 +417,8 @@ class _Body:
             for i, el in enumerate(target.elts):
                 if not isinstance(el, ast.Name):
                     self.fail(node, "unpacking into something other than names")
+                if el.id == "_":  # Python's name for a value not used: not bound in C (no unused variable)
+                    continue
                 item = _Val(f"{tmp}.v[{i}]", REAL) if v.t.kind == "a" else _Val(f"{tmp}.f{i}", v.t.items[i])
                 lines.append(self._bind(el.id, item, ind, top, node))
             return lines
