@@ -192,3 +192,16 @@ def test_the_aerodynamics_switch_follows_the_vehicle_and_a_mismatch_is_refused()
         assert SO3AttitudeControl(qp, vehicle=Multirotor(qp, aero=aero)).body.aero is aero
     with pytest.raises(InputError, match="leave `aero` out to take it from the vehicle"):
         SO3AttitudeControl(qp, aero=False, vehicle=Multirotor(qp, aero=True))
+
+
+@pytest.mark.parametrize("controller", [{"type": "indi", "preset": "crazyflie_feedback"},
+                                        {"type": "eso_geometric", "gains": {"omega_o": 10.0}}])
+def test_the_practitioners_laws_fly_on_rotorpy(controller):
+    """INDI, told the torque of the rotor speeds RotorPy reports, and the ESO law (at a bandwidth
+    the Crazyflie's motors allow: at its default 50 rad/s it diverges here) fly RotorPy's circle."""
+    fl = F.from_dict({"vehicle": {"name": "crazyflie"}, "trajectory": {"type": "circle"},
+                      "controller": [{**controller, "label": controller["type"]}],
+                      "simulation": {"duration": 2.0, "startup": 1.0}})
+    res = F.fly(fl)
+    assert res.success
+    assert res.metrics["attitude_rms_deg"] < 0.5 and res.metrics["position_rms_mm"] < 5.0
