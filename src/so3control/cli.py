@@ -2,13 +2,14 @@
 
     so3control scenarios                  list the built-in scenarios
     so3control show NAME                  print a built-in scenario's TOML (copy it to start your own)
-    so3control run SCENARIO --out DIR     simulate; write timeseries.csv, metrics.json, figures
+    so3control run SCENARIO --out DIR     simulate; write timeseries.csv, metrics.json, figures, report.html
     so3control reproduce [--out DIR]      the paper's simulation with both presets, and report.md
     so3control compare SUITE --out DIR    controllers × scenarios: results.csv, report.md, plots
     so3control sweep SPEC --out DIR       Monte Carlo / grid sweep (resumable; --trial K, --scheduler)
     so3control flights                    list the built-in RotorPy flights (`show NAME` prints one)
     so3control fly FLIGHT --out DIR       fly RotorPy's quadrotor (--compare: SE3 and every listed law)
     so3control tune SPEC --out DIR        tune a controller's gains (resumable; --trials, --workers, --scheduler)
+    so3control report DIR                 build DIR/report.html again (interactive figures; opens offline)
     so3control export SCENARIO --target c|crazyflie --out DIR [--precision float|double]
                                           the scenario's controller as a C99 library (README, Makefile)
                                           or a Crazyflie out-of-tree controller app
@@ -122,6 +123,8 @@ def cmd_run(args) -> int:
         figures = paper_figures(res, out, title=scen.name)
         output.add(figures)
         written += [p.name for p in figures]
+        output.add([_html_report(out)])
+        written.append("report.html")
     output.done()
     lm = res.loop_metrics
     print(f"{res.message}; final error {lm['final_error_deg']:.3g}°, settling time {lm['settling_time']:.3g} s, "
@@ -181,6 +184,20 @@ def cmd_compare(args) -> int:
     bad = [r for r in rows if r["status"] != "ok"]
     print(f"wrote {out}/results.csv, {out}/report.md and plots" + (f"; {len(bad)} run(s) diverged" if bad else ""))
     return EXIT_DIVERGED if bad else 0
+
+
+def _html_report(out) -> Path:
+    from so3control import html
+
+    return html.build(out)
+
+
+def cmd_report(args) -> int:
+    from so3control import html
+
+    path = html.build(args.dir)
+    print(f"wrote {path} ({html.kind_of(args.dir)}, {path.stat().st_size / 1e6:.1f} MB; opens offline)")
+    return 0
 
 
 def cmd_export(args) -> int:
@@ -273,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="output directory")
     s.add_argument("--duration", type=float, help="override the duration [s]")
     s.add_argument("--dt", type=float, help="override the integration step [s]")
-    s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    s.add_argument("--no-plots", action="store_true", help="skip the PNG figures and report.html")
     s.add_argument("--format", choices=("csv", "parquet"), default="csv",
                    help="format of the log timeseries.* (default csv)")
     s.set_defaults(func=cmd_run)
@@ -310,6 +327,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scheduler", metavar="ADDRESS", help="evaluate the candidates on this Dask scheduler")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.set_defaults(func=cmd_tune)
+
+    s = sub.add_parser("report", help="build report.html again for a results directory (any command's --out)")
+    s.add_argument("dir", help="the --out directory of run, reproduce, compare, sweep, tune or fly")
+    s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("export", help="write a scenario's controller as a C99 library (README, Makefile)")
     s.add_argument("scenario", help="a .toml file or a built-in name (see `so3control scenarios`)")

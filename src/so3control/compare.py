@@ -282,8 +282,29 @@ def run_suite(suite: Suite, out_dir, progress=True, tuned=None, workers: int | N
         overlay(results, output.path(f"{files[label]}_torque.png"), quantity="tau", ylabel="|τ| [N·m]", log=False,
                 title=f"{label}: commanded torque")
     output.write_text("report.md", _report(suite, rows, elapsed, tuned))
+    _write_logs(output.path("runs.parquet"), by_scenario)
+    from so3control import html
+
+    output.add([html.build(output.out)])
     output.done()
     return rows
+
+
+def _write_logs(path: Path, by_scenario: dict) -> None:
+    """The curves of the figures, for ``report.html``: one row per logged step of each run (thinned
+    to ``PLOT_ROWS``): scenario, controller, t [s], error_angle_deg, tau_norm [N·m]."""
+    import numpy as np
+    import pyarrow as pa
+
+    parts = {k: [] for k in ("scenario", "controller", "t", "error_angle_deg", "tau_norm")}
+    for s, results in by_scenario.items():
+        for c, r in results.items():
+            parts["scenario"].append(np.full(len(r.t), s, dtype=object))
+            parts["controller"].append(np.full(len(r.t), c, dtype=object))
+            parts["t"].append(r.t)
+            parts["error_angle_deg"].append(r.error_angle_deg)
+            parts["tau_norm"].append(np.linalg.norm(r.tau, axis=1))
+    _files.atomic_write_table(path, pa.table({k: np.concatenate(v) for k, v in parts.items()}))
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:

@@ -759,6 +759,10 @@ def write(res: FlightResult, out, plots: bool = True) -> list[str]:
         paths = figures({res.controller: res}, output.out, title)
         output.add(paths)
         written += [p.name for p in paths]
+        from so3control import html
+
+        output.add([html.build(output.out)])
+        written.append("report.html")
     output.done()
     return written
 
@@ -769,9 +773,11 @@ def compare(flight: Flight, out, plots: bool = True, progress=None) -> list[dict
     out = output.out
     labels = [SE3_LABEL] + [c.label for c in flight.controllers]
     results, rows = {}, []
+    names = _files.distinct_names(labels, "controller")
     for label in labels:
         res = fly(flight, label)
         results[label] = res
+        res.to_parquet(output.path(f"logs/{names[label]}.parquet"))
         rows.append({"flight": flight.name, "vehicle": flight.vehicle, "controller": label, **res.metrics,
                      "error_components_mm": error_components(res, flight.startup)})
         if progress:
@@ -786,6 +792,10 @@ def compare(flight: Flight, out, plots: bool = True, progress=None) -> list[dict
     if plots:
         output.add(figures(results, out, f"({flight.name}, {flight.vehicle})"))
     output.write_text("report.md", report(flight, rows))
+    if plots:
+        from so3control import html
+
+        output.add([html.build(output.out)])
     output.done()
     return rows
 

@@ -165,6 +165,9 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=print, single=True)
     output.write_text("report.md", report)
     output.write_text("claims.json", json.dumps(summary, indent=2) + "\n")
     output.write_text("theorem1.json", json.dumps(_jsonable(theorem), indent=2) + "\n")
+    from so3control import html
+
+    output.add([html.build(output.out)])
     output.done()
     for preset in PRESETS:
         lm = summary[preset]["theorem1"]

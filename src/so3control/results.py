@@ -129,8 +129,10 @@ class SimulationResult:
 
     @property
     def error_angle_deg(self) -> np.ndarray:
-        """Attitude error angle [deg] from Ψ = 1 − cos(angle)."""
-        return np.degrees(np.arccos(np.clip(1.0 - self.psi, -1.0, 1.0)))
+        """Attitude error angle θ [deg] as atan2(‖e_R‖, 1 − Ψ): ‖e_R‖ = sin θ and 1 − Ψ = cos θ, so
+        it is exact from 0° to 180° and resolves a small angle down to the round-off of R (about
+        1e-14°), where arccos(1 − Ψ) alone stops near 1e-6° (Ψ ≈ θ²/2 under 1e-16 rounds to 0)."""
+        return np.degrees(np.arctan2(np.linalg.norm(self.e_R, axis=1), 1.0 - self.psi))
 
     # -- the log as data ----------------------------------------------------------------------
 

@@ -264,6 +264,10 @@ def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
 
     path = out / "report.md"
     atomic_write_bytes(path, "\n".join(L).encode())
+    if plots:
+        from so3control import html
+
+        html.build(out)
     return path
 
 

@@ -273,6 +273,10 @@ def run_single(sweep: Sweep, k: int, out, plots: bool = True) -> tuple[dict, obj
     from so3control.results import _jsonable
 
     atomic_write_bytes(out / "metrics.json", (json.dumps(_jsonable(meta), indent=2) + "\n").encode())
+    if plots and res is not None:
+        from so3control import html
+
+        html.build(out)
     return row, res
 
 
@@ -287,7 +291,9 @@ def command(spec: str, *, out: str, trial: int | None = None, workers: int | Non
         print(f"trial {trial} (seed {row['seed']}): {row['status']}, "
               f"{'success' if row['success'] else 'failure'}; final error {row.get('final_error_deg', math.nan):.3g}°, "
               f"settling time {row.get('settling_time', math.nan):.3g} s; {row['message']}")
-        print(f"wrote {out}/: trial.parquet, metrics.json" + (", timeseries.csv" if res is not None else ""))
+        shown = sorted(p.name for p in Path(out).iterdir() if p.suffix in (".png", ".html")) if res is not None else []
+        print(f"wrote {out}/: trial.parquet, metrics.json" + (", timeseries.csv" if res is not None else "")
+              + "".join(f", {name}" for name in shown))
         return 1 if row["status"] == "diverged" else 0  # as `so3control run` does
     s = run(sweep, out, workers=workers, scheduler=scheduler, chunk_size=chunk_size, spec_arg=spec, plots=plots)
     rate = f"; {s['steps_per_s']:,.0f} trial-steps/s on {s['workers']} worker(s)" if s["computed"] else ""

@@ -206,4 +206,8 @@ def write_report(tune: Tune, out, results: list[dict], spec_arg: str, plots: boo
               "`study.db` (the Optuna study; the same command resumes it)."]
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
+    if plots:
+        from so3control import html
+
+        html.build(out)
     return path

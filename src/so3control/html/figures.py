@@ -1,0 +1,259 @@
+"""Plotly figures of the results: a run's time series on linked axes with Theorem 1's steps marked,
+the body frame against the desired frame in 3-D (animated), overlays of several runs, a flight's
+path. Each function takes the data and returns a ``plotly.graph_objects.Figure``; nothing here
+reads or writes files. Time in seconds, angles in degrees.
+
+A page keeps at most ``MAX_POINTS`` samples of a curve (every k-th row of the log, the last one
+kept), so a long run's page stays small; the files beside it hold every row."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+MAX_POINTS = 2500
+AXES = ("x", "y", "z")
+COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c")
+PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+           "#bcbd22", "#17becf")
+FRAMES = 120  # frames of the 3-D animation
+LOG_FLOOR = 1e-12  # a log axis cannot show 0: values at or below this are drawn at it (said on the axis)
+
+
+def thin(n: int, max_points: int = MAX_POINTS) -> np.ndarray:
+    """Indices of at most ``max_points`` evenly spaced rows of ``n``, the first and last included."""
+    if n <= max_points:
+        return np.arange(n)
+    idx = np.unique(np.linspace(0, n - 1, max_points).round().astype(int))
+    return idx
+
+
+def _floored(y):
+    y = np.asarray(y, float)
+    return np.where(np.isfinite(y), np.maximum(y, LOG_FLOOR), np.nan)
+
+
+def _finite_any(x) -> bool:
+    return bool(np.isfinite(np.asarray(x, float)).any())
+
+
+def run_timeseries(res, title: str = ""):
+    """The error angle, τ, dτ/dt, d̄ against d, and Theorem 1's quantities (|d̄ − d|, |s|, |x1|, Ψ)
+    of a ``SimulationResult`` on one shared time axis (zoom one, all follow), the disturbance onset
+    and the monitor's t₁, t₂, t₃ marked as vertical lines on every panel."""
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+
+    i = thin(len(res.t))
+    t = res.t[i]
+    panels = [("attitude error angle [deg] (log)", True)]
+    panels.append(("torque τ [N·m]", False))
+    has_dtau, has_dhat = _finite_any(res.dtau), _finite_any(res.dhat)
+    has_proof = _finite_any(res.s)
+    if has_dtau:
+        panels.append(("dτ/dt [N·m/s]", False))
+    if has_dhat:
+        panels.append(("estimate d̄ (solid) and d (dotted) [N·m]", False))
+    if has_proof:
+        panels.append(("Theorem 1: |d̄ − d|, |s|, |x1|, Ψ (log)", True))
+    fig = make_subplots(rows=len(panels), cols=1, shared_xaxes=True, vertical_spacing=0.045,
+                        subplot_titles=[p[0] for p in panels])
+    row = 1
+    fig.add_trace(go.Scatter(x=t, y=_floored(res.error_angle_deg[i]), name="error angle", line=dict(width=1.4),
+                             legendgroup="angle"), row=row, col=1)
+    fig.update_yaxes(type="log", row=row, col=1, exponentformat="power")
+    for name, y, dash in (("τ", res.tau, None), ("dτ/dt", res.dtau if has_dtau else None, None)):
+        if y is None:
+            continue
+        row += 1
+        for k in range(3):
+            fig.add_trace(go.Scatter(x=t, y=y[i, k], name=f"{name}_{AXES[k]}", line=dict(color=COLORS[k], width=1,
+                                                                                         dash=dash),
+                                     legendgroup=name), row=row, col=1)
+    if has_dhat:
+        row += 1
+        for k in range(3):
+            fig.add_trace(go.Scatter(x=t, y=res.dhat[i, k], name=f"d̄_{AXES[k]}",
+                                     line=dict(color=COLORS[k], width=1.2), legendgroup="dhat"), row=row, col=1)
+            fig.add_trace(go.Scatter(x=t, y=res.d[i, k], name=f"d_{AXES[k]}",
+                                     line=dict(color=COLORS[k], width=1.6, dash="dot"), legendgroup="d"),
+                          row=row, col=1)
+    if has_proof:
+        row += 1
+        curves = (("|d̄ − d| [N·m]", np.linalg.norm(res.dhat - res.d, axis=1), COLORS[0]),
+                  ("|s|", np.linalg.norm(res.s, axis=1), COLORS[1]),
+                  ("|x1| [N·m·s]", np.linalg.norm(res.x1, axis=1), COLORS[2]),
+                  ("Ψ", res.psi, "#9467bd"))
+        for name, y, color in curves:
+            fig.add_trace(go.Scatter(x=t, y=_floored(y[i]), name=name, line=dict(color=color, width=1),
+                                     legendgroup="proof"), row=row, col=1)
+        fig.update_yaxes(type="log", row=row, col=1, exponentformat="power")
+    for name, x, color, dash in theorem_marks(res):
+        fig.add_vline(x=x, line=dict(color=color, width=1, dash=dash), row="all", col=1)
+        fig.add_annotation(x=x, y=1.0, yref="paper", text=name, showarrow=False, font=dict(color=color, size=11),
+                           xanchor="left", yanchor="bottom")
+    fig.update_xaxes(title_text="t [s]", row=len(panels), col=1)
+    fig.update_layout(title=dict(text=title, x=0.01), height=230 * len(panels) + 80, hovermode="x unified",
+                      margin=dict(l=70, r=20, t=80, b=50), legend=dict(groupclick="toggleitem"),
+                      template="plotly_white")
+    fig.add_annotation(text=f"log panels: values ≤ {LOG_FLOOR:g} drawn at {LOG_FLOOR:g}", x=1, y=0,
+                       xref="paper", yref="paper", xanchor="right", yanchor="top", yshift=-28, showarrow=False,
+                       font=dict(size=10, color="#666"))
+    return fig
+
+
+def theorem_marks(res) -> list[tuple[str, float, str, str]]:
+    """(label, t [s], colour, dash) of the onset and of the monitor's t₁, t₂, t₃, before the onset
+    and after it (the re-convergence), where finite."""
+    lm, onset = res.loop_metrics, res.disturbance_onset
+    marks = []
+    if onset is not None:
+        marks.append(("onset", onset, "#444", "solid"))
+    for suffix, t0, dash in (("", 0.0, "dash"), ("_after_onset", onset, "dashdot")):
+        if t0 is None:
+            continue
+        for k, sub in ((1, "₁"), (2, "₂"), (3, "₃")):
+            v = lm.get(f"proof_t{k}{suffix}")
+            if v is not None and math.isfinite(v):
+                marks.append((f"t{sub}" + ("'" if suffix else ""), t0 + v, COLORS[k - 1], dash))
+    return marks
+
+
+def attitude_animation(res, frames: int = FRAMES, title: str = ""):
+    """The body frame (solid: R e_x, R e_y, R e_z) against the desired frame (dashed: R_d e_i) in
+    the inertial frame, with the trail of the body x axis' tip; play, pause and a time slider.
+    Frames are evenly spaced in time."""
+    import plotly.graph_objects as go
+
+    n = len(res.t)
+    idx = np.unique(np.linspace(0, n - 1, min(frames, n)).round().astype(int))
+    R, R_d = res.R[idx], res.R_d[idx]
+    t, angle = res.t[idx], res.error_angle_deg[idx]
+
+    def traces(j):
+        out = []
+        for k in range(3):
+            b, d = R[j][:, k], R_d[j][:, k]
+            out.append(go.Scatter3d(x=[0, b[0]], y=[0, b[1]], z=[0, b[2]], mode="lines+markers",
+                                    marker=dict(size=[0, 5], color=COLORS[k]), line=dict(color=COLORS[k], width=8),
+                                    name=f"body {AXES[k]}"))
+            out.append(go.Scatter3d(x=[0, d[0]], y=[0, d[1]], z=[0, d[2]], mode="lines",
+                                    line=dict(color=COLORS[k], width=4, dash="dash"), name=f"desired {AXES[k]}"))
+        tip = R[: j + 1, :, 0]
+        out.append(go.Scatter3d(x=tip[:, 0], y=tip[:, 1], z=tip[:, 2], mode="lines",
+                                line=dict(color="#888", width=2), name="trail of body x"))
+        return out
+
+    def label(j):
+        return f"t = {t[j]:.3g} s, error {angle[j]:.3g}°"
+
+    fig = go.Figure(data=traces(0),
+                    frames=[go.Frame(data=traces(j), name=str(j), layout=dict(title_text=f"{title} {label(j)}"))
+                            for j in range(len(idx))])
+    steps = [dict(method="animate", label=f"{t[j]:.3g}",
+                  args=[[str(j)], dict(mode="immediate", frame=dict(duration=0, redraw=True),
+                                       transition=dict(duration=0))]) for j in range(len(idx))]
+    rng = [-1.1, 1.1]
+    fig.update_layout(
+        title=dict(text=f"{title} {label(0)}", x=0.01), height=620, template="plotly_white",
+        scene=dict(xaxis=dict(range=rng, title="x"), yaxis=dict(range=rng, title="y"),
+                   zaxis=dict(range=rng, title="z"), aspectmode="cube"),
+        margin=dict(l=10, r=10, t=60, b=10),
+        updatemenus=[dict(type="buttons", direction="left", x=0.0, y=0.0, xanchor="left", yanchor="top",
+                          pad=dict(t=40, r=10), showactive=False,
+                          buttons=[dict(label="▶ play", method="animate",
+                                        args=[None, dict(frame=dict(duration=60, redraw=True), fromcurrent=True,
+                                                         transition=dict(duration=0))]),
+                                   dict(label="❚❚ pause", method="animate",
+                                        args=[[None], dict(frame=dict(duration=0, redraw=False), mode="immediate",
+                                                           transition=dict(duration=0))])])],
+        sliders=[dict(active=0, steps=steps, x=0.12, len=0.88, y=0.0, yanchor="top", pad=dict(t=30),
+                      currentvalue=dict(prefix="t [s] = "))])
+    return fig
+
+
+def overlay(curves: dict, title: str = ""):
+    """``curves``: label → (t, error angle [deg], |τ| [N·m]); error angle (log) and |τ| on a shared
+    time axis, one colour and one legend entry per label (a click on it hides both panels' curves)."""
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+
+    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08,
+                        subplot_titles=("attitude error angle [deg] (log)", "|τ| commanded [N·m]"))
+    for j, (label, (t, ang, tau)) in enumerate(curves.items()):
+        color = PALETTE[j % len(PALETTE)]
+        i = thin(len(t))
+        fig.add_trace(go.Scatter(x=t[i], y=_floored(ang[i]), name=label, legendgroup=label,
+                                 line=dict(color=color, width=1.3)), row=1, col=1)
+        fig.add_trace(go.Scatter(x=t[i], y=tau[i], name=label, legendgroup=label, showlegend=False,
+                                 line=dict(color=color, width=1.1)), row=2, col=1)
+    fig.update_yaxes(type="log", exponentformat="power", row=1, col=1)
+    fig.update_xaxes(title_text="t [s]", row=2, col=1)
+    fig.update_layout(title=dict(text=title, x=0.01), height=640, template="plotly_white", hovermode="x unified",
+                      margin=dict(l=70, r=20, t=70, b=50))
+    return fig
+
+
+def flight_path(paths: dict, reference: np.ndarray, title: str = ""):
+    """The 3-D path of each flight (label → (n, 3) positions [m]) against the reference (dashed), on
+    equal axes: a millimetre off the path looks like a millimetre."""
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    i = thin(len(reference))
+    fig.add_trace(go.Scatter3d(x=reference[i, 0], y=reference[i, 1], z=reference[i, 2], mode="lines",
+                               name="reference", line=dict(color="black", width=5, dash="dash")))
+    for j, (label, x) in enumerate(paths.items()):
+        i = thin(len(x))
+        fig.add_trace(go.Scatter3d(x=x[i, 0], y=x[i, 1], z=x[i, 2], mode="lines", name=label,
+                                   line=dict(color=PALETTE[j % len(PALETTE)], width=3)))
+    allp = np.vstack([reference] + list(paths.values()))
+    allp = allp[np.all(np.isfinite(allp), axis=1)]
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    center, half = 0.5 * (lo + hi), max(0.5 * float((hi - lo).max()), 0.05)
+    scene = {f"{a}axis": dict(range=[center[k] - 1.05 * half, center[k] + 1.05 * half], title=f"{a} [m]")
+             for k, a in enumerate(AXES)}
+    fig.update_layout(title=dict(text=title, x=0.01), height=600, template="plotly_white",
+                      scene=dict(**scene, aspectmode="cube"), margin=dict(l=10, r=10, t=60, b=10))
+    return fig
+
+
+def flight_errors(flights: dict, title: str = ""):
+    """Position error [mm] and attitude error [deg] (log) of each flight (label → FlightResult)."""
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+
+    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08,
+                        subplot_titles=("|x − x_ref| [mm] (log)", "attitude error [deg] (log)"))
+    for j, (label, r) in enumerate(flights.items()):
+        color = PALETTE[j % len(PALETTE)]
+        i = thin(len(r.t))
+        fig.add_trace(go.Scatter(x=r.t[i], y=_floored(1e3 * r.column("position_error_m")[i]), name=label,
+                                 legendgroup=label, line=dict(color=color, width=1.2)), row=1, col=1)
+        fig.add_trace(go.Scatter(x=r.t[i], y=_floored(r.column("attitude_error_deg")[i]), name=label,
+                                 legendgroup=label, showlegend=False, line=dict(color=color, width=1.2)),
+                      row=2, col=1)
+    fig.update_yaxes(type="log", exponentformat="power")
+    fig.update_xaxes(title_text="t [s]", row=2, col=1)
+    fig.update_layout(title=dict(text=title, x=0.01), height=620, template="plotly_white", hovermode="x unified",
+                      margin=dict(l=70, r=20, t=70, b=50))
+    return fig
+
+
+def rotor_speeds(flights: dict, title: str = ""):
+    """Every rotor's speed [rad/s] of each flight; one legend entry per flight hides its rotors."""
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    for j, (label, r) in enumerate(flights.items()):
+        color = PALETTE[j % len(PALETTE)]
+        cols = [c for c in r.columns if c.startswith("rotor_speed_") and "cmd" not in c]
+        i = thin(len(r.t))
+        for k, c in enumerate(cols):
+            fig.add_trace(go.Scatter(x=r.t[i], y=r.column(c)[i], name=label, legendgroup=label,
+                                     showlegend=k == 0, line=dict(color=color, width=0.9),
+                                     hovertemplate=f"{label}, rotor {c.rsplit('_', 1)[1]}: %{{y:.4g}} rad/s<extra></extra>"))
+    fig.update_layout(title=dict(text=title, x=0.01), height=420, template="plotly_white",
+                      xaxis_title="t [s]", yaxis_title="rotor speed [rad/s]", margin=dict(l=70, r=20, t=60, b=50))
+    return fig

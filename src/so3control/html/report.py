@@ -1,0 +1,522 @@
+"""``report.html`` of a results directory, built from the files the command wrote there: what
+kind of directory it is comes from its manifest (``manifest.json``'s "command"), ``sweep.json``
+or ``tune.json``; a sweep's ``--trial K`` folder (``trial.parquet``) is shown as a run."""
+
+from __future__ import annotations
+
+import csv
+import html
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from so3control.exceptions import InputError
+from so3control.html import figures as F
+from so3control.html.page import Page, data_blob, fmt
+
+REPORT = "report.html"
+KINDS = ("run", "reproduce", "compare", "sweep", "tune", "fly", "fly --compare")
+
+
+def kind_of(directory) -> str:
+    """Which command wrote ``directory`` (one of ``KINDS``), or an InputError saying what is missing."""
+    d = Path(directory)
+    if not d.is_dir():
+        raise InputError(f"{d} is not a directory; give a results directory (the --out of a command)")
+    if (d / "manifest.json").exists():
+        try:
+            command = json.loads((d / "manifest.json").read_text()).get("command")
+        except (OSError, ValueError, AttributeError):
+            command = None
+        if command in KINDS:
+            return command
+        raise InputError(f"{d}/manifest.json names no command of so3control ({command!r})")
+    if (d / "sweep.json").exists():
+        return "sweep"
+    if (d / "tune.json").exists():
+        return "tune"
+    if (d / "trial.parquet").exists() and (d / "metrics.json").exists():
+        return "run"
+    raise InputError(f"{d} holds no results of so3control (no manifest.json, sweep.json or tune.json); "
+                     "give the --out directory of run, reproduce, compare, sweep, tune or fly")
+
+
+def build(directory, out=None) -> Path:
+    """Write ``report.html`` for ``directory`` (into ``out``, default the directory itself) and
+    return its path. Needs plotly (and optuna for a tuning)."""
+    d = Path(directory)
+    kind = kind_of(d)
+    page = BUILDERS[kind](d)
+    path = Path(out) if out is not None else d / REPORT
+    from so3control._files import atomic_write_bytes
+
+    atomic_write_bytes(path, page.render().encode(), durable=False)
+    return path
+
+
+def render(directory) -> str:
+    """The page of ``directory`` as a string (``build`` without writing)."""
+    d = Path(directory)
+    return BUILDERS[kind_of(d)](d).render()
+
+
+# -- reading what the commands wrote ---------------------------------------------------------
+
+
+def _read_table(path: Path):
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        return pq.read_table(path)
+    import pyarrow.csv as pacsv
+
+    return pacsv.read_csv(path)
+
+
+def read_run(folder: Path):
+    """A ``SimulationResult`` from a run's log (timeseries.csv or .parquet) and its metrics.json."""
+    from so3control.results import SimulationResult
+
+    log = next((folder / n for n in ("timeseries.parquet", "timeseries.csv") if (folder / n).exists()), None)
+    if log is None:
+        raise InputError(f"{folder} has no timeseries.csv or timeseries.parquet to draw")
+    table = _read_table(log)
+    data = np.column_stack([table.column(c).to_numpy(zero_copy_only=False).astype(float) for c in table.column_names])
+    metrics = {}
+    if (folder / "metrics.json").exists():
+        metrics = json.loads((folder / "metrics.json").read_text())
+        metrics = metrics.get("run", metrics)  # a sweep's --trial K: {"trial": row, "run": summary}
+    lm = {k: (math.nan if v is None else v) for k, v in metrics.items() if isinstance(v, (int, float, type(None)))}
+    return SimulationResult(tuple(table.column_names), data, status=metrics.get("status", "ok"),
+                            message=str(metrics.get("message", "")), loop_metrics=lm,
+                            disturbance_onset=metrics.get("disturbance_onset"))
+
+
+RUN_METRICS = (("status", ""), ("settling_time", "s"), ("final_error_deg", "°"), ("rms_error_deg", "°"),
+               ("peak_error_after_onset_deg", "°"), ("recovery_time", "s"), ("effort", "N²·m²·s"),
+               ("max_abs_tau", "N·m"))
+
+
+def run_section(page: Page, res, title: str) -> None:
+    """The metrics of one run, its time series (linked axes) and the animated 3-D attitude."""
+    lm = res.loop_metrics
+    cols, vals = [], []
+    for key, unit in RUN_METRICS:
+        v = res.status if key == "status" else lm.get(key)
+        if v is None:
+            continue
+        cols.append(f"{key} [{unit}]" if unit else key)
+        vals.append(v)
+    page.table(cols, [vals], sortable=False)
+    if res.message:
+        page.text(f"{res.message}.", note=True)
+    page.figure(F.run_timeseries(res, title=f"{title}: time series"), height=230 * 5 + 80,
+                caption="Drag to zoom one panel, the others follow (double-click to reset); click a legend entry "
+                        "to hide its curve. Vertical lines: the disturbance onset and Theorem 1's t₁, t₂, t₃ "
+                        "(dashed; dash-dot with ' after the onset).")
+    page.figure(F.attitude_animation(res, title=title), height=620,
+                caption="The body frame (solid, R e_i) against the desired frame (dashed, R_d e_i) in the "
+                        "inertial frame; ▶ play, or drag the slider.")
+
+
+def page_run(d: Path) -> Page:
+    res = read_run(d)
+    page = Page(f"Run: {d.name}")
+    page.heading("The run")
+    run_section(page, res, d.name)
+    _files_list(page, d)
+    return page
+
+
+def page_reproduce(d: Path) -> Page:
+    page = Page("Reproduction of the paper's simulation")
+    claims = json.loads((d / "claims.json").read_text()) if (d / "claims.json").exists() else {}
+    presets = [p for p in ("paper", "levant") if (d / p).is_dir()]
+    if claims:
+        page.heading("The four claims")
+        names = {"1": "e_R → 0 exponentially before the disturbance", "2": "hardly any degradation after the onset",
+                 "3": "τ and dτ/dt continuous", "4": "d̄ tracks d"}
+        rows = [[f"{k}. {names.get(k, '')}"] + ["holds" if claims[p]["claims"].get(k) else "does not hold"
+                                               for p in presets] for k in sorted(names)]
+        page.table(["claim"] + [f"`{p}` gains" for p in presets], rows, sortable=False)
+        page.text("The measures and their criteria are in report.md beside this page.", note=True)
+    for p in presets:
+        page.heading(f"Preset `{p}`")
+        run_section(page, read_run(d / p), f"preset {p}")
+    _files_list(page, d)
+    return page
+
+
+def _csv_rows(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        for k, v in r.items():
+            try:
+                r[k] = float(v)
+            except (TypeError, ValueError):
+                pass
+    return rows
+
+
+def _best_of(rows: list[dict], cols: list[str], ok=lambda r: r.get("status") == "ok") -> dict:
+    best = {}
+    for j, c in enumerate(cols):
+        vals = [r[c] for r in rows if ok(r) and isinstance(r.get(c), float) and math.isfinite(r[c])]
+        best[c] = min(vals) if vals else None
+    return best
+
+
+def metrics_table(page: Page, rows: list[dict], label: str, cols: list[str], units: dict) -> dict:
+    """A sortable table, one row per controller, the best (smallest, of the runs that completed)
+    of each column marked; returns column → the best controller(s)."""
+    best = _best_of(rows, cols)
+    heads = [label, "status"] + [f"{c} [{units[c]}]" if units.get(c) else c for c in cols]
+    body = [[r[label], r["status"]] + [r[c] for c in cols] for r in rows]
+    page.table(heads, body, best={j + 2: best[c] for j, c in enumerate(cols)},
+               bad_rows={i for i, r in enumerate(rows) if r["status"] != "ok"})
+    return {c: [r[label] for r in rows if best[c] is not None and r[c] == best[c]] for c in cols}
+
+
+def page_compare(d: Path) -> Page:
+    from so3control.compare import METRICS
+
+    rows = _csv_rows(d / "results.csv")
+    cols = [m[0] for m in METRICS]
+    units = {m[0]: m[1] for m in METRICS}
+    page = Page(f"Comparison: {d.name}")
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    logs = _compare_logs(d / "runs.parquet")
+    wins = {c: 0 for c in controllers}
+    sections = []
+    for s in scenarios:
+        sr = [r for r in rows if r["scenario"] == s]
+        sections.append((s, sr))
+    page.heading("Who wins where")
+    summary_at = len(page.parts)
+    for s, sr in sections:
+        page.heading(f"Scenario {s}")
+        won = metrics_table(page, sr, "controller", cols, units)
+        for c, who in won.items():
+            for w in who:
+                wins[w] += 1
+        if s in logs:
+            page.figure(F.overlay(logs[s], title=f"{s}"), height=640,
+                        caption="Click a controller in the legend to hide it (double-click: show it alone); zoom "
+                                "one panel, the other follows.")
+    n_cells = sum(1 for s, sr in sections for c in cols if any(isinstance(r[c], float) and math.isfinite(r[c])
+                                                                 for r in sr))
+    order = sorted(controllers, key=lambda c: -wins[c])
+    table = Page("")
+    table.table(["controller", "best cells", "of"], [[c, wins[c], n_cells] for c in order], sortable=True,
+                best={1: max(wins.values()) if wins else None})
+    note = (f"{len(controllers)} controllers, {len(scenarios)} scenarios, {len(rows)} runs. A cell is best when it "
+            "is the smallest of its column in its scenario among the runs that completed (every metric is better "
+            "when smaller; ties count for each).")
+    page.parts[summary_at:summary_at] = [f"<p>{html.escape(note)}</p>", *table.parts]
+    if not logs:
+        page.text("This folder has no runs.parquet (written by so3control ≥ 0.1 compare), so there are no curves.",
+                  note=True)
+    _files_list(page, d)
+    return page
+
+
+def _compare_logs(path: Path) -> dict:
+    """scenario → controller → (t, error angle [deg], |τ| [N·m]) from a comparison's runs.parquet."""
+    if not path.exists():
+        return {}
+    table = _read_table(path)
+    cols = {c: table.column(c).to_numpy(zero_copy_only=False) for c in table.column_names}
+    out: dict = {}
+    scen, ctrl = cols["scenario"].astype(str), cols["controller"].astype(str)
+    for s, c in dict.fromkeys(zip(scen, ctrl)):
+        m = (scen == s) & (ctrl == c)
+        out.setdefault(s, {})[c] = (cols["t"][m], cols["error_angle_deg"][m], cols["tau_norm"][m])
+    return out
+
+
+SCATTER_JS = """
+(function () {
+  var gd = document.getElementById("%(div)s"), cols = window.sweepColumns;
+  var xs = document.getElementById("scatter-x"), ys = document.getElementById("scatter-y");
+  function pick(name) {  // each trace's points are the rows in its customdata
+    return gd.data.map(function (tr) { return Array.from(tr.customdata, function (k) { return cols[name][k]; }); });
+  }
+  function update() {
+    Plotly.restyle(gd, {x: pick(xs.value), y: pick(ys.value)});
+    Plotly.relayout(gd, {"xaxis.title.text": xs.value, "yaxis.title.text": ys.value});
+  }
+  xs.addEventListener("change", update); ys.addEventListener("change", update);
+  gd.on("plotly_click", function (ev) {
+    document.getElementById("scatter-picked").textContent = window.sweepCommand[ev.points[0].customdata];
+  });
+})();
+"""
+
+
+def page_sweep(d: Path) -> Page:
+    from so3control.sweep.report import angle_bins, rerun_command, wilson_interval, worst_trials
+
+    manifest = json.loads((d / "sweep.json").read_text())
+    spec_arg = manifest.get("spec_arg") or manifest.get("name", "SPEC")
+    table = _read_table(d / "trials.parquet")
+    page = Page(f"Sweep {manifest.get('name', d.name)}")
+    cols = {c: table.column(c).to_numpy(zero_copy_only=False) for c in table.column_names}
+    n = table.num_rows
+    success = cols["success"].astype(bool)
+    k = int(success.sum())
+    lo, hi = wilson_interval(k, n)
+    page.heading("Success")
+    page.raw(f"<p><b>{k:,} of {n:,} trials succeed: {100 * k / n:.2f} %</b> (95 % Wilson interval "
+             f"{100 * lo:.2f} – {100 * hi:.2f} %).</p>")
+    angle = cols["initial_error_deg"].astype(float)
+    bins = angle_bins(angle)
+    import plotly.graph_objects as go
+
+    xs, rate, err_lo, err_hi, counts = [], [], [], [], []
+    for b_lo, b_hi, m in bins:
+        kk, nn = int(success[m].sum()), int(m.sum())
+        a, b = wilson_interval(kk, nn)
+        xs.append(0.5 * (b_lo + b_hi))
+        rate.append(100 * kk / nn)
+        err_lo.append(100 * (kk / nn - a))
+        err_hi.append(100 * (b - kk / nn))
+        counts.append(f"{b_lo:g}–{b_hi:g}°: {kk} of {nn}" if b_lo != b_hi else f"{b_lo:g}°: {kk} of {nn}")
+    fig = go.Figure(go.Scatter(x=xs, y=rate, mode="markers+lines", name="success rate",
+                               error_y=dict(type="data", symmetric=False, array=err_hi, arrayminus=err_lo),
+                               text=counts, hovertemplate="%{text}: %{y:.1f} %<extra></extra>"))
+    fig.update_layout(title=dict(text="success rate against the initial error angle (95 % Wilson intervals)", x=0.01),
+                      xaxis_title="initial error angle [deg]", yaxis_title="success rate [%]",
+                      yaxis_range=[0, 105], template="plotly_white", height=420)
+    page.figure(fig, height=420)
+
+    page.heading("Explore the trials")
+    numeric = [c for c in table.column_names if cols[c].dtype.kind in "fiub" and c != "seed"]
+    x0 = "initial_error_deg" if "initial_error_deg" in numeric else numeric[0]
+    y0 = "settling_time" if "settling_time" in numeric else numeric[1]
+    trial = cols["trial"].astype(int)
+    status = cols["status"].astype(str)
+    # what was drawn for a trial: the columns between "success" and "initial_error_deg" (the spec's
+    # grid point and parameters, ``Sweep.schema``), the seed and the initial angle
+    names = table.column_names
+    drawn = ["seed"] + names[names.index("success") + 1: names.index("initial_error_deg") + 1]
+    hover, command = [], []
+    for i in range(n):
+        cmd = rerun_command(spec_arg, int(trial[i]), d)
+        command.append(cmd)
+        parts = [f"<b>trial {trial[i]}</b>: {status[i]}, {'success' if success[i] else 'failure'}"]
+        parts += [f"{c} = {fmt(_item(cols[c][i]), 4)}" for c in drawn]
+        parts += [f"{c} = {fmt(_item(cols[c][i]), 4)}" for c in ("final_error_deg", "settling_time") if c in cols]
+        parts.append(html.escape(cmd))
+        hover.append("<br>".join(parts))
+    gl = go.Scattergl if n > 3000 else go.Scatter
+    fig = go.Figure()
+    for name, m, color in (("success", success, "#1f77b4"), ("failure", ~success, "#d62728")):
+        idx = np.flatnonzero(m)
+        fig.add_trace(gl(x=cols[x0].astype(float)[idx], y=cols[y0].astype(float)[idx], mode="markers", name=name,
+                         customdata=idx, text=[hover[i] for i in idx], hovertemplate="%{text}<extra></extra>",
+                         marker=dict(color=color, size=6 if n < 2000 else 4, opacity=0.7)))
+    fig.update_layout(xaxis_title=x0, yaxis_title=y0, template="plotly_white", height=520,
+                      title=dict(text="any two columns of trials.parquet: hover a trial for its parameters and the "
+                                      "command that reruns it; click it to copy the command below", x=0.01))
+    options = "".join(f'<option value="{html.escape(c)}"{{sel}}>{html.escape(c)}</option>' for c in numeric)
+    page.raw('<p>x: <select id="scatter-x">' + options.replace("{sel}", "").replace(
+        f'value="{x0}">', f'value="{x0}" selected>') + '</select> y: <select id="scatter-y">' + options.replace(
+        "{sel}", "").replace(f'value="{y0}">', f'value="{y0}" selected>') + "</select></p>")
+    div = page.figure(fig, height=520, div_id="sweep-scatter")
+    page.raw('<pre class="cmd" id="scatter-picked">(click a trial)</pre>')
+    page.raw(data_blob("sweepColumns", {c: cols[c].astype(float) for c in numeric}))
+    page.raw(data_blob("sweepCommand", command))
+    page.script(SCATTER_JS % {"div": div})
+
+    page.heading("Worst trials")
+    page.text("Failures first (by final error), then the successes slowest to settle. Rerun one alone, with its full "
+              "time series and figures, by its command.")
+    worst = worst_trials(table)
+    wcols = ["trial", "status", "success", "initial_error_deg", "final_error_deg", "settling_time"]
+    wcols += [c for c in ("peak_error_after_onset_deg", "max_error_deg") if c in cols][:1]
+    rows = [[_item(cols[c][i]) for c in wcols] + [command[i]] for i in worst]
+    page.table(wcols + ["rerun"], rows, bad_rows={j for j, i in enumerate(worst) if not success[i]})
+    _files_list(page, d)
+    return page
+
+
+def _item(v):
+    return v.item() if hasattr(v, "item") else v
+
+
+def page_tune(d: Path) -> Page:
+    import optuna
+
+    from so3control.tune.outputs import candidates, choose
+    from so3control.tune.spec import from_normalized
+
+    manifest = json.loads((d / "tune.json").read_text())
+    tune = from_normalized(manifest["spec"])
+    validation = json.loads((d / "validation.json").read_text()) if (d / "validation.json").exists() else {}
+    storage = f"sqlite:///{(d / 'study.db').resolve()}"
+    page = Page(f"Tuning {tune.name}")
+    page.text("Objective(s): " + "; ".join(f"{o.direction} {o.label}" for o in tune.objectives)
+              + f". {tune.trials} candidates per controller, sampler {tune.sampler}.")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    names = optuna.get_all_study_names(storage)
+    for st in tune.studies:
+        if st.label not in names:
+            continue
+        study = optuna.load_study(study_name=st.label, storage=storage)
+        cands = candidates(study, st)
+        best, front, rule = choose(tune, cands)
+        page.heading(st.label)
+        ok = [c for c in cands if c["status"] == "ok"]
+        page.text(f"{len(cands)} candidates, {len(ok)} feasible; chosen: {rule}"
+                  + (f" (candidate {best['number']})" if best else "") + ".")
+        feasible = _feasible_study(tune, st, ok)
+        if feasible is None:
+            page.text("No feasible candidate: nothing to draw.", note=True)
+            continue
+        names_o = [o.label for o in tune.objectives]
+        if tune.multi:
+            fig = optuna.visualization.plot_optimization_history(feasible, target=lambda t: t.values[0],
+                                                                  target_name=names_o[0])
+        else:
+            fig = optuna.visualization.plot_optimization_history(feasible, target_name=names_o[0])
+        fig.update_layout(title=f"{st.label}: history of the feasible candidates (Optuna)", template="plotly_white")
+        page.figure(fig, height=440)
+        if len(st.space.gains) >= 2 and len(ok) >= 4:
+            try:
+                import warnings
+
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # "low target values" is what a minimized objective wants
+                    fig = optuna.visualization.plot_param_importances(
+                        feasible, evaluator=optuna.importance.PedAnovaImportanceEvaluator(),
+                        target=(lambda t: t.values[0]) if tune.multi else None, target_name=names_o[0])
+                fig.update_layout(title=f"{st.label}: which gains matter for {names_o[0]} (PED-ANOVA, Optuna)",
+                                  template="plotly_white")
+                page.figure(fig, height=380)
+            except Exception as e:  # noqa: BLE001 - importance is a diagnostic; say why it is missing
+                page.text(f"Importance not available: {e}", note=True)
+        if tune.multi and best is not None:
+            fig = optuna.visualization.plot_pareto_front(feasible, target_names=names_o[:2],
+                                                         targets=lambda t: t.values[:2])
+            import plotly.graph_objects as go
+
+            fig.add_trace(go.Scatter(x=[best["objective"][0]], y=[best["objective"][1]], mode="markers",
+                                     name=f"chosen (candidate {best['number']})",
+                                     marker=dict(symbol="star", size=18, color="#d62728",
+                                                 line=dict(color="black", width=1))))
+            fig.update_layout(title=f"{st.label}: Pareto front (Optuna) and the chosen point", template="plotly_white")
+            page.figure(fig, height=460)
+        v = (validation.get(st.label) or {}).get("validation") or {}
+        if v:
+            import plotly.graph_objects as go
+
+            o = tune.objectives[0]
+            fig = go.Figure()
+            for name in ("start", "tuned"):
+                y = np.asarray([np.nan if x is None else x for x in v[name]["per_sample"][o.metric]], float)
+                fig.add_trace(go.Box(y=y, name=name, boxpoints="all", jitter=0.3))
+            fig.update_layout(title=f"{st.label}: validation on {v['samples']} fresh sample(s) per scenario, "
+                                    f"{o.metric}", yaxis_title=o.metric, template="plotly_white")
+            page.figure(fig, height=420)
+            rows = [[ob.label, _num(v["start"]["objective"][i]), _num(v["tuned"]["objective"][i])]
+                    for i, ob in enumerate(tune.objectives)]
+            page.table(["objective on the validation samples", "start", "tuned"], rows, sortable=False)
+        if best is not None:
+            start = st.space.start_gains()
+            rows = [[n, float(start[n]), float(best["gains"][n])] for g in st.space.gains for n in g.names]
+            page.table(["gain", "start", "tuned"], rows, sortable=False)
+    _files_list(page, d)
+    return page
+
+
+def _num(v):
+    return math.nan if v is None else v
+
+
+def _feasible_study(tune, st, ok):
+    """An in-memory Optuna study of the feasible candidates only, with their true objective values
+    (the stored study holds a penalty for the others, which would flatten every figure)."""
+    import optuna
+
+    if not ok:
+        return None
+    dirs = [o.direction for o in tune.objectives]
+    study = optuna.create_study(directions=dirs) if len(dirs) > 1 else optuna.create_study(direction=dirs[0])
+    dists = st.space.distributions()
+    start = st.space.start_gains()
+    for c in ok:
+        params = {g.key: g.encode({**start, **c["gains"]}) for g in st.space.gains}
+        values = [float(x) for x in c["objective"]]
+        if not all(math.isfinite(x) for x in values):
+            continue
+        study.add_trial(optuna.trial.create_trial(params=params, distributions=dists,
+                                                  values=values if len(dirs) > 1 else None,
+                                                  value=values[0] if len(dirs) == 1 else None))
+    return study if study.trials else None
+
+
+def _read_flight(path: Path, label: str, metrics: dict):
+    from so3control.flight import FlightResult
+
+    table = _read_table(path)
+    data = np.column_stack([table.column(c).to_numpy(zero_copy_only=False).astype(float) for c in table.column_names])
+    has_dhat = "dhat_x" in table.column_names and bool(np.isfinite(table.column("dhat_x").to_numpy()).any())
+    return FlightResult(metrics.get("flight", ""), metrics.get("vehicle", ""), label, tuple(table.column_names),
+                        data, metrics, metrics.get("status", "ok"), has_dhat)
+
+
+def page_fly(d: Path) -> Page:
+    from so3control.flight import METRICS
+
+    kind = kind_of(d)
+    flights, rows = {}, []
+    if kind == "fly":
+        m = json.loads((d / "metrics.json").read_text())
+        flights[m["controller"]] = _read_flight(d / "timeseries.parquet", m["controller"], m)
+        rows = [{"controller": m["controller"], **m}]
+        title = f"Flight {m.get('flight', '')} on the {m.get('vehicle', '')}"
+    else:
+        rows = _csv_rows(d / "results.csv")
+        for r in rows:
+            p = d / "logs" / f"{_safe(r['controller'])}.parquet"
+            if p.exists():
+                flights[r["controller"]] = _read_flight(p, r["controller"], r)
+        title = f"Flight {rows[0]['flight']} on the {rows[0]['vehicle']}" if rows else d.name
+    page = Page(title)
+    cols = [m[0] for m in METRICS if m[0] in rows[0]]
+    units = {m[0]: m[1] for m in METRICS}
+    page.heading("Metrics")
+    metrics_table(page, rows, "controller", cols, units)
+    if flights:
+        first = next(iter(flights.values()))
+        page.heading("Path")
+        page.figure(F.flight_path({k: r.vec("x") for k, r in flights.items()}, first.vec("x_ref"),
+                                  title="3-D path against the reference (equal axes)"), height=600)
+        page.heading("Errors")
+        page.figure(F.flight_errors(flights, title="position and attitude error"), height=620)
+        page.heading("Rotor speeds")
+        page.figure(F.rotor_speeds(flights, title="rotor speeds"), height=420)
+    else:
+        page.text("No flight logs in this folder (logs/LABEL.parquet): only the table.", note=True)
+    _files_list(page, d)
+    return page
+
+
+def _safe(label: str) -> str:
+    from so3control._files import safe_name
+
+    return safe_name(label)
+
+
+def _files_list(page: Page, d: Path) -> None:
+    names = sorted(p.name for p in d.iterdir() if p.is_file() and not p.name.startswith(".") and p.name != REPORT)
+    page.heading("Files")
+    page.raw("<p>" + ", ".join(f'<a href="{html.escape(n)}">{html.escape(n)}</a>' for n in names) + "</p>")
+
+
+BUILDERS = {"run": page_run, "reproduce": page_reproduce, "compare": page_compare, "sweep": page_sweep,
+            "tune": page_tune, "fly": page_fly, "fly --compare": page_fly}
