@@ -316,6 +316,8 @@ def page_sweep(d: Path) -> Page:
     fig = go.Figure()
     for name, m, color in (("success", success, "#1f77b4"), ("failure", ~success, "#d62728")):
         idx = np.flatnonzero(m)
+        if not len(idx):
+            continue
         fig.add_trace(gl(x=cols[x0].astype(float)[idx], y=cols[y0].astype(float)[idx], mode="markers", name=name,
                          customdata=idx, text=[hover[i] for i in idx], hovertemplate="%{text}<extra></extra>",
                          marker=dict(color=color, size=6 if n < 2000 else 4, opacity=0.7)))
@@ -383,7 +385,8 @@ def page_tune(d: Path) -> Page:
                                                                   target_name=names_o[0])
         else:
             fig = optuna.visualization.plot_optimization_history(feasible, target_name=names_o[0])
-        fig.update_layout(title=f"{st.label}: history of the feasible candidates (Optuna)", template="plotly_white")
+        _drop_empty(fig).update_layout(title=f"{st.label}: history of the feasible candidates (Optuna)",
+                                       template="plotly_white")
         page.figure(fig, height=440)
         if len(st.space.gains) >= 2 and len(ok) >= 4:
             try:
@@ -404,7 +407,7 @@ def page_tune(d: Path) -> Page:
                                                          targets=lambda t: t.values[:2])
             import plotly.graph_objects as go
 
-            fig.add_trace(go.Scatter(x=[best["objective"][0]], y=[best["objective"][1]], mode="markers",
+            _drop_empty(fig).add_trace(go.Scatter(x=[best["objective"][0]], y=[best["objective"][1]], mode="markers",
                                      name=f"chosen (candidate {best['number']})",
                                      marker=dict(symbol="star", size=18, color="#d62728",
                                                  line=dict(color="black", width=1))))
@@ -435,6 +438,13 @@ def page_tune(d: Path) -> Page:
 
 def _num(v):
     return math.nan if v is None else v
+
+
+def _drop_empty(fig):
+    """Optuna's figures keep a trace for a category with no trial (e.g. infeasible): drop those, a
+    reader sees an entry in the legend that draws nothing."""
+    fig.data = [t for t in fig.data if t.x is None or len(t.x) > 0]
+    return fig
 
 
 def _feasible_study(tune, st, ok):

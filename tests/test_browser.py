@@ -1,0 +1,186 @@
+"""report.html of every kind, and a page of the documentation, opened in a real browser (Debian's
+headless Chromium driven by Selenium through chromium-driver), with the network off.
+
+Checked: nothing in a page is fetched (no http(s) script or style sheet; the browser is offline);
+no error in the console; every figure drew its traces with their points; a click on a legend
+entry hides its trace; the animation's slider turns the body; the sweep's scatter changes its axes
+and hovers each trial's rerun command; a metrics table sorts. Screenshots go to the test's tmp
+folder (``pytest --basetemp DIR`` keeps them where you say)."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+DRIVER = shutil.which("chromedriver")
+if CHROMIUM is None or DRIVER is None:
+    pytest.skip("no chromium and chromium-driver installed (apt-get install chromium chromium-driver)",
+                allow_module_level=True)
+webdriver = pytest.importorskip("selenium.webdriver", reason="selenium not installed (pip install selenium)")
+from selenium.webdriver.common.action_chains import ActionChains  # noqa: E402
+from selenium.webdriver.common.by import By  # noqa: E402
+
+from tests import _tiny_results  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+EXTERNAL = re.compile(r"""<(?:script|link|img|iframe)\b[^>]*\b(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", re.I)
+
+# per figure: its id, its traces' types and how many points each drew (plotly's own count)
+FIGURES_JS = """
+return Array.from(document.querySelectorAll('.plotly-graph-div')).map(function (gd) {
+  return {id: gd.id, traces: (gd._fullData || []).map(function (t) {
+    var n = t._length;
+    if (n === undefined || n === null) { n = (t.x || t.y || t.z || t.values || []).length; }
+    return {type: t.type, points: n, visible: t.visible};
+  })};
+});
+"""
+RENDERED_JS = ("var g = document.querySelectorAll('.plotly-graph-div'); return g.length > 0 && "
+               "Array.from(g).every(function (d) { return d._fullLayout !== undefined; });")
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    return _tiny_results.make(tmp_path_factory.mktemp("results"))
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory):
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", "--no-first-run", "--window-size=1300,1100",
+                f"--user-data-dir={tmp_path_factory.mktemp('chromium-profile')}"):
+        options.add_argument(arg)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=Service(DRIVER), options=options)
+    driver.set_page_load_timeout(120)
+    # the network off: the pages must work from file:// alone
+    driver.execute_cdp_cmd("Network.enable", {})
+    driver.execute_cdp_cmd("Network.emulateNetworkConditions", {"offline": True, "latency": 0,
+                                                                 "downloadThroughput": 0, "uploadThroughput": 0})
+    yield driver
+    driver.quit()
+
+
+def open_page(driver, path: Path, shot: Path | None = None) -> list:
+    """Load ``path`` (file://), wait for every figure to be drawn; return its console errors."""
+    driver.get_log("browser")  # drop what an earlier page logged
+    driver.get(path.resolve().as_uri())
+    deadline = time.time() + 60
+    while not driver.execute_script(RENDERED_JS):
+        assert time.time() < deadline, f"{path}: the figures were not drawn within 60 s"
+        time.sleep(0.2)
+    time.sleep(0.5)
+    if shot is not None:
+        height = driver.execute_script("return document.body.scrollHeight")
+        driver.set_window_size(1300, min(max(height, 800), 7000))
+        driver.save_screenshot(str(shot))
+        driver.set_window_size(1300, 1100)
+    return [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+
+
+KINDS = ("run", "reproduce", "compare", "sweep", "tune", "fly", "fly --compare")
+EXPECTED_FIGURES = {"run": 2, "reproduce": 4, "compare": 1, "sweep": 2, "tune": 4, "fly": 3, "fly --compare": 3}
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_report_opens_offline_and_draws_every_figure(kind, results, browser, tmp_path):
+    page = results[kind] / "report.html"
+    text = page.read_text()
+    assert not EXTERNAL.search(text), f"{kind}: the page fetches {EXTERNAL.search(text).group(0)!r}"
+    assert text.count("Plotly.newPlot") == EXPECTED_FIGURES[kind]
+    errors = open_page(browser, page, tmp_path / f"{kind.replace(' --', '-')}.png")
+    assert errors == [], errors
+    figures = browser.execute_script(FIGURES_JS)
+    assert len(figures) == EXPECTED_FIGURES[kind]
+    for fig in figures:
+        assert fig["traces"], f"{kind}: figure {fig['id']} has no trace"
+        for tr in fig["traces"]:
+            assert tr["points"] and tr["points"] > 0, f"{kind}: figure {fig['id']}: a {tr['type']} trace has no point"
+
+
+def test_a_legend_click_hides_the_controller(results, browser):
+    open_page(browser, results["compare"] / "report.html")
+    gd = browser.find_element(By.CSS_SELECTOR, ".plotly-graph-div")
+    before = browser.execute_script("return arguments[0]._fullData.map(t => t.visible)", gd)
+    assert all(v is True for v in before)
+    toggles = gd.find_elements(By.CSS_SELECTOR, "g.legend .traces .legendtoggle")
+    assert len(toggles) == 3  # one entry per controller for both panels
+    ActionChains(browser).move_to_element(toggles[1]).click().perform()
+    time.sleep(0.6)  # plotly waits for a double click before acting on a single one
+    after = browser.execute_script("return arguments[0]._fullData.map(t => t.visible)", gd)
+    names = browser.execute_script("return arguments[0]._fullData.map(t => t.name)", gd)
+    hidden = {n for n, v in zip(names, after) if v == "legendonly"}
+    assert hidden == {names[2]} and after.count("legendonly") == 2  # its error and its torque curves
+
+
+def test_the_slider_turns_the_body(results, browser, tmp_path):
+    open_page(browser, results["run"] / "report.html")
+    gd = browser.find_elements(By.CSS_SELECTOR, ".plotly-graph-div")[1]
+    tip = "var t = arguments[0]._fullData[0]; return [t.x[1], t.y[1], t.z[1], arguments[0]._fullLayout.title.text];"
+    start = browser.execute_script(tip, gd)
+    rail = gd.find_element(By.CSS_SELECTOR, ".slider-rail-rect")
+    ActionChains(browser).move_to_element_with_offset(rail, int(0.05 * rail.size["width"]), 0).click().perform()
+    time.sleep(1.0)
+    moved = browser.execute_script(tip, gd)
+    browser.save_screenshot(str(tmp_path / "slider.png"))
+    assert moved[3] != start[3] and "t = 0 s" not in moved[3]
+    assert max(abs(a - b) for a, b in zip(moved[:3], start[:3])) > 1e-3, (start, moved)
+
+
+def test_the_sweep_scatter_changes_axes_and_hovers_the_rerun_command(results, browser):
+    open_page(browser, results["sweep"] / "report.html")
+    gd = browser.find_element(By.ID, "sweep-scatter")
+    text = browser.execute_script("return arguments[0]._fullData[0].text[0]", gd)
+    assert "so3control sweep" in text and "--trial" in text and "initial_error_deg" in text
+    before = browser.execute_script("return Array.from(arguments[0]._fullData[0].x).slice(0, 5)", gd)
+    browser.execute_script("var s = document.getElementById('scatter-x'); s.value = 'effort'; "
+                           "s.dispatchEvent(new Event('change'));")
+    time.sleep(0.5)
+    after = browser.execute_script("return Array.from(arguments[0]._fullData[0].x).slice(0, 5)", gd)
+    title = browser.execute_script("return arguments[0]._fullLayout.xaxis.title.text", gd)
+    assert title == "effort" and after != before
+
+
+def test_a_metrics_table_sorts_and_marks_the_best(results, browser):
+    open_page(browser, results["compare"] / "report.html")
+    table = browser.find_elements(By.CSS_SELECTOR, "table.data.sortable")[1]  # the scenario's (0: who wins)
+    assert table.find_elements(By.CSS_SELECTOR, "td.best")
+    col = 2  # settling_time
+    header = table.find_elements(By.CSS_SELECTOR, "th")[col]
+    header.click()
+    values = [float(td.get_attribute("data-v")) for td in
+              table.find_elements(By.CSS_SELECTOR, f"tbody tr td:nth-child({col + 1})")]
+    assert values == sorted(values)
+    header.click()
+    values = [float(td.get_attribute("data-v")) for td in
+              table.find_elements(By.CSS_SELECTOR, f"tbody tr td:nth-child({col + 1})")]
+    assert values == sorted(values, reverse=True)
+
+
+def test_a_docs_page_opens_offline(browser, tmp_path):
+    """The documentation built from the sources (the gallery not executed here: .ci/run builds it
+    whole), warnings as errors; its API page opens with no console error and nothing fetched."""
+    out = tmp_path / "html"
+    p = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
+                        "-D", "plot_gallery=0", str(ROOT / "docs"), str(out)],
+                       capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0, p.stderr[-3000:]
+    page = out / "api.html"
+    assert not EXTERNAL.search(page.read_text())
+    browser.get_log("browser")
+    browser.get(page.as_uri())
+    time.sleep(0.5)
+    assert "SimulationResult" in browser.page_source
+    browser.save_screenshot(str(tmp_path / "docs_api.png"))
+    assert [e for e in browser.get_log("browser") if e["level"] == "SEVERE"] == []
