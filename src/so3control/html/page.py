@@ -17,7 +17,7 @@ h1 { font-size: 1.6em; margin: 0.8em 0 0.3em; } h2 { font-size: 1.25em; margin-t
 h3 { font-size: 1.05em; margin-top: 1.2em; }
 nav { font-size: 0.9em; margin-bottom: 1em; } nav a { margin-right: 1em; }
 p.note { color: #555; font-size: 0.9em; }
-table.data { border-collapse: collapse; font-size: 0.85em; margin: 0.6em 0; }
+table.data { border-collapse: collapse; font-size: 0.85em; margin: 0.6em 0; display: block; overflow-x: auto; max-width: 100%; }
 table.data th, table.data td { border: 1px solid #d5d9de; padding: 3px 7px; text-align: right; white-space: nowrap; }
 table.data th { background: #f2f4f7; cursor: pointer; user-select: none; }
 table.data th[data-sort="asc"]::after { content: " ▲"; } table.data th[data-sort="desc"]::after { content: " ▼"; }

@@ -1,0 +1,41 @@
+"""Sphinx configuration: the API reference from the docstrings (autodoc, napoleon), the markdown
+pages (MyST) and a gallery of examples executed at every build (sphinx-gallery)."""
+
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+project = "so3control"
+author = "the so3control developers"
+copyright = "the so3control developers, MIT licence"
+from so3control import __version__ as release  # noqa: E402
+
+version = release
+extensions = ["sphinx.ext.autodoc", "sphinx.ext.napoleon", "myst_parser", "sphinx_gallery.gen_gallery"]
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+exclude_patterns = ["_build", "gallery/README.txt"]
+myst_heading_anchors = 3
+html_theme = "alabaster"
+html_static_path = []
+autodoc_member_order = "bysource"
+autodoc_default_options = {"members": True, "undoc-members": False}
+autodoc_typehints = "none"  # the docstrings give units and shapes; signatures stay short
+napoleon_google_docstring = True
+napoleon_numpy_docstring = True
+# the docstrings are written for `help()`: plain text with ``code``; a few constructs (a table in
+# a module docstring, an indented example) are not reST, so their markup is not checked
+suppress_warnings = ["docutils", "myst.xref_missing", "ref.python"]
+
+sphinx_gallery_conf = {
+    "examples_dirs": "gallery",
+    "gallery_dirs": "auto_examples",
+    "filename_pattern": r"/plot_",
+    "download_all_examples": False,
+    "remove_config_comments": True,
+    "within_subsection_order": "FileNameSortKey",
+    "abort_on_example_error": True,
+}
