@@ -42,12 +42,13 @@ def _warning_line(message, category, filename, lineno, file=None, line=None):
 def cmd_scenarios(args) -> int:
     from so3control import scenario as sc
 
+    width = max(map(len, sc.builtin_names())) + 2
     for name in sc.builtin_names():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # listing is not running: no warnings about contents
             s = sc.load(name)
         first = " ".join(s.description.split())
-        print(f"{name:14s} {first[:100]}{'...' if len(first) > 100 else ''}")
+        print(f"{name:{width}s} {first[:100]}{'...' if len(first) > 100 else ''}")
     return 0
 
 
@@ -179,7 +180,9 @@ def cmd_compare(args) -> int:
         tuned = (str(args.tuned), labels)
         print(f"gains tuned in {args.tuned}: {', '.join(labels)}")
     n = len(list(suite.runs()))
-    print(f"suite {suite.name}: {len(suite.controllers)} controllers × {len(suite.scenarios)} scenarios, {n} runs")
+    full = len(suite.controllers) * len(suite.scenarios)
+    print(f"suite {suite.name}: {n} runs of {len(suite.controllers)} controllers on {len(suite.scenarios)} scenarios"
+          + (f" ({full - n} pairs left out by the controllers' `only`)" if n < full else ""))
     rows = run_suite(suite, out, progress=not args.no_progress, tuned=tuned, workers=args.workers)
     bad = [r for r in rows if r["status"] != "ok"]
     print(f"wrote {out}/results.csv, {out}/report.md and plots" + (f"; {len(bad)} run(s) diverged" if bad else ""))

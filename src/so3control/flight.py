@@ -514,7 +514,7 @@ class FlightResult:
 def _initial_state(flight: Flight, trajectory) -> dict:
     """On the reference at t = 0 (``step``: at rest at ``from``), rotors holding the thrust."""
     qp = flight.quad_params
-    from so3control.rotorpy import E3, G, attitude_from_force
+    from so3control.rotorpy import _E3 as E3, G, attitude_from_force
 
     flat = trajectory.update(0.0)
     if flight.trajectory["type"] == "step":
@@ -696,9 +696,16 @@ def figures(results: dict, out, title: str = "") -> list[Path]:
     fig = _figure(6, 5)
     ax = fig.add_subplot(projection="3d")
     ref = first.vec("x_ref")
-    ax.plot(*ref.T, "k--", lw=1.0, label="reference")
     for label, r in results.items():
         ax.plot(*r.vec("x").T, lw=1.0, label=label)
+    ax.plot(*ref.T, "k--", lw=1.4, label="reference", zorder=10)  # drawn last: on top of the paths
+    # equal ranges on the three axes (at least 10 cm): a sub-millimetre wiggle stays sub-millimetre
+    pts = np.vstack([ref] + [r.vec("x") for r in results.values()])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    center, half = 0.5 * (pts.min(axis=0) + pts.max(axis=0)), max(0.5 * float(np.ptp(pts, axis=0).max()), 0.05)
+    for k, setter in enumerate((ax.set_xlim, ax.set_ylim, ax.set_zlim)):
+        setter(center[k] - 1.05 * half, center[k] + 1.05 * half)
+    ax.set_box_aspect((1, 1, 1))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")

@@ -71,7 +71,7 @@ def plot_error_angle(result, ax=None, title: str = "", label: str | None = None)
     ax = _axes(ax)
     ax.semilogy(result.t, np.maximum(result.error_angle_deg, 1e-12), lw=1.0, label=label)
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("attitude error angle [deg]")
+    ax.set_ylabel("attitude error angle [deg]\n(values ≤ 1e-12 drawn at 1e-12)", fontsize=8)
     ax.set_title(f"Attitude error angle (log scale){' - ' + title if title else ''}", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     return ax
@@ -115,12 +115,13 @@ def plot_proof(result, ax=None, title: str = ""):
     for suffix, t0, ls in (("", 0.0, "--"), ("_after_onset", onset, "-.")):
         if t0 is None:
             continue
-        for name, color in (("t1", COLORS[0]), ("t2", COLORS[1]), ("t3", COLORS[2])):
+        for k, (name, color) in enumerate((("t1", COLORS[0]), ("t2", COLORS[1]), ("t3", COLORS[2]))):
             v = lm.get(f"proof_{name}{suffix}", np.nan)
             if np.isfinite(v):
                 ax.axvline(t0 + v, color=color, ls=ls, lw=0.8)
-                ax.annotate(f"$t_{name[1]}$", (t0 + v, 1.0), xycoords=("data", "axes fraction"), color=color,
-                            fontsize=8, ha="left", va="top")
+                # staggered down the top edge, so t1, t2, t3 a few ms apart stay readable
+                ax.annotate(f"$t_{name[1]}$", (t0 + v, 0.99 - 0.07 * k), xycoords=("data", "axes fraction"),
+                            color=color, fontsize=8, ha="left", va="top")
     t3 = lm.get("proof_t3", np.nan)
     if np.isfinite(t3) and "k2_gain" in tol:
         m = (t >= t3) & (t <= (onset if onset is not None else t[-1]))
@@ -136,7 +137,7 @@ def plot_proof(result, ax=None, title: str = ""):
     ax.set_ylabel("magnitude (log scale)")
     ax.set_title(f"Theorem 1, step by step{' - ' + title if title else ''}", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="lower left", fontsize=7, ncol=2)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)  # beside the axes: it covers no curve
     return ax
 
 

@@ -193,6 +193,13 @@ class SimulationResult:
             return plotting.plot_error_angle(self, ax=ax)
         return plotting.plot_components(self, quantity, ax=ax)
 
+    def _repr_html_(self) -> str:
+        """In a notebook, the result shows itself: the figures of its ``report.html`` (time series on
+        linked axes, the body frame against the desired frame animated), plotly.js included."""
+        from so3control.html import result_html
+
+        return result_html(self)
+
     # -- metrics -------------------------------------------------------------------------------
 
     def summary(self) -> dict:

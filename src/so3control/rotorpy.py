@@ -101,7 +101,7 @@ from so3control.controllers import make_controller
 from so3control.exceptions import InputError, positive, suggest
 
 RATES = ("flatness", "difference", "zero")
-E3 = np.array([0.0, 0.0, 1.0])
+_E3 = np.array([0.0, 0.0, 1.0])  # private: a module-level ndarray would print numpy's whole docstring in help()
 G = 9.81  # [m/s²] RotorPy's value (SE3Control.g, Multirotor.g)
 
 
@@ -335,10 +335,10 @@ class SO3AttitudeControl(SE3Control):
             dthrust = 2.0 * self.k_eta * float(speeds @ ((cmd - speeds) / self.tau_m))  # motor lag
         acc_aero = jerk_aero = (0.0, 0.0, 0.0)
         if self.body.aero:  # the aerodynamic force from RotorPy's own model; its rate by a backward difference
-            b3 = R @ E3
+            b3 = R @ _E3
             airspeed = R.T @ (np.asarray(state["v"], dtype=float) - np.asarray(state["wind"], dtype=float))
             F_body, _ = self.body.compute_body_wrench(np.asarray(state["w"], dtype=float), speeds, airspeed)
-            acc = (R @ F_body) / self.mass - G * E3 - (thrust / self.mass * b3 - G * E3)
+            acc = (R @ F_body) / self.mass - G * _E3 - (thrust / self.mass * b3 - G * _E3)
             if self._acc_aero is not None and self._t_prev_rates is not None and self._t_now > self._t_prev_rates:
                 jerk_aero = tuple((acc - self._acc_aero) / (self._t_now - self._t_prev_rates))
             self._acc_aero = acc

@@ -259,6 +259,9 @@ def command(spec: str, *, out: str, trials: int | None = None, workers: int | No
     s = run(tune, out, workers=workers, scheduler=scheduler, spec_arg=spec, plots=plots)
     for line in s.get("lines", []):
         print(line)
-    print(f"wrote {s['out']}/: best.toml, trials.parquet, report.md ({s['seconds']:.1f} s, "
-          f"{s['runs_per_s']:.1f} candidate-runs/s on {s['workers']} worker(s))")
+    rate = s.get("runs_per_s", math.nan)
+    speed = (f"{rate:.1f} candidate-runs/s on {s['workers']} worker(s)" if math.isfinite(rate)
+             else "every candidate already evaluated")  # a warm resume runs none
+    print(f"wrote {s['out']}/: best.toml, trials.parquet, report.md" + (", report.html" if plots else "")
+          + f" ({s['seconds']:.1f} s, {speed})")
     return 0
