@@ -18,7 +18,7 @@ COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c")
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
            "#bcbd22", "#17becf")
 FRAMES = 120  # frames of the 3-D animation
-LOG_FLOOR = 1e-12  # a log axis cannot show 0: values at or below this are drawn at it (said on the axis)
+LOG_FLOOR = 1e-12  # a log axis cannot show 0: values at or below this are left out (said on the figure)
 
 
 def thin(n: int, max_points: int = MAX_POINTS) -> np.ndarray:
@@ -31,7 +31,7 @@ def thin(n: int, max_points: int = MAX_POINTS) -> np.ndarray:
 
 def _floored(y):
     y = np.asarray(y, float)
-    return np.where(np.isfinite(y), np.maximum(y, LOG_FLOOR), np.nan)
+    return np.where(np.isfinite(y) & (y > LOG_FLOOR), y, np.nan)
 
 
 def _finite_any(x) -> bool:
@@ -97,7 +97,7 @@ def run_timeseries(res, title: str = ""):
     fig.update_layout(title=dict(text=title, x=0.01), height=230 * len(panels) + 80, hovermode="x unified",
                       margin=dict(l=70, r=20, t=80, b=50), legend=dict(groupclick="toggleitem"),
                       template="plotly_white")
-    fig.add_annotation(text=f"log panels: values ≤ {LOG_FLOOR:g} drawn at {LOG_FLOOR:g}", x=1, y=0,
+    fig.add_annotation(text=f"log panels: values ≤ {LOG_FLOOR:g} (exact zeros) left out", x=1, y=0,
                        xref="paper", yref="paper", xanchor="right", yanchor="top", yshift=-28, showarrow=False,
                        font=dict(size=10, color="#666"))
     return fig

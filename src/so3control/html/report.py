@@ -362,7 +362,7 @@ def page_tune(d: Path) -> Page:
     storage = f"sqlite:///{(d / 'study.db').resolve()}"
     page = Page(f"Tuning {tune.name}")
     page.text("Objective(s): " + "; ".join(f"{o.direction} {o.label}" for o in tune.objectives)
-              + f". {tune.trials} candidates per controller, sampler {tune.sampler}.")
+              + f"; sampler {tune.sampler}.")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     names = optuna.get_all_study_names(storage)
     for st in tune.studies:
@@ -411,7 +411,8 @@ def page_tune(d: Path) -> Page:
                                      name=f"chosen (candidate {best['number']})",
                                      marker=dict(symbol="star", size=18, color="#d62728",
                                                  line=dict(color="black", width=1))))
-            fig.update_layout(title=f"{st.label}: Pareto front (Optuna) and the chosen point", template="plotly_white")
+            fig.update_layout(title=f"{st.label}: Pareto front (Optuna) and the chosen point", template="plotly_white",
+                              legend=dict(orientation="h", y=-0.18))  # below: the colour bars hold the right
             page.figure(fig, height=460)
         v = (validation.get(st.label) or {}).get("validation") or {}
         if v:
