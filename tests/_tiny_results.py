@@ -105,7 +105,8 @@ def make(root: Path, kinds=("run", "reproduce", "compare", "sweep", "tune", "fly
                 _reproduce_like(d)
             elif kind == "compare":
                 (root / "tiny.toml").write_text(textwrap.dedent(SUITE))
-                assert main(["compare", str(root / "tiny.toml"), "--out", str(d), "--no-progress", "--workers", "1"]) == 0
+                assert main(["compare", str(root / "tiny.toml"), "--out", str(d), "--no-progress",
+                             "--workers", "1"]) == 0
             elif kind == "sweep":
                 (root / "tiny_sweep.toml").write_text(textwrap.dedent(SWEEP))
                 assert main(["sweep", str(root / "tiny_sweep.toml"), "--out", str(d), "--workers", "1"]) == 0

@@ -44,5 +44,5 @@ plt.scatter(t["initial_error_deg"], t["settling_time"], s=12)
 plt.xlabel("initial error angle [deg]")
 plt.ylabel("settling time [s]")
 plt.grid(alpha=0.3)
-print("rerun the slowest:", sweep.rerun_command("SPEC.toml", int(max(range(40), key=lambda k: t["settling_time"][k] or 0)),
-                                                 "runs/sweep"))
+slowest = max(range(40), key=lambda k: t["settling_time"][k] or 0)
+print("rerun the slowest:", sweep.rerun_command("SPEC.toml", slowest, "runs/sweep"))

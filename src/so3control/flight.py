@@ -514,7 +514,8 @@ class FlightResult:
 def _initial_state(flight: Flight, trajectory) -> dict:
     """On the reference at t = 0 (``step``: at rest at ``from``), rotors holding the thrust."""
     qp = flight.quad_params
-    from so3control.rotorpy import _E3 as E3, G, attitude_from_force
+    from so3control.rotorpy import _E3 as E3
+    from so3control.rotorpy import G, attitude_from_force
 
     flat = trajectory.update(0.0)
     if flight.trajectory["type"] == "step":

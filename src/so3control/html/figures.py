@@ -253,7 +253,8 @@ def rotor_speeds(flights: dict, title: str = ""):
         for k, c in enumerate(cols):
             fig.add_trace(go.Scatter(x=r.t[i], y=r.column(c)[i], name=label, legendgroup=label,
                                      showlegend=k == 0, line=dict(color=color, width=0.9),
-                                     hovertemplate=f"{label}, rotor {c.rsplit('_', 1)[1]}: %{{y:.4g}} rad/s<extra></extra>"))
+                                     hovertemplate=f"{label}, rotor {c.rsplit('_', 1)[1]}: "
+                                                   "%{y:.4g} rad/s<extra></extra>"))
     fig.update_layout(title=dict(text=title, x=0.01), height=420, template="plotly_white",
                       xaxis_title="t [s]", yaxis_title="rotor speed [rad/s]", margin=dict(l=70, r=20, t=60, b=50))
     return fig

@@ -163,7 +163,7 @@ def _csv_rows(path: Path) -> list[dict]:
 
 def _best_of(rows: list[dict], cols: list[str], ok=lambda r: r.get("status") == "ok") -> dict:
     best = {}
-    for j, c in enumerate(cols):
+    for c in cols:
         vals = [r[c] for r in rows if ok(r) and isinstance(r.get(c), float) and math.isfinite(r[c])]
         best[c] = min(vals) if vals else None
     return best
@@ -200,7 +200,7 @@ def page_compare(d: Path) -> Page:
     for s, sr in sections:
         page.heading(f"Scenario {s}")
         won = metrics_table(page, sr, "controller", cols, units)
-        for c, who in won.items():
+        for who in won.values():
             for w in who:
                 wins[w] += 1
         if s in logs:

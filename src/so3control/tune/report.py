@@ -126,7 +126,8 @@ def _figures(tune: Tune, out: Path, r: dict, imp: dict) -> list[str]:
 def write_report(tune: Tune, out, results: list[dict], spec_arg: str, plots: bool = True) -> Path:
     out = Path(out)
     lines = [f"# Tuning `{tune.name}`", "", " ".join(tune.description.split()), "",
-             f"Command: `so3control tune {spec_arg} --out {out} --trials {tune.trials}`. Sampler `{tune.sampler}`, {tune.trials} candidates "
+             f"Command: `so3control tune {spec_arg} --out {out} --trials {tune.trials}`. "
+             f"Sampler `{tune.sampler}`, {tune.trials} candidates "
              f"per controller in batches of {tune.batch} (seed {tune.seed}); every candidate runs on the same "
              f"{tune.samples} sample(s) of each scenario (common random numbers); the validation uses "
              f"{tune.validation_samples} fresh samples the search never saw.", "",
