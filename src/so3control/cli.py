@@ -2,13 +2,14 @@
 
     so3control scenarios                  list the built-in scenarios
     so3control show NAME                  print a built-in scenario's TOML (copy it to start your own)
-    so3control run SCENARIO --out DIR     simulate; write timeseries.csv, metrics.json, figures
+    so3control run SCENARIO --out DIR     simulate; write timeseries.csv, metrics.json, figures, report.html
     so3control reproduce [--out DIR]      the paper's simulation with both presets, and report.md
     so3control compare SUITE --out DIR    controllers × scenarios: results.csv, report.md, plots
     so3control sweep SPEC --out DIR       Monte Carlo / grid sweep (resumable; --trial K, --scheduler)
     so3control flights                    list the built-in RotorPy flights (`show NAME` prints one)
     so3control fly FLIGHT --out DIR       fly RotorPy's quadrotor (--compare: SE3 and every listed law)
     so3control tune SPEC --out DIR        tune a controller's gains (resumable; --trials, --workers, --scheduler)
+    so3control report DIR                 build DIR/report.html again (interactive figures; opens offline)
     so3control export SCENARIO --target c|crazyflie --out DIR [--precision float|double]
                                           the scenario's controller as a C99 library (README, Makefile)
                                           or a Crazyflie out-of-tree controller app
@@ -41,12 +42,13 @@ def _warning_line(message, category, filename, lineno, file=None, line=None):
 def cmd_scenarios(args) -> int:
     from so3control import scenario as sc
 
+    width = max(map(len, sc.builtin_names())) + 2
     for name in sc.builtin_names():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # listing is not running: no warnings about contents
             s = sc.load(name)
         first = " ".join(s.description.split())
-        print(f"{name:14s} {first[:100]}{'...' if len(first) > 100 else ''}")
+        print(f"{name:{width}s} {first[:100]}{'...' if len(first) > 100 else ''}")
     return 0
 
 
@@ -122,6 +124,8 @@ def cmd_run(args) -> int:
         figures = paper_figures(res, out, title=scen.name)
         output.add(figures)
         written += [p.name for p in figures]
+        output.add([_html_report(out)])
+        written.append("report.html")
     output.done()
     lm = res.loop_metrics
     print(f"{res.message}; final error {lm['final_error_deg']:.3g}°, settling time {lm['settling_time']:.3g} s, "
@@ -161,7 +165,9 @@ def cmd_sweep(args) -> int:
         print(f"trial {args.trial} (seed {row['seed']}): {row['status']}, "
               f"{'success' if row['success'] else 'failure'}; final error {row.get('final_error_deg', math.nan):.3g}°, "
               f"settling time {row.get('settling_time', math.nan):.3g} s; {row['message']}")
-        print(f"wrote {args.out}/: trial.parquet, metrics.json" + (", timeseries.csv" if res is not None else ""))
+        shown = sorted(p.name for p in Path(args.out).iterdir() if p.suffix in (".png", ".html")) if res is not None else []
+        print(f"wrote {args.out}/: trial.parquet, metrics.json" + (", timeseries.csv" if res is not None else "")
+              + "".join(f", {name}" for name in shown))
         return EXIT_DIVERGED if row["status"] == "diverged" else 0  # as `so3control run` does
     s = sweep.run(spec, args.out, workers=args.workers, scheduler=args.scheduler, chunk_size=args.chunk_size,
                   spec_arg=args.spec, plots=not args.no_plots)
@@ -173,6 +179,8 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_tune(args) -> int:
+    import math
+
     from so3control import tune
 
     writable_out(args.out)
@@ -184,8 +192,11 @@ def cmd_tune(args) -> int:
                  plots=not args.no_plots)
     for line in s.get("lines", []):
         print(line)
-    print(f"wrote {s['out']}/: best.toml, trials.parquet, report.md ({s['seconds']:.1f} s, "
-          f"{s['runs_per_s']:.1f} candidate-runs/s on {s['workers']} worker(s))")
+    rate = s.get("runs_per_s", math.nan)
+    speed = (f"{rate:.1f} candidate-runs/s on {s['workers']} worker(s)" if math.isfinite(rate)
+             else "every candidate already evaluated")  # a warm resume runs none
+    print(f"wrote {s['out']}/: best.toml, trials.parquet, report.md" + (", report.html" if not args.no_plots else "")
+          + f" ({s['seconds']:.1f} s, {speed})")
     return 0
 
 
@@ -202,11 +213,27 @@ def cmd_compare(args) -> int:
         tuned = (str(args.tuned), labels)
         print(f"gains tuned in {args.tuned}: {', '.join(labels)}")
     n = len(list(suite.runs()))
-    print(f"suite {suite.name}: {len(suite.controllers)} controllers × {len(suite.scenarios)} scenarios, {n} runs")
+    full = len(suite.controllers) * len(suite.scenarios)
+    print(f"suite {suite.name}: {n} runs of {len(suite.controllers)} controllers on {len(suite.scenarios)} scenarios"
+          + (f" ({full - n} pairs left out by the controllers' `only`)" if n < full else ""))
     rows = run_suite(suite, out, progress=not args.no_progress, tuned=tuned, workers=args.workers)
     bad = [r for r in rows if r["status"] != "ok"]
     print(f"wrote {out}/results.csv, {out}/report.md and plots" + (f"; {len(bad)} run(s) diverged" if bad else ""))
     return EXIT_DIVERGED if bad else 0
+
+
+def _html_report(out) -> Path:
+    from so3control import html
+
+    return html.build(out)
+
+
+def cmd_report(args) -> int:
+    from so3control import html
+
+    path = html.build(args.dir)
+    print(f"wrote {path} ({html.kind_of(args.dir)}, {path.stat().st_size / 1e6:.1f} MB; opens offline)")
+    return 0
 
 
 def cmd_export(args) -> int:
@@ -299,7 +326,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="output directory")
     s.add_argument("--duration", type=float, help="override the duration [s]")
     s.add_argument("--dt", type=float, help="override the integration step [s]")
-    s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    s.add_argument("--no-plots", action="store_true", help="skip the PNG figures and report.html")
     s.add_argument("--format", choices=("csv", "parquet"), default="csv",
                    help="format of the log timeseries.* (default csv)")
     s.set_defaults(func=cmd_run)
@@ -336,6 +363,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scheduler", metavar="ADDRESS", help="evaluate the candidates on this Dask scheduler")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.set_defaults(func=cmd_tune)
+
+    s = sub.add_parser("report", help="build report.html again for a results directory (any command's --out)")
+    s.add_argument("dir", help="the --out directory of run, reproduce, compare, sweep, tune or fly")
+    s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("export", help="write a scenario's controller as a C99 library (README, Makefile)")
     s.add_argument("scenario", help="a .toml file or a built-in name (see `so3control scenarios`)")

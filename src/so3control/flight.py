@@ -514,7 +514,8 @@ class FlightResult:
 def _initial_state(flight: Flight, trajectory) -> dict:
     """On the reference at t = 0 (``step``: at rest at ``from``), rotors holding the thrust."""
     qp = flight.quad_params
-    from so3control.rotorpy import E3, G, attitude_from_force
+    from so3control.rotorpy import _E3 as E3
+    from so3control.rotorpy import G, attitude_from_force
 
     flat = trajectory.update(0.0)
     if flight.trajectory["type"] == "step":
@@ -696,9 +697,16 @@ def figures(results: dict, out, title: str = "") -> list[Path]:
     fig = _figure(6, 5)
     ax = fig.add_subplot(projection="3d")
     ref = first.vec("x_ref")
-    ax.plot(*ref.T, "k--", lw=1.0, label="reference")
     for label, r in results.items():
         ax.plot(*r.vec("x").T, lw=1.0, label=label)
+    ax.plot(*ref.T, "k--", lw=1.4, label="reference", zorder=10)  # drawn last: on top of the paths
+    # equal ranges on the three axes (at least 10 cm): a sub-millimetre wiggle stays sub-millimetre
+    pts = np.vstack([ref] + [r.vec("x") for r in results.values()])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    center, half = 0.5 * (pts.min(axis=0) + pts.max(axis=0)), max(0.5 * float(np.ptp(pts, axis=0).max()), 0.05)
+    for k, setter in enumerate((ax.set_xlim, ax.set_ylim, ax.set_zlim)):
+        setter(center[k] - 1.05 * half, center[k] + 1.05 * half)
+    ax.set_box_aspect((1, 1, 1))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -759,6 +767,10 @@ def write(res: FlightResult, out, plots: bool = True) -> list[str]:
         paths = figures({res.controller: res}, output.out, title)
         output.add(paths)
         written += [p.name for p in paths]
+        from so3control import html
+
+        output.add([html.build(output.out)])
+        written.append("report.html")
     output.done()
     return written
 
@@ -769,9 +781,11 @@ def compare(flight: Flight, out, plots: bool = True, progress=None) -> list[dict
     out = output.out
     labels = [SE3_LABEL] + [c.label for c in flight.controllers]
     results, rows = {}, []
+    names = _files.distinct_names(labels, "controller")
     for label in labels:
         res = fly(flight, label)
         results[label] = res
+        res.to_parquet(output.path(f"logs/{names[label]}.parquet"))
         rows.append({"flight": flight.name, "vehicle": flight.vehicle, "controller": label, **res.metrics,
                      "error_components_mm": error_components(res, flight.startup)})
         if progress:
@@ -786,6 +800,10 @@ def compare(flight: Flight, out, plots: bool = True, progress=None) -> list[dict
     if plots:
         output.add(figures(results, out, f"({flight.name}, {flight.vehicle})"))
     output.write_text("report.md", report(flight, rows))
+    if plots:
+        from so3control import html
+
+        output.add([html.build(output.out)])
     output.done()
     return rows
 

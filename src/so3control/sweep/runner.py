@@ -273,4 +273,8 @@ def run_single(sweep: Sweep, k: int, out, plots: bool = True) -> tuple[dict, obj
     from so3control.results import _jsonable
 
     atomic_write_bytes(out / "metrics.json", (json.dumps(_jsonable(meta), indent=2) + "\n").encode())
+    if plots and res is not None:
+        from so3control import html
+
+        html.build(out)
     return row, res
