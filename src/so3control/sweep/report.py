@@ -162,7 +162,8 @@ def rerun_command(spec_arg: str, k: int, out) -> str:
 
 
 def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
-    """Write ``out/report.md`` (and ``out/figures/*.png`` with ``plots``) for a finished sweep."""
+    """Write ``out/report.md`` (and ``out/figures/*.png`` with ``plots``, and ``report.html`` when ``out`` is the
+    sweep's results directory) for a finished sweep."""
     from so3control import __version__
 
     out = Path(out)
@@ -264,7 +265,7 @@ def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
 
     path = out / "report.md"
     atomic_write_bytes(path, "\n".join(L).encode())
-    if plots:
+    if plots and (out / "sweep.json").exists():  # the page reads the sweep's results directory
         from so3control import html
 
         html.build(out)
