@@ -21,7 +21,7 @@ from so3control.exceptions import InputError
 _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
            ast.Pow: operator.pow}
 _UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos}
-MAX_BYTES = 1 << 20
+MAX_INT_BITS = 1024  # far above any physical parameter (1e308 has 1024 bits)
 
 
 class _RefusedError(Exception):
@@ -51,9 +51,12 @@ def _value(node, names: dict, numpy_names: set):
             raise _RefusedError(node, "an exponent above 64")
         with np.errstate(all="ignore"):
             try:
-                return _BINOPS[type(node.op)](np.asarray(a, float) if isinstance(a, list) else a, b)
+                out = _BINOPS[type(node.op)](np.asarray(a, float) if isinstance(a, list) else a, b)
             except (ArithmeticError, ValueError) as e:
                 raise _RefusedError(node, f"arithmetic fails ({e})") from None
+        if isinstance(out, int) and out.bit_length() > MAX_INT_BITS:  # x = 10**64, y = x**64, ...: no end
+            raise _RefusedError(node, f"a whole number of more than {MAX_INT_BITS} bits")
+        return out
     if isinstance(node, ast.UnaryOp) and type(node.op) in _UNARY:
         v = _value(node.operand, names, numpy_names)
         if not isinstance(v, (int, float, np.ndarray)) or isinstance(v, bool):
@@ -72,14 +75,16 @@ def _value(node, names: dict, numpy_names: set):
 
 def read_quad_params(path: Path, field: str = "vehicle.params") -> dict:
     """``quad_params`` of the parameter file ``path``, evaluated as plain data (nothing is run)."""
+    from so3control._files import read_file
+
     try:
-        if path.stat().st_size > MAX_BYTES:
-            raise InputError(f"`{field}`: {path} is larger than {MAX_BYTES >> 20} MiB; a parameter file is a few lines")
-        tree = ast.parse(path.read_text(), filename=str(path))
-    except (SyntaxError, ValueError, UnicodeDecodeError, MemoryError, RecursionError) as e:
+        text = read_file(path, f"`{field}` parameter", hint="; give a .py defining `quad_params` or a .toml")
+    except InputError as e:
+        raise InputError(f"`{field}`: {e}") from None
+    try:
+        tree = ast.parse(text, filename=str(path))
+    except (SyntaxError, ValueError, MemoryError, RecursionError) as e:
         raise InputError(f"`{field}`: {path} is not a readable Python parameter file ({e})") from None
-    except OSError as e:
-        raise InputError(f"`{field}`: cannot read {path} ({e.strerror})") from None
     names: dict = {}
     numpy_names: set = set()
     try:

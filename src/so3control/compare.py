@@ -34,7 +34,7 @@ from pathlib import Path
 from so3control import _files
 from so3control import scenario as sc
 from so3control.controllers import controller_class
-from so3control.exceptions import InputError, check_keys
+from so3control.exceptions import InputError, check_keys, string, table, tables
 from so3control.progress import Progress
 
 SUITE_KEYS = {"name", "description", "controller", "scenario"}
@@ -86,20 +86,32 @@ class Suite:
 
 def suite_from_dict(raw: dict, base_dir: Path, source: str) -> Suite:
     check_keys("", raw, SUITE_KEYS)
-    ctrls, scens = raw.get("controller", []), raw.get("scenario", [])
+    ctrls = tables("controller", raw.get("controller", []), '[[controller]] type = "continuous_smc"')
+    scens = tables("scenario", raw.get("scenario", []), '[[scenario]] name = "paper"')
     if not ctrls or not scens:
         raise InputError(f"{source}: a suite needs at least one [[controller]] and one [[scenario]]")
+    name = string("name", raw.get("name", Path(source).stem))
+    description = string("description", raw.get("description", ""))
     specs = []
     for i, c in enumerate(ctrls):
         check_keys(f"controller[{i}].", c, CONTROLLER_KEYS)
+        if "type" not in c:
+            raise InputError(f"`controller[{i}]` needs `type`: a registry name (e.g. \"continuous_smc\"), "
+                             "'module:Class' or 'file.py:Class'")
+        kind = string(f"controller[{i}].type", c["type"])
         try:
-            controller_class(c.get("type"))  # a registry name, 'module:Class' or 'file.py:Class'
+            controller_class(kind)  # a registry name, 'module:Class' or 'file.py:Class'
         except InputError as e:
             raise InputError(f"`controller[{i}].type`: {e}") from None
-        label = c.get("label") or "/".join(x for x in (c["type"], c.get("preset")) if x)
+        preset = string(f"controller[{i}].preset", c.get("preset"), optional=True)
+        gains = table(f"controller[{i}].gains", c.get("gains", {}), "gains = { k_aw = 50.0 }")
+        label = string(f"controller[{i}].label", c.get("label"), optional=True) or "/".join(
+            x for x in (kind, preset) if x)
         only = c.get("only")
-        specs.append(ControllerSpec(label, c["type"], c.get("preset"), dict(c.get("gains", {})),
-                                    tuple(only) if only is not None else None))
+        if only is not None and (not isinstance(only, list) or not all(isinstance(o, str) for o in only)):
+            raise InputError(f"`controller[{i}].only` must be a list of scenario labels, e.g. only = [\"paper\"], "
+                             f"got {only!r}")
+        specs.append(ControllerSpec(label, kind, preset, dict(gains), tuple(only) if only is not None else None))
     labels = [s.label for s in specs]
     if len(set(labels)) != len(labels):
         raise InputError(f"controller labels must be unique, got {labels}; set `label` on each")
@@ -108,15 +120,19 @@ def suite_from_dict(raw: dict, base_dir: Path, source: str) -> Suite:
         check_keys(f"scenario[{i}].", s, SCENARIO_KEYS)
         if "name" not in s:
             raise InputError(f"`scenario[{i}]` needs `name`: a built-in scenario or a .toml path")
+        string(f"scenario[{i}].name", s["name"])
+        label = string(f"scenario[{i}].label", s.get("label"), optional=True)
+        overrides = table(f"scenario[{i}].overrides", s.get("overrides", {}),
+                          'overrides = { "simulation.duration" = 12.0 }')
         path = Path(s["name"])
         target = str(base_dir / path) if path.suffix == ".toml" and not path.is_absolute() else s["name"]
         try:
             scen = sc.load(target)
-            if s.get("overrides"):
-                scen = scen.with_overrides(dict(s["overrides"]))
+            if overrides:
+                scen = scen.with_overrides(dict(overrides))
         except InputError as e:
             raise InputError(f"scenario[{i}] ({s['name']}): {e}") from None
-        scenarios.append(ScenarioSpec(s.get("label", scen.name), scen))
+        scenarios.append(ScenarioSpec(scen.name if label is None else label, scen))
     names = {s.label for s in scenarios}
     if len(names) != len(scenarios):
         raise InputError(f"scenario labels repeat: {[s.label for s in scenarios]}; set a distinct `label` on each")
@@ -126,7 +142,7 @@ def suite_from_dict(raw: dict, base_dir: Path, source: str) -> Suite:
             if o not in names:
                 raise InputError(f"controller {c.label!r}: `only` names {o!r}, which is not a scenario of the suite "
                                  f"({', '.join(sorted(names))})")
-    suite = Suite(str(raw.get("name", Path(source).stem)), str(raw.get("description", "")), specs, scenarios)
+    suite = Suite(name, description, specs, scenarios)
     for c, s in suite.runs():  # validate every controller × scenario before running anything
         with_controller(s.scenario, c)
     return suite

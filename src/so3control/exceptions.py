@@ -128,3 +128,51 @@ def rotation_matrix(name: str, value, project: bool = False, tol: float = 1e-6) 
         f"a {np.degrees(rotation_angle(Rp)):.1f}° rotation"
     )
     return Rp
+
+
+def table(where: str, value, example: str = "") -> dict:
+    """``value`` if it is a table (a dict), else an InputError naming ``where`` (``example``: its form)."""
+    if not isinstance(value, dict):
+        hint = f", e.g. {example}" if example else f" ([{where}] key = value)"
+        raise InputError(f"`{where}` must be a table{hint}, got {_shown(value)}")
+    return value
+
+
+def tables(where: str, value, example: str = "") -> list:
+    """A list of tables (``[[where]]``; one table alone is a list of one), else an InputError."""
+    if isinstance(value, dict):
+        return [value]
+    if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
+        hint = f", e.g. {example}" if example else f" ([[{where}]] tables)"
+        raise InputError(f"`{where}` must be a list of tables{hint}, got {_shown(value)}")
+    return value
+
+
+def string(where: str, value, optional: bool = False) -> str | None:
+    """``value`` if it is a string (or None when ``optional``), else an InputError naming ``where``."""
+    if value is None and optional:
+        return None
+    if not isinstance(value, str):
+        raise InputError(f"`{where}` must be a string, got {_shown(value)}; write it in quotes, e.g. {where.split('.')[-1]} = \"...\"")
+    return value
+
+
+def whole(where: str, value, low: int | None = None, high: int | None = None) -> int:
+    """``value`` if it is a whole number in [low, high] (an integer, not a float or a boolean)."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise InputError(f"`{where}` must be a whole number, got {_shown(value)}")
+    if (low is not None and value < low) or (high is not None and value > high):
+        span = f"in [{low}, {high}]" if low is not None and high is not None else (
+            f"≥ {low}" if low is not None else f"≤ {high}")
+        raise InputError(f"`{where}` must be a whole number {span}, got {value}")
+    return value
+
+
+def _shown(value) -> str:
+    """A value as a message shows it: its type, and the value itself unless it is long."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    text = repr(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{type(value).__name__} {text}" if not isinstance(value, (int, float, str)) else text

@@ -57,7 +57,6 @@ import importlib.util
 import json
 import math
 import time
-import tomllib
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -67,7 +66,18 @@ import numpy as np
 from so3control import _files, _paramfile, so3
 from so3control.controllers import CONTROLLERS
 from so3control.controllers.base import J_REF
-from so3control.exceptions import InputError, check_keys, finite_array, positive, suggest
+from so3control.exceptions import (
+    InputError,
+    check_keys,
+    finite_array,
+    positive,
+    spd_matrix,
+    string,
+    suggest,
+    table,
+    tables,
+    whole,
+)
 
 PACKAGE = "so3control.flights"
 LOST_DEG = 90.0  # [deg] an attitude error above this is a lost vehicle, whatever RotorPy's exit status
@@ -94,7 +104,13 @@ WIND_KEYS = {
 CONTROLLER_KEYS = {"label", "type", "preset", "gains", "rates", "filter_tau", "lead"}
 SIMULATION_DEFAULTS = {"control_rate_hz": 500.0, "duration": 10.0, "startup": 2.0, "seed": 0}
 QUAD_PARAM_KEYS = ("mass", "Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz", "num_rotors", "rotor_pos", "rotor_directions",
-                   "rotor_speed_min", "rotor_speed_max", "k_eta", "k_m", "tau_m")
+                   "rotor_speed_min", "rotor_speed_max", "k_eta", "k_m", "tau_m",
+                   "c_Dx", "c_Dy", "c_Dz", "k_d", "k_z", "k_flap")  # the last six: SE3Control reads them
+# RotorPy's optional parameters (read with .get) that are numbers ≥ 0 when present
+QUAD_PARAM_OPTIONAL = ("k_h", "motor_noise_std", "k_w", "k_v", "kp_att", "kd_att", "ground_friction_beta")
+MAX_ROTORS = 64
+MAX_LADDER_STEPS = 10_000
+SEED_MAX = 2**32 - 1  # numpy's global seed (np.random.seed) takes 0 ... 2**32 - 1
 
 # (column, unit, meaning); every one is better when smaller
 METRICS = (
@@ -185,36 +201,67 @@ def _quad_params(sec: dict) -> tuple[str, dict]:
     if "params" in sec and "name" in sec:
         raise InputError("`vehicle`: give `name` (crazyflie, hummingbird) or `params` (a file), not both")
     if "params" in sec:
-        path = Path(sec["params"]).expanduser()
-        if not path.is_file():
+        path = Path(string("vehicle.params", sec["params"])).expanduser()
+        if path.suffix not in (".py", ".toml"):
+            raise InputError(f"`vehicle.params` must be a .py or .toml file, got {str(path)!r}")
+        if not path.exists():
             raise InputError(f"`vehicle.params`: no file {str(path)!r}; give a .py defining `quad_params` or a .toml")
         if path.suffix == ".py":
             qp = _paramfile.read_quad_params(path)
-        elif path.suffix == ".toml":
-            try:
-                qp = tomllib.loads(path.read_text())
-            except tomllib.TOMLDecodeError as e:
-                raise InputError(f"`vehicle.params`: {path} is not valid TOML: {e}") from None
         else:
-            raise InputError(f"`vehicle.params` must be a .py or .toml file, got {str(path)!r}")
+            try:
+                text = _files.read_file(path, "`vehicle.params`", hint="; give a .py or a .toml parameter file")
+            except InputError as e:
+                raise InputError(f"`vehicle.params`: {e}") from None
+            qp = _files.parse_toml(text, f"`vehicle.params` file {str(path)!r}")
         name = path.stem
     else:
-        name = sec.get("name", "crazyflie")
+        name = string("vehicle.name", sec.get("name", "crazyflie"))
         if name not in VEHICLES:
             raise InputError(f"`vehicle.name` is {name!r}" + suggest(name, VEHICLES)
                              + "; or give `vehicle.params` = a parameter file")
         qp = importlib.import_module(VEHICLES[name]).quad_params
+    return name, check_quad_params(qp)
+
+
+def check_quad_params(qp) -> dict:
+    """RotorPy's vehicle parameters ``qp`` checked (every key RotorPy reads: its type, shape and
+    range), as a new dict with numbers as floats and vectors as arrays."""
+    if not isinstance(qp, dict):
+        raise InputError(f"`vehicle`: the parameters must be a table (RotorPy's quad_params), got {type(qp).__name__}")
     qp = dict(qp)
     missing = [k for k in QUAD_PARAM_KEYS if k not in qp]
     if missing:
         raise InputError(f"`vehicle`: the parameters lack {', '.join(missing)} (RotorPy's quad_params keys)")
-    if not isinstance(qp["rotor_pos"], dict) or len(qp["rotor_pos"]) != int(qp["num_rotors"]):
+    n = qp["num_rotors"]
+    if isinstance(n, float) and n.is_integer():
+        n = int(n)
+    qp["num_rotors"] = n = whole("vehicle.num_rotors", n, 1, MAX_ROTORS)
+    if not isinstance(qp["rotor_pos"], dict) or len(qp["rotor_pos"]) != n:
         raise InputError("`vehicle.rotor_pos` must be a table of num_rotors positions [m], e.g. r1 = [x, y, z]")
     qp["rotor_pos"] = {k: _vec3(f"vehicle.rotor_pos.{k}", v) for k, v in qp["rotor_pos"].items()}
-    qp["rotor_directions"] = np.asarray(qp["rotor_directions"], dtype=float)
+    dirs = finite_array("vehicle.rotor_directions", qp["rotor_directions"], (n,))
+    if not np.all(np.abs(dirs) == 1.0):
+        raise InputError(f"`vehicle.rotor_directions` must be num_rotors entries of 1 or -1, got {qp['rotor_directions']!r}")
+    qp["rotor_directions"] = dirs
     for k in ("mass", "Ixx", "Iyy", "Izz", "k_eta", "k_m", "tau_m", "rotor_speed_max"):
-        positive(f"vehicle.{k}", qp[k])
-    return name, qp
+        qp[k] = positive(f"vehicle.{k}", qp[k])
+    for k in ("Ixy", "Ixz", "Iyz"):
+        qp[k] = float(finite_array(f"vehicle.{k}", qp[k], ()))
+    for k in ("rotor_speed_min", "c_Dx", "c_Dy", "c_Dz", "k_d", "k_z", "k_flap") + QUAD_PARAM_OPTIONAL:
+        if k in qp:
+            qp[k] = float(finite_array(f"vehicle.{k}", qp[k], ()))
+            if qp[k] < 0.0:
+                raise InputError(f"`vehicle.{k}` must be ≥ 0, got {qp[k]:g}")
+    if not qp["rotor_speed_min"] < qp["rotor_speed_max"]:
+        raise InputError(f"`vehicle.rotor_speed_min` = {qp['rotor_speed_min']:g} must be below `rotor_speed_max` = "
+                         f"{qp['rotor_speed_max']:g} [rad/s]")
+    if "rI" in qp:
+        qp["rI"] = _vec3("vehicle.rI", qp["rI"])
+    J = np.array([[qp["Ixx"], qp["Ixy"], qp["Ixz"]], [qp["Ixy"], qp["Iyy"], qp["Iyz"]],
+                  [qp["Ixz"], qp["Iyz"], qp["Izz"]]])
+    spd_matrix("vehicle inertia [[Ixx, Ixy, Ixz], ...]", J)
+    return qp
 
 
 class Trajectory:
@@ -313,7 +360,7 @@ def make_trajectory(spec: dict):
 
 
 def _wind(sec: dict, aero: bool) -> dict:
-    kind = sec.get("type", "none")
+    kind = string("wind.type", sec.get("type", "none"))
     if kind not in WIND_KEYS:
         raise InputError(f"`wind.type` is {kind!r}" + suggest(kind, WIND_KEYS))
     check_keys("wind.", sec, {"type"} | set(WIND_KEYS[kind]))
@@ -328,6 +375,17 @@ def _wind(sec: dict, aero: bool) -> dict:
             out[k] = _vec3(f"wind.{k}", v)
         else:
             out[k] = positive(f"wind.{k}", v)
+    if kind == "ladder":
+        steps = out["steps"]
+        if not (np.all(steps == np.round(steps)) and np.all(steps >= 1) and np.all(steps <= MAX_LADDER_STEPS)):
+            raise InputError(f"`wind.steps` must be whole numbers in [1, {MAX_LADDER_STEPS}] (per axis), got {sec['steps']!r}")
+        if not np.all(out["duration"] > 0):
+            raise InputError(f"`wind.duration` must be positive [s] (per axis), got {sec.get('duration')!r}")
+        if not np.all(out["min"] <= out["max"]):
+            raise InputError("`wind.min` must be ≤ `wind.max` on every axis")
+    for k in ("std",):
+        if k in out and not np.all(out[k] >= 0):
+            raise InputError(f"`wind.{k}` must be ≥ 0 on every axis, got {sec.get(k)!r}")
     if kind.startswith("dryden"):
         _dryden()  # fail at load time, not mid-flight
     if kind != "none" and not aero:
@@ -368,8 +426,7 @@ def make_wind(spec: dict, dt: float):
 def _disturbances(items, J) -> list:
     from so3control import scenario as sc
 
-    if isinstance(items, dict):
-        items = [items]
+    items = tables("disturbance", items, '[[disturbance]] type = "constant", value = [0.5, 0, 0]')
     alpha = float(np.trace(J) / np.trace(J_REF))
     out = []
     for i, sec in enumerate(items):
@@ -387,8 +444,7 @@ def _disturbances(items, J) -> list:
 
 
 def _controllers(items) -> list[ControllerSpec]:
-    if isinstance(items, dict):
-        items = [items]
+    items = tables("controller", items, '[[controller]] type = "continuous_smc", preset = "levant"')
     if not items:
         raise InputError("a flight needs at least one [[controller]] (type = \"continuous_smc\", preset = \"levant\")")
     from so3control.rotorpy import RATES
@@ -396,20 +452,25 @@ def _controllers(items) -> list[ControllerSpec]:
     specs = []
     for i, c in enumerate(items):
         check_keys(f"controller[{i}].", c, CONTROLLER_KEYS)
-        kind = c.get("type")
+        if "type" not in c:
+            raise InputError(f"`controller[{i}]` needs `type`" + suggest("", CONTROLLERS))
+        kind = string(f"controller[{i}].type", c["type"])
         if kind not in CONTROLLERS:
             raise InputError(f"`controller[{i}].type` is {kind!r}" + suggest(kind, CONTROLLERS))
-        rates = c.get("rates", "flatness")
+        rates = string(f"controller[{i}].rates", c.get("rates", "flatness"))
         if rates not in RATES:
             raise InputError(f"`controller[{i}].rates` is {rates!r}" + suggest(rates, RATES))
-        label = c.get("label") or "/".join(x for x in (kind, c.get("preset")) if x)
+        preset = string(f"controller[{i}].preset", c.get("preset"), optional=True)
+        gains = table(f"controller[{i}].gains", c.get("gains", {}), "gains = { k_o = 8.0 }")
+        label = string(f"controller[{i}].label", c.get("label"), optional=True) or "/".join(
+            x for x in (kind, preset) if x)
         tau = float(finite_array(f"controller[{i}].filter_tau", c.get("filter_tau", 0.005), ()))
         if tau < 0:
             raise InputError(f"`controller[{i}].filter_tau` must be ≥ 0 [s], got {tau:g}")
         lead = c.get("lead", True)
         if not isinstance(lead, bool):
             raise InputError(f"`controller[{i}].lead` must be true or false, got {lead!r}")
-        spec = ControllerSpec(label, kind, c.get("preset"), dict(c.get("gains", {})), rates, tau, lead)
+        spec = ControllerSpec(label, kind, preset, dict(gains), rates, tau, lead)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             CONTROLLERS[kind](J_REF, spec.preset, **spec.gains)  # validate preset and gains now
@@ -425,13 +486,13 @@ def from_dict(raw: dict, source: str = "<dict>") -> Flight:
     if importlib.util.find_spec("rotorpy") is None:
         raise InputError("flights need RotorPy: pip install 'so3control[rotorpy]' (or pip install rotorpy)")
     check_keys("", raw, FLIGHT_KEYS)
-    veh = raw.get("vehicle", {})
+    veh = table("vehicle", raw.get("vehicle", {}), 'vehicle = { name = "crazyflie" }')
     check_keys("vehicle.", veh, VEHICLE_KEYS)
     aero = veh.get("aero", False)
     if not isinstance(aero, bool):
         raise InputError(f"`vehicle.aero` must be true or false, got {aero!r}")
     vname, qp = _quad_params(veh)
-    sim = raw.get("simulation", {})
+    sim = table("simulation", raw.get("simulation", {}))
     check_keys("simulation.", sim, set(SIMULATION_DEFAULTS))
     s = {**SIMULATION_DEFAULTS, **sim}
     rate = positive("simulation.control_rate_hz", s["control_rate_hz"])
@@ -439,13 +500,16 @@ def from_dict(raw: dict, source: str = "<dict>") -> Flight:
     startup = float(finite_array("simulation.startup", s["startup"], ()))
     if not 0.0 <= startup < duration:
         raise InputError(f"`simulation.startup` must lie in [0, duration = {duration:g}) s, got {startup:g}")
-    if not isinstance(s["seed"], int) or isinstance(s["seed"], bool):
-        raise InputError(f"`simulation.seed` must be an integer, got {s['seed']!r}")
+    seed = whole("simulation.seed", s["seed"], 0, SEED_MAX)  # numpy's global seed; more fails mid-flight
+    name = string("name", raw.get("name", Path(source).stem))
+    description = string("description", raw.get("description", ""))
+    traj = table("trajectory", raw.get("trajectory", {}), 'trajectory = { type = "circle", radius = 1.0 }')
+    wind = table("wind", raw.get("wind", {}), 'wind = { type = "none" }')
     flight = Flight(
-        name=str(raw.get("name", Path(source).stem)), description=str(raw.get("description", "")), vehicle=vname,
-        quad_params=qp, aero=aero, trajectory=_trajectory(raw.get("trajectory", {})),
-        wind=_wind(raw.get("wind", {}), aero), disturbances=[], controllers=_controllers(raw.get("controller", [])),
-        control_rate_hz=rate, duration=duration, startup=startup, seed=s["seed"], raw=raw, source=source)
+        name=name, description=description, vehicle=vname,
+        quad_params=qp, aero=aero, trajectory=_trajectory(traj),
+        wind=_wind(wind, aero), disturbances=[], controllers=_controllers(raw.get("controller", [])),
+        control_rate_hz=rate, duration=duration, startup=startup, seed=seed, raw=raw, source=source)
     flight.disturbances = _disturbances(raw.get("disturbance", []), flight.J)
     return flight
 

@@ -32,7 +32,7 @@ import warnings
 from fractions import Fraction
 
 from so3control.controllers import controller_class
-from so3control.exceptions import InputError, InputWarning, check_keys, suggest
+from so3control.exceptions import InputError, InputWarning, check_keys, string, suggest
 
 GAIN_KEYS = ("name", "low", "high", "log", "integer", "max")
 PAIR_GAINS = {("a", "b")}  # pairs the theory constrains together
@@ -177,14 +177,14 @@ def _check_admissible(cls, preset: str, fixed: dict, where: str, values: dict, s
                          "narrow the bounds") from None
 
 
-def parse_space(controller: dict, raw_gains, where: str = "") -> Space:
+def parse_space(controller: dict, raw_gains, where: str = "", max_pair: int = 199) -> Space:
     """The ``[controller]`` table (type, preset, fixed gains) and its ``[[gain]]`` list, validated."""
     if not isinstance(controller, dict):
         raise InputError(f"`{where}controller` must be a table with `type` (and `preset`, `gains`)")
     check_keys(f"{where}controller.", controller, ("type", "preset", "gains", "gain", "label", "only"))
     ctype = controller.get("type", "continuous_smc")
     cls = controller_class(ctype)
-    preset = controller.get("preset")
+    preset = string(f"{where}controller.preset", controller.get("preset"), optional=True)
     if preset is not None and preset not in cls.PRESETS:
         raise InputError(f"`{where}controller.preset` = {preset!r} is not a preset of {cls.name!r}"
                          + suggest(preset, cls.PRESETS))
@@ -224,6 +224,10 @@ def parse_space(controller: dict, raw_gains, where: str = "") -> Space:
             top = g.get("max", 15)
             if isinstance(top, bool) or not isinstance(top, int) or top < 5:
                 raise InputError(f"`{w}.max` must be a whole number ≥ 5 (the smallest pair is a/b = 5/3), got {top!r}")
+            if top > max_pair:
+                raise InputError(f"`{w}.max` = {top:,} is more than `limits.max_pair` = {max_pair:,} (its pairs are "
+                                 "enumerated, about max²/8 of them); give a smaller `max`, or raise `max_pair` in "
+                                 "the spec's [limits] table")
             out.append(FreeGain(names, pairs=_odd_pairs(top)))
             continue
         if len(names) != 1:

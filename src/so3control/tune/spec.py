@@ -51,7 +51,7 @@ from pathlib import Path
 
 from so3control import _files
 from so3control import scenario as sc
-from so3control.exceptions import InputError, check_keys, suggest
+from so3control.exceptions import InputError, check_keys, string, suggest, table
 from so3control.sweep import spec as sweep_spec
 from so3control.tune.objective import (
     LOG_METRICS,
@@ -65,13 +65,18 @@ from so3control.tune.space import Space, parse_space
 FORMAT = 1
 SPEC_KEYS = ("name", "description", "seed", "samples", "scenario", "scenarios", "suite", "scenario_overrides",
              "param", "controller", "gain", "objective", "constraints", "constraint", "search", "validation",
-             "pareto", "metrics")
+             "pareto", "metrics", "limits")
 SEARCH_KEYS = ("sampler", "trials", "batch", "startup_trials")
 VALIDATION_KEYS = ("samples", "claims")
 PARETO_KEYS = ("choose",)
 SINGLE_SAMPLERS = ("tpe", "cmaes", "random")
 MULTI_SAMPLERS = ("nsga2", "motpe", "random")
 DEFAULT_BATCH = 8
+# [limits]: the largest tune accepted unless the spec raises them (not part of its identity).
+# samples + validation.samples runs per candidate and scenario, search.trials candidates, and the
+# largest exponent of a pair gain (its admissible pairs are enumerated: ~max²/8 of them).
+LIMITS_KEYS = ("max_samples", "max_trials", "max_pair")
+DEFAULT_LIMITS = {"max_samples": 10_000, "max_trials": 100_000, "max_pair": 199}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,6 +118,7 @@ class Tune:
     startup_trials: int
     choose: str
     raw: dict  # the parsed spec, with scenario files inlined (its identity)
+    max_trials: int = DEFAULT_LIMITS["max_trials"]  # [limits] (not part of the identity)
 
     @property
     def multi(self) -> bool:
@@ -127,7 +133,7 @@ class Tune:
         """Everything that decides the study (its budget `search.trials` and the free text excluded:
         a larger budget continues the same study)."""
         out = copy.deepcopy(self.raw)
-        for k in ("name", "description"):
+        for k in ("name", "description", "limits"):
             out.pop(k, None)
         out.get("search", {}).pop("trials", None)
         return out
@@ -139,6 +145,9 @@ class Tune:
     def with_trials(self, trials: int) -> Tune:
         if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
             raise InputError(f"--trials must be a whole number ≥ 1, got {trials!r}")
+        if trials > self.max_trials:
+            raise InputError(f"--trials {trials:,} is more than `limits.max_trials` = {self.max_trials:,}; "
+                             "ask for fewer, or raise `max_trials` in the spec's [limits] table")
         return dataclasses.replace(self, trials=trials)
 
 
@@ -216,18 +225,40 @@ def _case(label: str, table: dict, ctrl: dict, raw: dict, trials: int) -> Case:
     return Case(label, sweep)
 
 
-def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -> Tune:
+def _limits(raw: dict, check: bool) -> dict:
+    lim = table("limits", raw.get("limits", {}), "[limits] max_samples = 100000")
+    check_keys("limits.", lim, LIMITS_KEYS)
+    out = {k: _int(f"limits.{k}", lim.get(k, v), 1) for k, v in DEFAULT_LIMITS.items()}
+    if not check:  # a spec checked already (from_normalized, in a worker): its limits were met
+        out = {k: 2**62 for k in out}
+    return out
+
+
+def _within(where: str, value: int, limits: dict, key: str, what: str) -> None:
+    if value > limits[key]:
+        raise InputError(f"`{where}` = {value:,} is more than `limits.{key}` = {limits[key]:,} ({what}); "
+                         f"give fewer, or raise `{key}` in the spec's [limits] table if you mean it")
+
+
+def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None, check_limits: bool = True) -> Tune:
     """Validate a parsed tuning spec (as from TOML) and build the ``Tune``."""
     if not isinstance(raw, dict):
         raise InputError(f"{source}: a tuning spec must be a table of keys")
     sweep_spec.check_finite("", raw)
     check_keys("", raw, SPEC_KEYS)
     raw = copy.deepcopy(raw)
+    limits = _limits(raw, check_limits)
+    for k in ("name", "description"):
+        if k in raw:
+            string(k, raw[k])
     seed = _int("seed", raw.get("seed", 0), 0)
     samples = _int("samples", raw.get("samples", 1), 1)
+    _within("samples", samples, limits, "max_samples", "runs per candidate and scenario")
     val = raw.get("validation", {})
     check_keys("validation.", val, VALIDATION_KEYS)
     n_val = _int("validation.samples", val.get("samples", 4 * samples), 0)
+    _within("samples + validation.samples", samples + n_val, limits, "max_samples",
+            "runs per candidate and scenario")
     claims = val.get("claims", False)
     if not isinstance(claims, bool):
         raise InputError(f"`validation.claims` must be true or false, got {claims!r}")
@@ -258,12 +289,13 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -
     studies = []
     for i, (c, gains) in enumerate(ctrls):
         where = "" if isinstance(ctrl_raw, dict) else f"controller[{i}]."
-        space = parse_space(c, gains, where)
-        label = c.get("label") or "/".join(x for x in (space.controller_type, space.preset) if x)
+        space = parse_space(c, gains, where, max_pair=limits["max_pair"])
+        label = string(f"{where or 'controller.'}label", c.get("label"), optional=True) or "/".join(
+            x for x in (space.controller_type, space.preset) if x)
         only = c.get("only")
         labels = [lab for lab, _ in scenarios]
         if only is not None:
-            if not isinstance(only, list) or not all(o in labels for o in only):
+            if not isinstance(only, list) or not all(isinstance(o, str) and o in labels for o in only):
                 raise InputError(f"`{where}only` = {only!r} must list scenarios of this spec: {', '.join(labels)}")
         cases = tuple(_case(lab, t, {"type": space.controller_type, "preset": space.preset, "gains": space.fixed},
                             raw, samples + n_val) for lab, t in scenarios if only is None or lab in only)
@@ -285,6 +317,7 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -
         kind = "several objectives (a Pareto front)" if multi else "one objective"
         raise InputError(f"`search.sampler` = {sampler!r} is not a sampler for {kind}" + suggest(sampler, allowed))
     trials = _int("search.trials", search.get("trials", 100), 1)
+    _within("search.trials", trials, limits, "max_trials", "candidates per controller")
     batch = _int("search.batch", search.get("batch", DEFAULT_BATCH), 1)
     n_free = max(len(s.space.gains) for s in studies)
     startup = _int("search.startup_trials", search.get("startup_trials", max(batch, 2 * n_free + 2)), 0)
@@ -300,7 +333,7 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -
     return Tune(name=name, description=str(raw.get("description", "")), seed=seed, samples=samples,
                 validation_samples=n_val, claims=claims, studies=tuple(studies), objectives=objectives,
                 no_divergence=no_div, constraints=constraints, sampler=sampler, trials=trials, batch=batch,
-                startup_trials=startup, choose=choose, raw=raw)
+                startup_trials=startup, choose=choose, raw=raw, max_trials=limits["max_trials"])
 
 
 def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> Tune:
@@ -327,5 +360,5 @@ def from_normalized(normalized: dict) -> Tune:
             d.pop("suite", None)
             d["scenarios"] = [dict(s["scenario"], name=s["label"]) for s in d.pop("suite_scenarios")]
         d.setdefault("search", {})["trials"] = 1
-        return from_dict(d, source="tune")
+        return from_dict(d, source="tune", check_limits=False)
 
