@@ -109,6 +109,7 @@ QUAD_PARAM_KEYS = ("mass", "Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz", "num_rotors
 # RotorPy's optional parameters (read with .get) that are numbers ≥ 0 when present
 QUAD_PARAM_OPTIONAL = ("k_h", "motor_noise_std", "k_w", "k_v", "kp_att", "kd_att", "ground_friction_beta")
 MAX_ROTORS = 64
+MAX_MAGNITUDE = 1e100  # no vehicle parameter in SI units comes near; 1e308 overflows the checks themselves
 MAX_LADDER_STEPS = 10_000
 SEED_MAX = 2**32 - 1  # numpy's global seed (np.random.seed) takes 0 ... 2**32 - 1
 
@@ -258,6 +259,11 @@ def check_quad_params(qp) -> dict:
                          f"{qp['rotor_speed_max']:g} [rad/s]")
     if "rI" in qp:
         qp["rI"] = _vec3("vehicle.rI", qp["rI"])
+    for k, v in qp.items():
+        if k in QUAD_PARAM_KEYS + QUAD_PARAM_OPTIONAL + ("rI",) and np.max(np.abs(
+                np.concatenate([np.ravel(x) for x in v.values()]) if isinstance(v, dict) else v)) > MAX_MAGNITUDE:
+            raise InputError(f"`vehicle.{k}` = {v!r} is beyond {MAX_MAGNITUDE:g} in size, outside any vehicle in SI "
+                             "units; check the value and its unit")
     J = np.array([[qp["Ixx"], qp["Ixy"], qp["Ixz"]], [qp["Ixy"], qp["Iyy"], qp["Iyz"]],
                   [qp["Ixz"], qp["Iyz"], qp["Izz"]]])
     spd_matrix("vehicle inertia [[Ixx, Ixy, Ixz], ...]", J)
@@ -431,6 +437,9 @@ def _disturbances(items, J) -> list:
     out = []
     for i, sec in enumerate(items):
         sec = dict(sec)
+        string(f"disturbance[{i}].type", sec.get("type"))  # as the scenario files' type check does
+        if "seed" in sec:
+            whole(f"disturbance[{i}].seed", sec["seed"], 0)
         scale = sec.pop("scale", None)
         if scale not in (None, "inertia"):
             raise InputError(f"`disturbance[{i}].scale` is {scale!r}; the only choice is \"inertia\" "

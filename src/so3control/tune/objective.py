@@ -22,7 +22,7 @@ import re
 
 import numpy as np
 
-from so3control.exceptions import InputError, check_keys, suggest
+from so3control.exceptions import InputError, check_keys, suggest, tables
 from so3control.simulator import METRIC_NAMES
 
 LOG_METRICS = ("dhat_error_rms", "dhat_error_ratio", "rotor_saturation_fraction")
@@ -148,9 +148,9 @@ def parse_constraints(named: dict, general) -> tuple[bool, tuple[Constraint, ...
         raise InputError(f"`constraints.no_rotor_saturation` must be true or false, got {sat!r}")
     if sat:
         out.append(Constraint("rotor_saturation_fraction", "max", 0.0, name="no rotor saturation on any sample"))
-    if isinstance(general, dict):
-        general = [general]
-    for i, c in enumerate(general or []):
+    general = tables("constraint", [] if general is None else general,
+                     '[[constraint]] metric = "peak_error_after_onset_deg", max = 0.3')
+    for i, c in enumerate(general):
         w = f"constraint[{i}]"
         check_keys(f"{w}.", c, CONSTRAINT_KEYS)
         if "metric" not in c or ("max" in c) == ("min" in c):

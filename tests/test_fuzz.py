@@ -1,0 +1,372 @@
+"""A fuzzer: nothing a file can say crashes a loader (issue 15).
+
+From every built-in file (scenarios, sweeps, suites, tunes, flights; ``_files.builtin_names``),
+plus RotorPy's crazyflie parameters (a vehicle parameter file) and a tuning run's ``best.toml``
+(``compare --tuned``), random mutations: a leaf or a table replaced (numbers from ±1e-320 to
+1e308, NaN, ±inf, -0.0, huge integers, strings, lists, tables, booleans), deleted, resized (lists
+longer or shorter), retyped, or a key added; one to three at a time. Each mutated file goes
+through its loader (``scenario.from_dict`` with a ``to_toml`` round trip, ``sweep.spec.from_dict``
+with its size check and trial 0's draw, ``compare.suite_from_dict``, ``tune.spec.from_dict`` with
+its digest, ``flight.from_dict``, ``flight.check_quad_params`` and the ``.py`` parameter-file
+reader, ``tune.tuned.apply_tuned``), and a scenario or a sweep's trial 0 that loads runs a few
+steps (its duration cut to 4 log intervals). Flights are loaded, never flown (RotorPy is slow), and
+tunes are never run. Every outcome must be a result or the project's ``InputError``; the package's
+``InputWarning`` is allowed; any other exception fails, with the mutations that caused it.
+
+Profiles (environment variables):
+
+- default (CI): ``SO3CONTROL_FUZZ`` unset: a few hundred examples per loader, derandomized (the
+  same examples on every run), no example database; the whole file takes well under 2 minutes
+  with a warm compile cache. To keep a cold cache cheap, the short runs happen only for scenarios
+  whose compiled kernel is one the built-in scenarios use (same controller, reference,
+  disturbance, actuator, sensor and integrator types); every mutation is still loaded.
+- long: ``SO3CONTROL_FUZZ=long pytest tests/test_fuzz.py``: 100,000 examples per loader, random
+  (a failure prints the seed to reproduce it: ``@reproduce_failure``), every loaded scenario run.
+  ``SO3CONTROL_FUZZ_EXAMPLES=N`` sets the number of examples of either profile.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import tomllib
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, event, given, note, settings
+from hypothesis import strategies as st
+
+from so3control import _files, _paramfile, compare, flight
+from so3control import scenario as sc
+from so3control.exceptions import InputError, InputWarning
+from so3control.sweep import spec as sweep_spec
+from so3control.tune import spec as tune_spec
+from so3control.tune import tuned
+
+LONG = os.environ.get("SO3CONTROL_FUZZ", "") == "long"
+EXAMPLES = int(os.environ.get("SO3CONTROL_FUZZ_EXAMPLES", 100_000 if LONG else 0)) or None
+FUZZ = settings(
+    deadline=None,
+    database=None,
+    derandomize=not LONG,
+    print_blob=True,
+    report_multiple_bugs=True,
+    suppress_health_check=list(HealthCheck),
+)
+
+
+def examples(ci: int) -> settings:
+    return settings(FUZZ, max_examples=EXAMPLES or ci)
+
+
+def _plain(x):
+    """numpy arrays of RotorPy's parameters as lists (a parameter file's content)."""
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return x
+
+
+def _builtins(package: str) -> list[tuple[str, dict]]:
+    return [(n, tomllib.loads(_files.builtin_text(package, n, "file"))) for n in _files.builtin_names(package)]
+
+
+SCENARIOS = _builtins("so3control.scenarios")
+SWEEPS = _builtins("so3control.sweeps")
+SUITES = _builtins("so3control.suites")
+TUNES = _builtins("so3control.tunes")
+FLIGHTS = _builtins("so3control.flights")
+HAVE_ROTORPY = flight.importlib.util.find_spec("rotorpy") is not None
+if HAVE_ROTORPY:
+    from rotorpy.vehicles.crazyflie_params import quad_params as _crazyflie
+
+    VEHICLES = [("crazyflie", _plain(dict(_crazyflie)))]
+BEST = [
+    ("one", {"controller": {"type": "continuous_smc", "preset": "levant", "gains": {"k_o": 3.0, "L": 2.0}}}),
+    ("several", {"controller": [{"label": "paper (levant)", "type": "continuous_smc", "preset": "levant",
+                                 "gains": {"k_o": 3.0}},
+                                {"label": "geometric PD", "type": "geometric_pd", "gains": {"k_R": 9.0}}]}),
+]
+
+# -- values and mutations -----------------------------------------------------------------------
+
+def _keys(node) -> set:
+    if isinstance(node, dict):
+        return set(node) | {k for v in node.values() for k in _keys(v)}
+    if isinstance(node, list):
+        return {k for v in node for k in _keys(v)}
+    return set()
+
+
+KEYS = sorted({k for _, raw in SCENARIOS + SWEEPS + SUITES + TUNES + FLIGHTS for k in _keys(raw)})
+WORDS = [
+    "", " ", "paper", "levant", "sign", "boundary_layer", "continuous_smc", "geometric_pd", "geometric_pid",
+    "sliding_mode", "super_twisting", "px4_cascade", "open_loop", "constant", "sinusoid", "gust", "impulse",
+    "ramp", "step", "tracking", "hover", "circle", "lissajous", "none", "ladder", "dryden", "uniform", "normal",
+    "choice", "uniform_so3", "bounded_angle", "scale_per_axis", "loguniform", "random_seed", "initial.attitude",
+    "initial.Omega", "plant.J", "simulation.dt", "simulation.duration", "controller.gains.k_o",
+    "disturbance.0.amplitude", "disturbance.9.onset", "sensors.seed", "initial.angle_deg", "tpe", "cmaes",
+    "random", "nsga2", "motpe", "knee", "min:rms_error_deg", "rms_error_deg", "peak_error_after_onset_deg",
+    "dhat_error_ratio", "mean", "max", "min", "cvar", "reference", "identity", "rk4", "euler", "sampled",
+    "continuous", "flatness", "zero", "difference", "forward", "inertia", "crazyflie", "hummingbird", "k_o",
+    "k_a", "k_R", "a", "b", "L", "standard", "paper_large_angles", "nan", "inf", "-1", "1e-3", "true",
+    "os:system", "numpy:ndarray", "so3control.flight:Trajectory", "rotorpy.trajectories.hover_traj:HoverTraj",
+    "rotorpy.trajectories.hover_traj:Nope", "so3control.controllers.base:Controller", "x.py:C", "../x:C",
+    "a.toml", "../a.toml", "/dev/null", "/dev/zero", ".", "..", "/", "quad.py", "quad.toml", "é", "\x00",
+]
+TINY_AND_HUGE = [0, -0.0, 0.0, 1, -1, 2, 3, 0.5, 1e-3, 1e6, 1e12, 2**31, 2**32, 2**40, 2**53 + 1, 2**63 - 1,
+                 -(2**63), 5e-324, 1e-320, -1e-320, 1e-300, 1e300, 1e307, 1e308, -1e308, 1.7976931348623157e308,
+                 math.nan, math.inf, -math.inf, 179.0, 180.0, 181.0, 360.0]
+
+numbers = st.one_of(
+    st.sampled_from(TINY_AND_HUGE),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(min_value=-1e3, max_value=1e3),
+    st.integers(min_value=-(2**63), max_value=2**63 - 1),
+    st.integers(min_value=-20, max_value=20),
+)
+# random text without ':' or '/' (a "module:Class" or a path it could name is one of WORDS only)
+strings = st.one_of(st.sampled_from(WORDS), st.text(alphabet="abcdefghijklmnopqrstuvwxyz_.-0123456789 ", max_size=12))
+keys = st.one_of(st.sampled_from(KEYS), st.text(alphabet="abcdefghijklmnopqrstuvwxyz_", min_size=1, max_size=8))
+scalars = st.one_of(numbers, strings, st.booleans())
+values = st.one_of(
+    scalars,
+    st.lists(numbers, min_size=3, max_size=3),
+    st.lists(st.lists(numbers, min_size=3, max_size=3), min_size=3, max_size=3),
+    st.lists(scalars, max_size=5),
+    st.dictionaries(keys, scalars, max_size=3),
+    st.lists(st.dictionaries(keys, scalars, max_size=3), max_size=2),
+)
+
+
+def _paths(node, prefix=()):
+    out = []
+    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+    for k, v in items:
+        out.append(prefix + (k,))
+        out += _paths(v, prefix + (k,))
+    return out
+
+
+def _at(raw, path):
+    for p in path:
+        raw = raw[p]
+    return raw
+
+
+def _retyped(v, draw):
+    if isinstance(v, bool):
+        return draw(st.sampled_from([int(v), str(v).lower(), [v]]))
+    if isinstance(v, (int, float)):
+        return draw(st.sampled_from([str(v), [v], float(v) if isinstance(v, int) else
+                                     (int(v) if math.isfinite(v) else str(v)), {"value": v}, bool(v)]))
+    if isinstance(v, str):
+        return draw(st.sampled_from([[v], {"type": v}, 1, len(v) > 0]))
+    if isinstance(v, list):
+        return draw(st.sampled_from([{str(i): x for i, x in enumerate(v)}, str(v), v[0] if v else 0, [v]]))
+    if isinstance(v, dict):
+        return draw(st.sampled_from([list(v.values()), [v], list(v), str(v), 1]))
+    return v
+
+
+def _same_type(v, draw):
+    if isinstance(v, bool):
+        return not v
+    if isinstance(v, (int, float)):
+        return draw(numbers)
+    if isinstance(v, str):
+        return draw(strings)
+    if isinstance(v, list) and v and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        v = list(v)
+        v[draw(st.integers(0, len(v) - 1))] = draw(numbers)
+        return v
+    return draw(values)
+
+
+@st.composite
+def mutated(draw, files):
+    """(name of the file, its table after 1-3 random mutations); each mutation is noted."""
+    name, raw = draw(st.sampled_from(files))
+    raw = copy.deepcopy(raw)
+    note(f"file: {name}")
+    for _ in range(draw(st.sampled_from([1, 1, 1, 2, 2, 3]))):
+        paths = _paths(raw)
+        op = draw(st.sampled_from(["same type"] * 4 + ["replace"] * 3 + ["delete", "resize", "retype", "add"]))
+        if op == "add" or not paths:
+            tables = [()] + [p for p in paths if isinstance(_at(raw, p), dict)]
+            where = draw(st.sampled_from(tables))
+            k, v = draw(keys), draw(values)
+            _at(raw, where)[k] = v
+            note(f"add {'.'.join(map(str, where + (k,)))} = {v!r}")
+            continue
+        path = draw(st.sampled_from(paths))
+        parent, last, old = _at(raw, path[:-1]), path[-1], _at(raw, path)
+        if op == "same type":  # a value of the same kind: the loader must read further to refuse it
+            parent[last] = new = _same_type(old, draw)
+        elif op == "replace":
+            parent[last] = new = draw(values)
+        elif op == "delete":
+            del parent[last]
+            new = "<deleted>"
+        elif op == "retype":
+            parent[last] = new = _retyped(old, draw)
+        elif isinstance(old, list):  # resize
+            n = draw(st.integers(0, 2 * len(old) + 3))
+            new = (old * (n // max(1, len(old)) + 1))[:n] if old else draw(st.lists(values, max_size=n))
+            parent[last] = new = list(new)
+        else:
+            parent[last] = new = [old] * draw(st.integers(0, 4))
+        note(f"{op} {'.'.join(map(str, path))}: {old!r} -> {new!r}")
+    return name, raw
+
+
+def outcome(fn, *args, **kwargs):
+    """``fn(...)``'s result, or None for the project's InputError; the package's InputWarning is
+    allowed, and any other exception propagates (and fails the test)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", InputWarning)
+        try:
+            out = fn(*args, **kwargs)
+            event(f"{getattr(fn, '__name__', 'call')}: ok")
+            return out
+        except InputError as e:
+            event(f"{getattr(fn, '__name__', 'call')}: InputError")
+            msg = str(e)
+            assert msg and "\n" not in msg, f"an InputError must be one line: {msg!r}"
+            note(f"InputError: {msg}")
+            return None
+
+
+# -- the short run -------------------------------------------------------------------------------
+
+
+def _kernel_kind(s: sc.Scenario):
+    """What decides a scenario's compiled kernel, as far as the fuzzer needs to know."""
+    raw = s.raw
+    return (s.controller.name, raw.get("reference", {}).get("type", "constant"),
+            tuple(d.get("type") for d in raw.get("disturbance", [])), raw.get("actuators", {}).get("type", "ideal"),
+            tuple(sorted(raw.get("sensors", {}))), s.integrator, s.control)
+
+
+BUILTIN_KERNELS = set()
+for _, _raw in SCENARIOS:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", InputWarning)
+        BUILTIN_KERNELS.add(_kernel_kind(sc.from_dict(copy.deepcopy(_raw))))
+
+
+def short_run(s: sc.Scenario, **kw):
+    """A few steps of ``s`` (4 log intervals or control periods, at most its duration)."""
+    if not LONG and _kernel_kind(s) not in BUILTIN_KERNELS:
+        return None  # a kernel the built-in scenarios do not compile: loaded only (see the docstring)
+    settings_ = s.settings
+    duration = min(settings_.duration, 4 * max(settings_.log_interval, settings_.control_period))
+    res = outcome(s.run, duration=duration, **kw)
+    if res is not None:
+        assert res.status, "a run returns a status"
+    return res
+
+
+# -- one test per loader ------------------------------------------------------------------------
+
+
+@examples(400)
+@given(case=mutated(SCENARIOS))
+def test_fuzz_scenario(case):
+    name, raw = case
+    s = outcome(sc.from_dict, raw, source=f"{name}.toml")
+    if s is None:
+        return
+    again = outcome(sc.loads, s.to_toml(), source=f"{name} (round trip)")
+    assert again == s, "a scenario that loads survives its TOML round trip"
+    short_run(s)
+
+
+@examples(300)
+@given(case=mutated(SWEEPS))
+def test_fuzz_sweep_spec(case):
+    name, raw = case
+    sw = outcome(sweep_spec.from_dict, raw, source=f"{name}.toml")
+    if sw is None or outcome(sw.check_size) is None and sw.n_trials > sw.max_trials:
+        return
+    sw.digest  # noqa: B018 - the identity is computed before anything runs
+    trial = outcome(sw.prepare, 0)
+    if trial is not None:
+        _, scen, kw = trial
+        short_run(scen, **kw)
+
+
+@examples(300)
+@given(case=mutated(SUITES))
+def test_fuzz_suite(case, tmp_path_factory):
+    name, raw = case
+    folder = tmp_path_factory.getbasetemp() / "fuzz_suite"  # an empty folder: relative paths find nothing
+    folder.mkdir(exist_ok=True)
+    suite = outcome(compare.suite_from_dict, raw, folder, f"{name}.toml")
+    if suite is not None:
+        assert list(suite.runs())
+
+
+@examples(200)
+@given(case=mutated(TUNES))
+def test_fuzz_tune_spec(case, tmp_path_factory):
+    name, raw = case
+    folder = tmp_path_factory.getbasetemp() / "fuzz_tune"
+    folder.mkdir(exist_ok=True)
+    t = outcome(tune_spec.from_dict, raw, f"{name}.toml", folder)
+    if t is not None:
+        assert len(t.digest) == 64
+
+
+rotorpy = pytest.mark.skipif(not HAVE_ROTORPY, reason="flights need RotorPy")
+
+
+@rotorpy
+@examples(300)
+@given(case=mutated(FLIGHTS))
+def test_fuzz_flight(case):
+    name, raw = case
+    outcome(flight.from_dict, raw, f"{name}.toml")
+
+
+@rotorpy
+@examples(300)
+@given(case=mutated(VEHICLES if HAVE_ROTORPY else [("none", {})]), as_py_file=st.booleans())
+def test_fuzz_vehicle_parameters(case, as_py_file, tmp_path_factory):
+    _, qp = case
+    if outcome(flight.check_quad_params, qp) is not None:
+        assert flight.check_quad_params(qp)["mass"] > 0
+    if as_py_file:  # the same parameters as a RotorPy-style .py file, read as data
+        path = tmp_path_factory.getbasetemp() / "fuzz_quad.py"
+        path.write_text(f"import numpy as np\nquad_params = {qp!r}\n")
+        read = outcome(_paramfile.read_quad_params, path)
+        if read is not None:
+            outcome(flight.check_quad_params, read)
+
+
+SUITE = None
+
+
+@examples(200)
+@given(case=mutated(BEST))
+def test_fuzz_tuned_best_toml(case, tmp_path_factory):
+    import tomli_w
+
+    global SUITE
+    if SUITE is None:
+        SUITE = compare.load_suite("standard")
+    _, raw = case
+    folder = tmp_path_factory.getbasetemp() / "fuzz_tuned"
+    folder.mkdir(exist_ok=True)
+    try:
+        text = tomli_w.dumps(raw)
+    except (TypeError, ValueError):
+        return  # not writable as TOML (e.g. an integer beyond 64 bits): no best.toml can say it
+    (folder / "best.toml").write_text(text)
+    out = outcome(tuned.apply_tuned, SUITE, folder)
+    if out is not None:
+        suite, labels = out
+        assert labels and all(isinstance(c.gains, dict) for c in suite.controllers)
