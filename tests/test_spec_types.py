@@ -73,6 +73,8 @@ needs_rotorpy = pytest.mark.skipif(flight.importlib.util.find_spec("rotorpy") is
     (("disturbance",), "x", ["`disturbance`", "list of tables"]),
     (("name",), {}, ["`name`", "string"]),
     (("description",), 1, ["`description`", "string"]),
+    (("disturbance",), [{"type": []}], ["disturbance[0].type", "string"]),  # the fuzzer: a TypeError
+    (("disturbance",), [{"type": "gust", "std": 0.1, "seed": "1"}], ["disturbance[0].seed", "whole"]),
 ])
 def test_flight_file_wrong_types(path, value, words):
     refused(flight.from_dict, changed(builtin("so3control.flights", "circle"), path, value), *words)
@@ -128,6 +130,9 @@ def _crazyflie():
     ("rotor_speed_min", 1e6, ["rotor_speed_min", "below"]),
     ("motor_noise_std", {}, ["vehicle.motor_noise_std"]),
     ("rI", [0, 0], ["vehicle.rI"]),
+    ("Iyy", 1e308, ["vehicle.Iyy", "beyond"]),  # found by the fuzzer: a LinAlgError
+    ("rotor_pos", {"r1": [1e300, 0, 0], "r2": [0, 0, 0], "r3": [0, 0, 0], "r4": [0, 0, 0]},
+     ["vehicle.rotor_pos", "beyond"]),
 ])
 def test_vehicle_parameter_file_types_and_ranges(tmp_path, key, value, words):
     import tomli_w
@@ -216,6 +221,7 @@ def test_suite_file_wrong_types(path, value, words):
     (("limits",), {"max_sample": 1}, ["limits.max_sample", "max_samples"]),
     (("limits",), {"max_samples": 0}, ["limits.max_samples"]),
     (("name",), [], ["`name`", "string"]),
+    (("constraint",), 1, ["`constraint`", "list of tables"]),  # found by the fuzzer: a TypeError
 ])
 def test_tune_spec_types_and_limits(path, value, words):
     refused(tune_spec.from_dict, changed(builtin("so3control.tunes", "paper_differentiator"), path, value), *words)
@@ -362,3 +368,31 @@ def test_deep_arrays_name_the_nesting():
 def test_a_built_in_name_that_is_not_a_string_is_refused():
     with pytest.raises(InputError, match="file path or the name"):
         _files.read(["paper"], "so3control.scenarios", "scenario")
+
+
+@pytest.mark.parametrize("param, words", [
+    # found by the fuzzer: max_deg = -0.0 passed 0 ≤ min ≤ max, then numpy's uniform failed mid-sweep
+    ({"key": "initial.attitude", "dist": "bounded_angle", "max_deg": -0.0}, None),
+    ({"key": "disturbance.0.onset", "dist": "uniform", "low": -1e308, "high": 1e308}, ["overflows"]),
+    ({"key": "initial.Omega", "dist": "uniform", "low": -1e308, "high": 1e308}, ["overflows"]),
+    ({"key": "initial.Omega", "dist": "normal", "std": 1e308}, ["std", "beyond a float"]),
+    ({"key": "disturbance.0.amplitude", "dist": "normal", "std": 1e307, "mean": 0.1}, ["std", "beyond a float"]),
+])
+def test_sweep_draws_that_numpy_cannot_make_are_refused_at_load(param, words):
+    raw = builtin("so3control.sweeps", "paper_large_angles")
+    raw["param"] = [param]
+    if words is None:  # -0.0 is 0.0: loads, and trial 0 draws
+        _, scen, kw = sweep_spec.from_dict(raw).prepare(0)
+        assert kw["R0"].shape == (3, 3)
+    else:
+        refused(sweep_spec.from_dict, raw, "param[0]", *words)
+
+
+def test_an_input_error_about_an_array_is_one_line():
+    import numpy as np
+
+    from so3control.exceptions import finite_array
+
+    with pytest.raises(InputError) as e:
+        finite_array("plant.J", np.diag([np.inf, 0.1, 0.15]))
+    assert "\n" not in str(e.value) and "inf" in str(e.value)

@@ -52,13 +52,20 @@ def finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.n
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise InputError(f"`{name}` must be numeric, got {value!r}") from None
+        raise InputError(f"`{name}` must be numeric, got {_one_line(value)}") from None
     if shape is not None and a.shape != shape:
         want = "a number" if shape == () else f"shape {shape}"
-        raise InputError(f"`{name}` must have {want}, got shape {a.shape}: {value!r}")
+        raise InputError(f"`{name}` must have {want}, got shape {a.shape}: {_one_line(value)}")
     if not np.all(np.isfinite(a)):
-        raise InputError(f"`{name}` contains NaN or Inf: {value!r}; give finite numbers")
+        raise InputError(f"`{name}` contains NaN or Inf: {_one_line(value)}; give finite numbers")
     return a
+
+
+def _one_line(value) -> str:
+    """``value`` for a one-line message (an array's repr spans lines)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    return " ".join(repr(value).split())
 
 
 def _not_a_number(value) -> str | None:

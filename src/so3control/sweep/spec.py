@@ -282,7 +282,25 @@ def _number(where: str, v, positive=False, integer=False):
         raise InputError(f"`{where}` must be a whole number, got {v!r}")
     if positive and v <= 0:
         raise InputError(f"`{where}` must be positive, got {v!r}")
-    return int(v) if integer else float(v)
+    return int(v) if integer else float(v) + 0.0  # -0.0 is 0.0 (numpy's uniform(0.0, -0.0) fails)
+
+
+def _drawable_range(w: str, lo, hi) -> None:
+    """high − low (per axis) must be a finite float: numpy's uniform overflows otherwise, mid-sweep."""
+    with np.errstate(over="ignore"):
+        span = np.asarray(hi, float) - np.asarray(lo, float)
+    if not np.all(np.isfinite(span)):
+        raise InputError(f"`{w}high` − `{w}low` overflows a float (the bounds span more than ~1.8e308); "
+                         "give narrower bounds")
+
+
+def _drawable_normal(w: str, mean, std) -> None:
+    """mean ± 40 std must be finite: a draw beyond a float is an inf, not a number."""
+    with np.errstate(over="ignore"):
+        edge = np.abs(np.asarray(mean, float)) + 40.0 * np.asarray(std, float)
+    if not np.all(np.isfinite(edge)):
+        raise InputError(f"`{w}mean` ± `{w}std` reaches beyond a float (|mean| + 40 std overflows); "
+                         "give a smaller mean or std")
 
 
 def _vec_or_number(where: str, v, nonneg=False) -> float | list[float]:
@@ -450,15 +468,18 @@ def _param(i: int, raw: dict, base: sc.Scenario, scalar_keys: list[str]) -> Para
             args["std"] = _vec_or_number(f"{w}std", args["std"], nonneg=True)
             if args["mean"] is not None:
                 args["mean"] = _vec_or_number(f"{w}mean", args["mean"])
+            _drawable_normal(w, base.Omega0 if args["mean"] is None else args["mean"], args["std"])
         else:
             args["low"], args["high"] = _vec_or_number(f"{w}low", args["low"]), _vec_or_number(f"{w}high", args["high"])
             if np.any(np.asarray(args["low"]) > np.asarray(args["high"])):
                 raise InputError(f"`{w}low` > `{w}high`; give low ≤ high")
+            _drawable_range(w, args["low"], args["high"])
     elif dist in ("uniform", "loguniform"):
         lo = _number(f"{w}low", args["low"], positive=dist == "loguniform")
         hi = _number(f"{w}high", args["high"], positive=dist == "loguniform")
         if lo > hi:
             raise InputError(f"`{w}low` = {lo:g} > `{w}high` = {hi:g}; give low ≤ high")
+        _drawable_range(w, lo, hi)
         args.update(low=lo, high=hi)
         for v in (lo, hi):
             _try_value(base, where, key, [v] * 3 if args["per_axis"] else v)
@@ -472,6 +493,7 @@ def _param(i: int, raw: dict, base: sc.Scenario, scalar_keys: list[str]) -> Para
                 raise InputError(f"`{where}` (normal) needs `mean`: the scenario has no number at `{key}`")
             args["mean"] = float(cur)
         args["mean"] = _number(f"{w}mean", args["mean"])
+        _drawable_normal(w, args["mean"], args["std"])
         _try_value(base, where, key, [args["mean"]] * 3 if args["per_axis"] else args["mean"])
     elif dist == "random_seed":
         if not key.endswith(".seed"):
