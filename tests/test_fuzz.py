@@ -116,6 +116,7 @@ WORDS = [
     "os:system", "numpy:ndarray", "so3control.flight:Trajectory", "rotorpy.trajectories.hover_traj:HoverTraj",
     "rotorpy.trajectories.hover_traj:Nope", "so3control.controllers.base:Controller", "x.py:C", "../x:C",
     "a.toml", "../a.toml", "/dev/null", "/dev/zero", ".", "..", "/", "quad.py", "quad.toml", "é", "\x00",
+    "x" * 300, "x" * 300 + ".toml", "a/" * 3000 + "b.py",
 ]
 TINY_AND_HUGE = [0, -0.0, 0.0, 1, -1, 2, 3, 0.5, 1e-3, 1e6, 1e12, 2**31, 2**32, 2**40, 2**53 + 1, 2**63 - 1,
                  -(2**63), 5e-324, 1e-320, -1e-320, 1e-300, 1e300, 1e307, 1e308, -1e308, 1.7976931348623157e308,

@@ -396,3 +396,22 @@ def test_an_input_error_about_an_array_is_one_line():
     with pytest.raises(InputError) as e:
         finite_array("plant.J", np.diag([np.inf, 0.1, 0.15]))
     assert "\n" not in str(e.value) and "inf" in str(e.value)
+
+
+@pytest.mark.parametrize("name", ["x" * 5000, "a/" * 3000 + "b.toml", "x" * 300 + ".toml", "bad\x00name"])
+def test_a_name_the_system_refuses_is_an_input_error(tmp_path, name):
+    """Found by the fuzzer: a tune's scenario naming a 5,000-character path gave OSError (name too long)."""
+    raw = builtin("so3control.tunes", "paper_differentiator")
+    raw["scenario"] = name
+    with pytest.raises(InputError):
+        tune_spec.from_dict(raw, base_dir=tmp_path)
+    sw = builtin("so3control.sweeps", "paper_large_angles")
+    sw["scenario"] = name
+    with pytest.raises(InputError):
+        sweep_spec.from_dict(sw, base_dir=tmp_path)
+    with pytest.raises(InputError):
+        load_suite_dict(changed(builtin("so3control.suites", "standard"), ("scenario", 0, "name"), name))
+    if flight.importlib.util.find_spec("rotorpy") is not None:
+        with pytest.raises(InputError):
+            flight.from_dict(changed(builtin("so3control.flights", "circle"), ("vehicle",),
+                                     {"params": name + ".toml"}))

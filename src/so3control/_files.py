@@ -34,10 +34,19 @@ def read(path_or_name, package: str, what: str) -> tuple[str, str, Path | None]:
     if not isinstance(path_or_name, (str, os.PathLike)):
         raise InputError(f"a {what} must be a file path or the name of a built-in {what}, got {path_or_name!r}")
     p = Path(path_or_name)
-    if p.suffix != ".toml" and not p.exists():
+    if p.suffix != ".toml" and not exists(p):
         return builtin_text(package, str(path_or_name), what), str(path_or_name), None
     hint = f"; built-in: {', '.join(builtin_names(package))}"
     return read_file(p, what, hint), str(p), p.resolve().parent
+
+
+def exists(p) -> bool:
+    """Whether ``p`` names something, False (not an OSError) for a name the system refuses: too long,
+    a NUL byte, a component that is not a directory."""
+    try:
+        return Path(p).exists()
+    except (OSError, ValueError):
+        return False
 
 
 def read_file(p: Path, what: str, hint: str = "; give the path of a .toml file") -> str:

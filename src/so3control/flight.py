@@ -205,7 +205,7 @@ def _quad_params(sec: dict) -> tuple[str, dict]:
         path = Path(string("vehicle.params", sec["params"])).expanduser()
         if path.suffix not in (".py", ".toml"):
             raise InputError(f"`vehicle.params` must be a .py or .toml file, got {str(path)!r}")
-        if not path.exists():
+        if not _files.exists(path):
             raise InputError(f"`vehicle.params`: no file {str(path)!r}; give a .py defining `quad_params` or a .toml")
         if path.suffix == ".py":
             qp = _paramfile.read_quad_params(path)

@@ -391,9 +391,9 @@ def _overridden_raw(raw_scenario, overrides: dict, base_dir: Path | None) -> dic
         base = sc.from_dict(copy.deepcopy(raw_scenario), source="scenario (inline)")
     elif isinstance(raw_scenario, str):
         p = Path(raw_scenario)
-        if base_dir is not None and not p.is_absolute() and (base_dir / p).exists():
+        if base_dir is not None and not p.is_absolute() and _files.exists(base_dir / p):
             p = base_dir / p
-        base = sc.load(p if p.exists() else raw_scenario)
+        base = sc.load(p if _files.exists(p) else raw_scenario)
     else:
         raise InputError(f"`scenario` must be a built-in name, a path or a table, got {raw_scenario!r}")
     raw = copy.deepcopy(base.raw)

@@ -174,11 +174,11 @@ def _inline_scenario(name, base_dir: Path | None) -> dict:
     if not isinstance(name, str):
         raise InputError(f"a scenario must be a built-in name, a path or a table, got {name!r}")
     p = Path(name)
-    if base_dir is not None and not p.is_absolute() and (base_dir / p).exists():
+    if base_dir is not None and not p.is_absolute() and _files.exists(base_dir / p):
         p = base_dir / p
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return sc.load(p if p.exists() else name).raw
+        return sc.load(p if _files.exists(p) else name).raw
 
 
 def _scenarios(raw: dict, base_dir: Path | None) -> tuple[list[tuple[str, dict]], object]:
