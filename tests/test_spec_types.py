@@ -415,3 +415,22 @@ def test_a_name_the_system_refuses_is_an_input_error(tmp_path, name):
         with pytest.raises(InputError):
             flight.from_dict(changed(builtin("so3control.flights", "circle"), ("vehicle",),
                                      {"params": name + ".toml"}))
+
+
+@pytest.mark.parametrize("kind, where", [
+    ("so3control.controllers.base:Controller", "controller"),
+    ("so3control.flight:Trajectory", "trajectory"),
+])
+def test_the_base_class_itself_is_not_a_component(kind, where):
+    """Found by the fuzzer: a suite controller `type = "so3control.controllers.base:Controller"` passed
+    the subclass check and then failed with AttributeError (no GainsType)."""
+    from so3control import scenario as sc
+
+    if where == "controller":
+        with pytest.raises(InputError, match="base class itself"):
+            sc.from_dict({"plant": {"J": [0.1, 0.1, 0.15]}, "controller": {"type": kind}})
+        refused(load_suite_dict, changed(builtin("so3control.suites", "standard"), ("controller", 0, "type"), kind),
+                "base class itself")
+    elif flight.importlib.util.find_spec("rotorpy") is not None:
+        refused(flight.from_dict, changed(builtin("so3control.flights", "circle"), ("trajectory",), {"type": kind}),
+                "base class itself")

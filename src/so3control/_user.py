@@ -49,4 +49,6 @@ def load_class(spec: str, base: type, what: str) -> type:
         raise InputError(f"`{what}.type`: module {module_name!r} has no {cls_name!r}")
     if not (isinstance(cls, type) and issubclass(cls, base)):
         raise InputError(f"`{what}.type`: {spec!r} is not a subclass of {base.__module__}.{base.__qualname__}")
+    if cls is base:  # the base class itself defines no law (an AttributeError or NotImplementedError later)
+        raise InputError(f"`{what}.type`: {spec!r} is the base class itself; name your subclass of it")
     return cls
