@@ -291,8 +291,9 @@ def test_fuzz_scenario(case):
 def test_fuzz_sweep_spec(case):
     name, raw = case
     sw = outcome(sweep_spec.from_dict, raw, source=f"{name}.toml")
-    if sw is None or outcome(sw.check_size) is None and sw.n_trials > sw.max_trials:
+    if sw is None:
         return
+    outcome(sw.check_size)  # beyond its [limits]: one line (trial 0 can still be drawn)
     sw.digest  # noqa: B018 - the identity is computed before anything runs
     trial = outcome(sw.prepare, 0)
     if trial is not None:

@@ -198,6 +198,7 @@ def load_suite_dict(raw):
     (("controller", 0, "gains"), 2.0, ["controller[0].gains", "table"]),
     (("controller", 1, "only"), "saturation_mismatch", ["controller[1].only", "list"]),
     (("controller", 1, "only"), [1], ["controller[1].only", "list"]),
+    (("controller", 1, "only"), [], ["controller[1].only", "empty"]),
     (("scenario", 0, "overrides"), [1], ["scenario[0].overrides", "table"]),
     (("scenario", 0, "name"), 1, ["scenario[0].name", "string"]),
     (("scenario", 0, "label"), True, ["scenario[0].label", "string"]),

@@ -111,6 +111,9 @@ def suite_from_dict(raw: dict, base_dir: Path, source: str) -> Suite:
         if only is not None and (not isinstance(only, list) or not all(isinstance(o, str) for o in only)):
             raise InputError(f"`controller[{i}].only` must be a list of scenario labels, e.g. only = [\"paper\"], "
                              f"got {only!r}")
+        if only is not None and not only:
+            raise InputError(f"`controller[{i}].only` is empty: the controller would run on no scenario; "
+                             "list scenario labels, or drop `only` to run it on every one")
         specs.append(ControllerSpec(label, kind, preset, dict(gains), tuple(only) if only is not None else None))
     labels = [s.label for s in specs]
     if len(set(labels)) != len(labels):
