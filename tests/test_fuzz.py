@@ -17,7 +17,8 @@ Profiles (environment variables):
 
 - default (CI): ``SO3CONTROL_FUZZ`` unset: a few hundred examples per loader, derandomized (the
   same examples on every run), no example database; the whole file takes under a minute on 2
-  cores (measured: 38 s with an empty compile cache, 20-25 s with a warm one). To keep a cold cache cheap, the short runs happen only for scenarios
+  cores (measured: 38 s with an empty compile cache, 20-25 s with a warm one). To keep a cold cache cheap,
+  the short runs happen only for scenarios
   whose compiled kernel is one the built-in scenarios use (same controller, reference,
   disturbance, actuator, sensor and integrator types); every mutation is still loaded.
 - long: ``SO3CONTROL_FUZZ=long pytest tests/test_fuzz.py``: 100,000 examples per loader, random

@@ -171,7 +171,8 @@ def string(where: str, value, optional: bool = False) -> str | None:
     if value is None and optional:
         return None
     if not isinstance(value, str):
-        raise InputError(f"`{where}` must be a string, got {_shown(value)}; write it in quotes, e.g. {where.split('.')[-1]} = \"...\"")
+        raise InputError(f"`{where}` must be a string, got {_shown(value)}; write it in quotes, "
+                         f"e.g. {where.split('.')[-1]} = \"...\"")
     return value
 
 

@@ -244,7 +244,8 @@ def check_quad_params(qp) -> dict:
     qp["rotor_pos"] = {k: _vec3(f"vehicle.rotor_pos.{k}", v) for k, v in qp["rotor_pos"].items()}
     dirs = finite_array("vehicle.rotor_directions", qp["rotor_directions"], (n,))
     if not np.all(np.abs(dirs) == 1.0):
-        raise InputError(f"`vehicle.rotor_directions` must be num_rotors entries of 1 or -1, got {qp['rotor_directions']!r}")
+        raise InputError(f"`vehicle.rotor_directions` must be num_rotors entries of 1 or -1, "
+                         f"got {qp['rotor_directions']!r}")
     qp["rotor_directions"] = dirs
     for k in ("mass", "Ixx", "Iyy", "Izz", "k_eta", "k_m", "tau_m", "rotor_speed_max"):
         qp[k] = positive(f"vehicle.{k}", qp[k])
@@ -385,7 +386,8 @@ def _wind(sec: dict, aero: bool) -> dict:
     if kind == "ladder":
         steps = out["steps"]
         if not (np.all(steps == np.round(steps)) and np.all(steps >= 1) and np.all(steps <= MAX_LADDER_STEPS)):
-            raise InputError(f"`wind.steps` must be whole numbers in [1, {MAX_LADDER_STEPS}] (per axis), got {sec['steps']!r}")
+            raise InputError(f"`wind.steps` must be whole numbers in [1, {MAX_LADDER_STEPS}] (per axis), "
+                             f"got {sec['steps']!r}")
         if not np.all(out["duration"] > 0):
             raise InputError(f"`wind.duration` must be positive [s] (per axis), got {sec.get('duration')!r}")
         if not np.all(out["min"] <= out["max"]):
