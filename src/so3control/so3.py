@@ -176,7 +176,8 @@ def nearest_rotation(M) -> np.ndarray:
 def rotation_residuals(M) -> tuple[float, float]:
     """(det M, max |MᵀM − I|): how far M is from a rotation (1 and 0 for a rotation)."""
     M = _mat3(M, "M")
-    return float(np.linalg.det(M)), float(np.max(np.abs(M.T @ M - np.eye(3))))
+    with np.errstate(over="ignore", invalid="ignore"):  # entries of 1e200: inf residuals, no warning
+        return float(np.linalg.det(M)), float(np.max(np.abs(M.T @ M - np.eye(3))))
 
 
 def is_rotation(M, tol: float = 1e-6) -> bool:
