@@ -37,9 +37,18 @@ from so3control.exceptions import InputError, finite_array, positive
 
 # The built-in actuators share one compiled law pair (``builtin_applied``, ``builtin_rates``), so that
 # runs with any of them share one compiled loop: their parameters are one float array, p[0] the kind.
+# They are a tuple of PARAMS_SIZE floats, not an array: passed by value, the loop reads them as
+# loop invariants (an array might alias the ones it writes; measured: 18 % of the paper's loop).
 SATURATION, QUAD_X = 0.0, 1.0
 # packed parameters of QUAD_X after the kind: M (16), M⁻¹ (16), collective F, thrust_min, thrust_max, k_f, tau_m
 _M, _MINV, _F, _TMIN, _TMAX, _KF, _TAU = 1, 17, 33, 34, 35, 36, 37
+PARAMS_SIZE = 38
+
+
+def _packed(values) -> tuple:
+    """A built-in actuator's parameters as the PARAMS_SIZE-tuple of floats its laws read."""
+    v = [float(x) for x in np.ravel(values)]
+    return tuple(v + [0.0] * (PARAMS_SIZE - len(v)))
 
 
 @jit
@@ -147,8 +156,8 @@ class IdealActuator(Actuator):
     applied_law = builtin_applied
     rates_law = builtin_rates
 
-    def params(self) -> np.ndarray:
-        return np.array([SATURATION, math.inf, math.inf, math.inf])
+    def params(self) -> tuple:
+        return _packed([SATURATION, math.inf, math.inf, math.inf])
 
 
 @dataclass(frozen=True)
@@ -167,8 +176,8 @@ class TorqueSaturation(Actuator):
                              f"got {self.tau_max!r}")
         object.__setattr__(self, "tau_max", a)
 
-    def params(self) -> np.ndarray:
-        return np.concatenate([[SATURATION], self.tau_max])
+    def params(self) -> tuple:
+        return _packed(np.concatenate([[SATURATION], self.tau_max]))
 
 
 @dataclass(frozen=True)
@@ -218,11 +227,11 @@ class QuadXMixer(Actuator):
         kappa = self.drag_coefficient / self.thrust_coefficient
         return np.vstack([np.ones(4), y, -x, s * kappa])
 
-    def params(self) -> np.ndarray:
+    def params(self) -> tuple:
         M = self.mixer_matrix
-        return np.concatenate([[QUAD_X], M.ravel(), np.linalg.inv(M).ravel(),
+        return _packed(np.concatenate([[QUAD_X], M.ravel(), np.linalg.inv(M).ravel(),
                                [self.collective_thrust, self.thrust_min, self.thrust_max,
-                                self.thrust_coefficient, self.motor_time_constant]])
+                                self.thrust_coefficient, self.motor_time_constant]]))
 
     def initial_state(self, tau0=(0.0, 0.0, 0.0)) -> np.ndarray:
         """Rotor speeds [rad/s] settled at the command (F, tau0)."""

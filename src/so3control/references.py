@@ -143,6 +143,20 @@ class Reference:
         return _la.as_array(R_d), _la.as_array(W), _la.as_array(dW), _la.as_array(ddW)
 
 
+PACKED_TERMS = 8  # sine terms a built-in reference's parameters hold as a tuple
+PARAMS_SIZE = 10 + 7 + 4 * PACKED_TERMS
+
+
+def _packed(values):
+    """A built-in reference's parameters: a PARAMS_SIZE-tuple of floats (passed by value, read by
+    the loop as invariants, and one type for every built-in reference: one compiled loop); an array
+    for a profile of more than PACKED_TERMS sine terms (a loop of its own)."""
+    v = [float(x) for x in np.ravel(values)]
+    if len(v) > PARAMS_SIZE:
+        return np.array(v)
+    return tuple(v + [0.0] * (PARAMS_SIZE - len(v)))
+
+
 @dataclass(frozen=True)
 class ConstantAttitude(Reference):
     """A fixed desired attitude ``R_d`` (3, 3). ``project=True`` accepts a non-rotation and uses
@@ -155,8 +169,8 @@ class ConstantAttitude(Reference):
     def __post_init__(self):
         object.__setattr__(self, "R_d", rotation_matrix("reference.R", self.R_d, self.project))
 
-    def params(self) -> np.ndarray:
-        return np.concatenate([[1.0], self.R_d.ravel(), np.zeros(7)])
+    def params(self) -> tuple:
+        return _packed(np.concatenate([[1.0], self.R_d.ravel(), np.zeros(7)]))
 
 
 @dataclass(frozen=True)
@@ -197,8 +211,8 @@ class EulerZYXProfile(Reference):
         rows = [[AXES.index(s.axis), s.amplitude, s.frequency, s.phase] for s in self.terms]
         return np.concatenate([self.offset, self.rate, [len(rows)], np.ravel(rows)]).astype(float)
 
-    def params(self) -> np.ndarray:
-        return np.concatenate([[0.0], np.zeros(9), self.profile()])
+    def params(self):
+        return _packed(np.concatenate([[0.0], np.zeros(9), self.profile()]))
 
 
 class Tabulated(Reference):
