@@ -251,8 +251,8 @@ def run_suite(suite: Suite, out_dir, progress=True, tuned=None, workers: int | N
 
     workers: processes (default: every core). The runs are grouped by the compiled loop they need
     and each group goes to one worker, so on an empty compile cache the groups compile side by side
-    and no loop is compiled twice; the first group runs here first (the workers, forked, inherit
-    what it compiled: the package's own functions). tuned: (tuning directory, labels of the
+    and no loop is compiled twice (measured: faster than compiling the first group here before the
+    fork, 40 s against 44 s cold for the standard suite). tuned: (tuning directory, labels of the
     controllers whose gains come from it), for the report."""
     from so3control.plotting import overlay
     from so3control.sweep import executors
@@ -286,8 +286,7 @@ def run_suite(suite: Suite, out_dir, progress=True, tuned=None, workers: int | N
     if n <= 1:
         executors.run_serial(_run_pieces, (suite, order), pieces, done)
     else:
-        done(_run_pieces(suite, order, *pieces[0]))  # compiles the package's functions once, before the fork
-        executors.run_pool(_run_pieces, (suite, order), pieces[1:], n, done, sys.stderr)
+        executors.run_pool(_run_pieces, (suite, order), pieces, n, done, sys.stderr)
     if bar:
         bar.close()
     rows, by_scenario = [], {}

@@ -143,7 +143,7 @@ class Reference:
         return _la.as_array(R_d), _la.as_array(W), _la.as_array(dW), _la.as_array(ddW)
 
 
-PACKED_TERMS = 8  # sine terms a built-in reference's parameters hold as a tuple
+PACKED_TERMS = 4  # sine terms a built-in reference's parameters hold as a tuple
 PARAMS_SIZE = 10 + 7 + 4 * PACKED_TERMS
 
 
