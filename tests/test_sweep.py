@@ -292,7 +292,9 @@ def test_ctrl_c_saves_what_is_finished(tmp_path, quiet):
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     _wait_for_chunks(out, proc, 2)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    # it finishes the chunks being computed first: on a cold compile cache (a fresh clone) that took
+    # over 60 s once on this 2-core machine, within a second warm
+    _, err = proc.communicate(timeout=300)
     assert proc.returncode == 130, err
     assert "run the same command to resume" in err and "Traceback" not in err
     saved = int(err.split("interrupted: ")[1].split(" of")[0].replace(",", ""))
