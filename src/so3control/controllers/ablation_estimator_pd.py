@@ -35,8 +35,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
-
 from so3control import _la
 from so3control._jit import jit
 from so3control.controllers import geometric_pd
@@ -102,10 +100,3 @@ class EstimatorPD(Controller):
     def derived_params(self) -> dict[str, float]:
         g = self.gains
         return levant_constants(g.k_a, g.k_b, g.k_c, g.L)
-
-    def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
-        c = np.zeros(9)
-        z = (0.0, 0.0, 0.0)
-        init_law(float(t), _la.mat(R), tuple(map(float, Omega)), _la.mat(R_d), tuple(map(float, Omega_d)), z, z,
-                 self.params, c)
-        return c

@@ -178,8 +178,15 @@ class Controller:
         return {}
 
     def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
-        """State at the start of a run (zeros unless the controller says otherwise)."""
-        return np.zeros(self.state_size)
+        """State at the start of a run: written by the class's compiled ``init_law(t, R, Omega, R_d,
+        Omega_d, dOmega_d, ddOmega_d, p, c)`` where it has one (the same source is exported to C),
+        zeros otherwise."""
+        c = np.zeros(self.state_size)
+        init = getattr(type(self), "init_law", None)
+        if init is not None:
+            init(float(t), _la.mat(R), _as_t(Omega), _la.mat(R_d), _as_t(Omega_d), _as_t(dOmega_d),
+                 _as_t(ddOmega_d), self.params, c)
+        return c
 
     def monitor_settings(self, tolerances, onset: float, dt: float):
         """The settings of ``monitor_law`` for a run (``monitor.MonitorSettings``); ``tolerances``

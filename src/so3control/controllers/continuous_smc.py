@@ -234,13 +234,3 @@ class ContinuousSMC(Controller):
     def derived_params(self) -> dict[str, float]:
         g = self.gains
         return {"ab": g.a / g.b, **levant_constants(g.k_a, g.k_b, g.k_c, g.L)}
-
-    def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
-        c = np.zeros(12)
-        init_law(float(t), _la.mat(R), _as3(Omega), _la.mat(R_d), _as3(Omega_d), _as3(dOmega_d), _as3(ddOmega_d),
-                 self.params, c)
-        return c
-
-
-def _as3(v) -> tuple:
-    return tuple(float(x) for x in np.asarray(v, dtype=float).reshape(3))

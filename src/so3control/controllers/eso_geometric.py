@@ -37,8 +37,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
-
 from so3control import _la
 from so3control._jit import jit
 from so3control.controllers import geometric_pd
@@ -94,10 +92,3 @@ class ESOGeometric(Controller):
     PRESETS = {"lee2010_gao": _PRESET}
     DEFAULT_PRESET = "lee2010_gao"
     GAINS_SOURCE = "the PD gains of Lee et al. (2010); ω_o = 50 rad/s by Gao's (2003) bandwidth rule (chosen here)"
-
-    def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
-        c = np.zeros(6)
-        W = tuple(float(x) for x in np.asarray(Omega, dtype=float).reshape(3))
-        z = (0.0, 0.0, 0.0)
-        init_law(float(t), _la.mat(R), W, _la.mat(R_d), z, z, z, self.params, c)
-        return c

@@ -69,8 +69,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import numpy as np
-
 from so3control import _la
 from so3control._jit import jit
 from so3control.controllers.base import Controller, Gains
@@ -167,13 +165,3 @@ class INDI(Controller):
 
     def derived_params(self) -> dict[str, float]:
         return {"omega_f": 2.0 * math.pi * self.gains.f_cut}
-
-    def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
-        c = np.zeros(15)
-        init_law(float(t), _la.mat(R), _t3(Omega), _la.mat(R_d), _t3(Omega_d), _t3(dOmega_d), _t3(ddOmega_d),
-                 self.params, c)
-        return c
-
-
-def _t3(v) -> tuple:
-    return tuple(float(x) for x in np.asarray(v, dtype=float).reshape(3))

@@ -50,8 +50,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import numpy as np
-
 from so3control import _la
 from so3control._jit import jit
 from so3control.controllers.base import Controller, Gains
@@ -249,10 +247,3 @@ class PX4Cascade(Controller):
     DEFAULT_PRESET = "px4"
     GAINS_SOURCE = ("PX4's default MC_*_P, MC_*RATE_P/I/D, yaw weight, rate and integrator limits; "
                     "normalised output scaled by 150 rad/s² (chosen here)")
-
-    def initial_state(self, t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d) -> np.ndarray:
-        c = np.zeros(6)
-        z = (0.0, 0.0, 0.0)
-        W = tuple(float(x) for x in np.asarray(Omega, dtype=float).reshape(3))
-        init_law(float(t), _la.mat(R), W, _la.mat(R_d), z, z, z, self.params, c)  # filter at rest
-        return c
