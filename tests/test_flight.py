@@ -164,3 +164,74 @@ def test_unknown_controller_label_and_missing_flight(tmp_path, capsys):
     assert "did you mean 'levant'?" in capsys.readouterr().err
     assert main(["fly", "circel", "--out", str(tmp_path)]) == 2
     assert "did you mean 'circle'?" in capsys.readouterr().err
+
+
+def test_a_flight_flies_a_users_controller_and_a_files_controller(tmp_path):
+    """`[[controller]]` takes a user's 'file.py:Class' and `from` a tune's best.toml: both fly the same
+    law as the built-in table they name, bit for bit (the same gains reach the same adapter)."""
+    import shutil
+    from pathlib import Path
+
+    shutil.copy(Path(__file__).parents[1] / "examples" / "my_pd.py", tmp_path / "my_pd_flight.py")
+    best = tmp_path / "best.toml"
+    best.write_text('[controller]\ntype = "continuous_smc"\npreset = "levant"\ngains = { k_o = 6.0 }\n')
+    sim = {"duration": 0.3, "startup": 0.1}
+    fl = F.from_dict({"trajectory": {"type": "hover"}, "simulation": sim, "controller": [
+        {"type": f"{tmp_path / 'my_pd_flight.py'}:MyPD", "label": "mine"},
+        {"type": "geometric_pd", "label": "builtin"},
+        {"from": str(best), "label": "tuned"},
+        {"type": "continuous_smc", "preset": "levant", "gains": {"k_o": 6.0}, "label": "by hand"}]})
+    assert [c.type for c in fl.controllers][2] == "continuous_smc" and fl.controllers[2].gains == {"k_o": 6.0}
+    runs = {c.label: F.fly(fl, c.label) for c in fl.controllers}
+    assert all(r.success for r in runs.values())
+    np.testing.assert_allclose(runs["mine"].vec("tau_cmd"), runs["builtin"].vec("tau_cmd"), rtol=1e-9, atol=1e-15)
+    np.testing.assert_array_equal(runs["tuned"].data[:, 1:], runs["by hand"].data[:, 1:])
+    # the file's gains may be overridden; its type and preset may not be given beside `from`
+    over = F.from_dict({"simulation": sim, "controller": [{"from": str(best), "gains": {"k_o": 9.0}}]})
+    assert over.controllers[0].gains == {"k_o": 9.0}
+    with pytest.raises(InputError, match=r"controller\[0\]`: give `preset` or `from`"):
+        F.from_dict({"controller": [{"from": str(best), "preset": "paper"}]})
+    with pytest.raises(InputError, match=r"controller\[0\].from`: .*no \[controller\] table"):
+        (tmp_path / "empty.toml").write_text("name = 'x'\n")
+        F.from_dict({"controller": [{"from": str(tmp_path / "empty.toml")}]})
+    with pytest.raises(InputError, match=r"`controller\[1\].type`: no file"):
+        F.from_dict({"controller": [{"type": "geometric_pd"}, {"type": "nowhere.py:X"}]})
+
+
+def test_a_flight_result_has_the_shape_of_a_run_result():
+    """to_arrow, to_pandas-free plot into given axes, the package's status vocabulary with a message,
+    and a user's own open pyplot figure survives a flight."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from so3control.results import STATUSES
+
+    mine = plt.figure()
+    fl = F.from_dict({"trajectory": {"type": "hover"}, "controller": LEVANT,
+                      "simulation": {"duration": 0.2, "startup": 0.1}})
+    res = F.fly(fl)
+    assert plt.fignum_exists(mine.number)
+    plt.close(mine)
+    assert res.status in STATUSES and res.status == "ok" and res.message == "completed"
+    table = res.to_arrow()
+    assert table.column_names == list(res.columns) and table.num_rows == len(res.t)
+    np.testing.assert_array_equal(table.column("attitude_error_deg").to_numpy(), res.column("attitude_error_deg"))
+    from matplotlib.figure import Figure
+
+    ax = Figure().add_subplot()
+    assert res.plot("tau_cmd", ax=ax) is ax and len(ax.lines) == 3
+    assert len(res.plot().lines) == 1
+    with pytest.raises(InputError, match="no quantity 'tau' in a flight's log; did you mean"):
+        res.plot("tau")
+
+
+def test_a_lost_flight_is_diverged_with_a_message():
+    """No feedback against a torque: status "diverged" (the vocabulary), the reason in `message`."""
+    fl = F.from_dict({"trajectory": {"type": "hover"}, "simulation": {"duration": 1.0, "startup": 0.1},
+                      "disturbance": [{"type": "constant", "value": [0.5, 0.0, 0.0], "scale": "inertia"}],
+                      "controller": [{"type": "open_loop", "label": "no feedback"}]})
+    res = F.fly(fl)
+    assert res.status == "diverged" and not res.success
+    assert "attitude error above 90°" in res.message or "RotorPy stopped" in res.message or "non-finite" in res.message

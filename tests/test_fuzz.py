@@ -29,6 +29,7 @@ Profiles (environment variables):
 from __future__ import annotations
 
 import copy
+import importlib.util
 import math
 import os
 import tomllib
@@ -80,7 +81,7 @@ SWEEPS = _builtins("so3control.sweeps")
 SUITES = _builtins("so3control.suites")
 TUNES = _builtins("so3control.tunes")
 FLIGHTS = _builtins("so3control.flights")
-HAVE_ROTORPY = flight.importlib.util.find_spec("rotorpy") is not None
+HAVE_ROTORPY = importlib.util.find_spec("rotorpy") is not None
 if HAVE_ROTORPY:
     from rotorpy.vehicles.crazyflie_params import quad_params as _crazyflie
 

@@ -108,3 +108,49 @@ def test_summary_of_a_run_shorter_than_the_onset(quiet):
                                          "simulation.dt": 1e-3})
     m = s.run().summary()
     assert np.isnan(m["settling_time"]) and np.isnan(m["peak_error_after_onset_deg"])
+
+
+def test_one_registry_names_every_metric_every_command_reports():
+    """Each metric is defined once (``metrics.REGISTRY``) and every command's columns come from it."""
+    from so3control import compare, simulator
+    from so3control.html import report as html_report
+    from so3control.sweep import report as sweep_report
+    from so3control.tune import objective
+
+    assert len({m.name for m in M._METRICS}) == len(M._METRICS)
+    assert simulator.METRIC_NAMES == M.names(M.LOOP, M.RUN, M.PROOF)
+    used = ([c for c, _, _ in compare.METRICS] + [c for c, _, _ in sweep_report.METRICS] + list(objective.ALL_METRICS)
+            + [c for c, _ in html_report.RUN_METRICS if c != "status"])
+    try:
+        from so3control import flight
+
+        used += [c for c, _, _ in flight.METRICS] + ["disturbance_rms"]
+    except ImportError:
+        pass
+    assert set(used) <= set(M.REGISTRY)
+    assert all(M.REGISTRY[c].unit for c in used)
+
+
+def test_the_run_metrics_derived_in_the_loop_equal_the_logs_own_at_every_step():
+    """chattering_index and max_dtau_dt come from the loop's accumulators; computed again here from a
+    log of every step, they agree; and a discontinuous law's max |Δτ|/Δt grows as 1/dt."""
+    from so3control import simulate
+    from so3control.controllers import make_controller
+    from so3control.disturbances import Constant
+    from so3control.references import ConstantAttitude
+
+    J = np.diag([0.1, 0.1, 0.15])
+    R0 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    runs = {}
+    for dt in (1e-3, 5e-4):
+        ctrl = make_controller("sliding_mode", J, "sign")
+        res = simulate(ctrl, ConstantAttitude(np.eye(3)), J=J, R0=R0, duration=1.0, dt=dt, log_interval=dt,
+                       disturbance=Constant([0.05, 0.0, 0.0], onset=0.3))
+        lm = res.loop_metrics
+        tau = res.tau[:-1]  # the last row is the end state: its torque is never applied
+        steps = np.abs(np.diff(tau, axis=0))
+        assert lm["chattering_index"] == pytest.approx(np.sum(np.linalg.norm(np.diff(tau, axis=0), axis=1)) / 1.0,
+                                                       rel=1e-9)
+        assert lm["max_dtau_dt"] == pytest.approx(steps.max() / dt, rel=1e-9)
+        runs[dt] = lm["max_dtau_dt"]
+    assert runs[5e-4] / runs[1e-3] == pytest.approx(2.0, rel=0.05)

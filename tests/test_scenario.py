@@ -95,3 +95,29 @@ def test_the_default_log_interval_fits_any_dt():
         assert s.log_interval == pytest.approx(log) and s.settings.log_every == round(log / dt)
     with pytest.raises(InputError, match="simulation.log_interval"):  # one the user gives is checked
         Scenario.from_dict({**base, "simulation": {"dt": 2e-3, "duration": 1.0, "log_interval": 1e-3}})
+
+
+@pytest.mark.parametrize("changes", [
+    {"controller.gains.k_o": 5.0},
+    {"plant.J": [0.2, 0.2, 0.3]},
+    {"simulation.dt": 2e-4, "simulation.control": "sampled", "simulation.control_rate_hz": 500.0},
+    {"initial.R": None, "initial.quat_wxyz": [0.9, 0.1, 0.3, 0.2]},
+    {"disturbance.0.onset": 0.05},
+    {"disturbance": None},
+    {"actuators.type": "saturation", "actuators.tau_max": 0.3},
+    {"reference.R": None, "reference.euler_zyx_deg": [10.0, 20.0, 30.0]},
+    {"controller.type": "geometric_pd", "controller.preset": None, "controller.gains": None},
+])
+def test_an_override_rebuilds_what_it_touches_and_equals_a_fresh_build(quiet, changes):
+    """``with_overrides`` checks and rebuilds only the sections a change touches; the scenario it
+    gives runs bit for bit as the same spec read afresh (every part that depends on a changed section
+    is rebuilt: the controller follows the plant's J and the simulation's control rate)."""
+    base = sc.load("paper").with_overrides({"simulation.duration": 0.2})
+    changed = base.with_overrides(changes)
+    fresh = sc.Scenario(changed.to_dict())
+    assert changed == fresh
+    a, b = changed.run(log_interval=changed.dt * 10), fresh.run(log_interval=fresh.dt * 10)
+    np.testing.assert_array_equal(a.data, b.data)
+    assert a.loop_metrics.keys() == b.loop_metrics.keys()
+    np.testing.assert_array_equal(np.array(list(a.loop_metrics.values())), np.array(list(b.loop_metrics.values())))
+    assert base == sc.load("paper").with_overrides({"simulation.duration": 0.2})  # the base is untouched

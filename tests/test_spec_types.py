@@ -3,6 +3,7 @@ is one InputError naming the field (issue 15), never a TypeError, AttributeError
 failure mid-run. And the file reader refuses what is not a small regular text file."""
 
 import copy
+import importlib.util
 import os
 import sys
 import threading
@@ -50,7 +51,7 @@ def refused(load, raw, *words):
 
 # -- flight files -------------------------------------------------------------------------------
 
-needs_rotorpy = pytest.mark.skipif(flight.importlib.util.find_spec("rotorpy") is None, reason="needs RotorPy")
+needs_rotorpy = pytest.mark.skipif(importlib.util.find_spec("rotorpy") is None, reason="needs RotorPy")
 
 
 @needs_rotorpy
@@ -412,7 +413,7 @@ def test_a_name_the_system_refuses_is_an_input_error(tmp_path, name):
         sweep_spec.from_dict(sw, base_dir=tmp_path)
     with pytest.raises(InputError):
         load_suite_dict(changed(builtin("so3control.suites", "standard"), ("scenario", 0, "name"), name))
-    if flight.importlib.util.find_spec("rotorpy") is not None:
+    if importlib.util.find_spec("rotorpy") is not None:
         with pytest.raises(InputError):
             flight.from_dict(changed(builtin("so3control.flights", "circle"), ("vehicle",),
                                      {"params": name + ".toml"}))
@@ -432,6 +433,6 @@ def test_the_base_class_itself_is_not_a_component(kind, where):
             sc.from_dict({"plant": {"J": [0.1, 0.1, 0.15]}, "controller": {"type": kind}})
         refused(load_suite_dict, changed(builtin("so3control.suites", "standard"), ("controller", 0, "type"), kind),
                 "base class itself")
-    elif flight.importlib.util.find_spec("rotorpy") is not None:
+    elif importlib.util.find_spec("rotorpy") is not None:
         refused(flight.from_dict, changed(builtin("so3control.flights", "circle"), ("trajectory",), {"type": kind}),
                 "base class itself")

@@ -368,7 +368,7 @@ def test_sweep_modules_import_each_other_without_a_cycle():
     one way: the package's modules form a chain of layers, not a cycle."""
     folder = os.path.dirname(so3control.sweep.__file__)
     modules = {f[:-3] for f in os.listdir(folder) if f.endswith(".py") and f != "__init__.py"}
-    assert {"spec", "sampling", "storage", "executors", "runner", "report"} <= modules
+    assert {"spec", "sampling", "storage", "runner", "report"} <= modules  # executors: so3control.executors
     graph = {}
     for m in modules:
         tree = ast.parse(open(os.path.join(folder, f"{m}.py")).read())

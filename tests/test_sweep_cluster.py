@@ -17,7 +17,7 @@ import pytest
 from so3control import sweep as sw
 from so3control.cli import main
 from so3control.exceptions import InputError, InputWarning
-from so3control.sweep.executors import ClusterError
+from so3control.executors import ClusterError
 
 from .test_sweep import SMALL, assert_tables_equal, write_spec
 

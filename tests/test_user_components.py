@@ -81,6 +81,31 @@ class Spin(Reference):
 class NotOne:
     def __init__(self, **kw):
         pass
+
+
+from so3control.sensors import Sensors
+
+
+class BiasedGyro(Sensors):
+    """A gyro with a constant bias about x [rad/s] and a delay, drawn by the user's own noise table."""
+
+    def __init__(self, bias_x, delay_periods=0):
+        super().__init__(delay_periods=delay_periods)
+        object.__setattr__(self, "bias_x", float(bias_x))
+
+    @property
+    def ideal(self):
+        return self.bias_x == 0.0 and self.delay_periods == 0
+
+    def noise_table(self, n_samples, T, seed):
+        out = np.zeros((n_samples, 6))
+        out[:, 3] = self.bias_x
+        return out
+
+
+class BadTable(BiasedGyro):
+    def noise_table(self, n_samples, T, seed):
+        return np.zeros((n_samples, 5))
 '''
 
 
@@ -122,6 +147,7 @@ def test_a_users_actuator_and_reference_from_a_file(parts, quiet):
     ({"type": "{p}:NotOne"}, "not a subclass of so3control.disturbances.Disturbance"),
     ({"type": "os:system", "command": "true"}, "not a subclass"),
     ({"type": "{p}:Spin", "rate": 1.0}, "not a subclass of so3control.disturbances.Disturbance"),
+    ({"type": "{p}:BiasedGyro", "bias_x": 0.1}, "not a subclass of so3control.disturbances.Disturbance"),
 ])
 def test_bad_user_components_are_one_line_naming_the_field(parts, table, message, quiet):
     table = {k: v.format(p=parts) if isinstance(v, str) else v for k, v in table.items()}
@@ -154,3 +180,35 @@ def test_a_sweep_draws_a_users_disturbance_key(parts, tmp_path, quiet):
 
     t = pq.read_table(tmp_path / "sw" / "trials.parquet").to_pydict()
     assert all(0.05 <= a <= 0.2 for a in t["disturbance.0.amplitude"]) and len(set(t["disturbance.0.amplitude"])) == 4
+
+
+SAMPLED = {"simulation.control": "sampled", "simulation.control_rate_hz": 500.0, "simulation.dt": 1e-4}
+
+
+def test_a_users_sensor_model_from_a_file_is_the_builtin_bias_it_mirrors(parts, tmp_path, quiet):
+    """`[sensors] type = "file.py:Class"`: a Sensors subclass with its own keys and noise table runs
+    bit for bit as the built-in gyro bias it mirrors, and a sweep draws its key."""
+    mine = paper(**SAMPLED, sensors={"type": f"{parts}:BiasedGyro", "bias_x": 0.02, "delay_periods": 1})
+    theirs = paper(**SAMPLED, sensors={"gyro_bias": [0.02, 0.0, 0.0], "delay_periods": 1})
+    a, b = mine.run(duration=2.0), theirs.run(duration=2.0)
+    assert a.success and type(mine.sensors).__name__ == "BiasedGyro"
+    np.testing.assert_array_equal(a.data, b.data)
+    assert sc.loads(mine.to_toml()) == mine
+    with pytest.raises(InputError, match=r"`sensors.bias` is not an argument of BiasedGyro; did you mean 'bias_x'"):
+        paper(**SAMPLED, sensors={"type": f"{parts}:BiasedGyro", "bias": 0.02})
+    with pytest.raises(InputError, match=r"BadTable.noise_table\(\d+, T, seed\) must return finite values of shape"):
+        paper(**SAMPLED, sensors={"type": f"{parts}:BadTable", "bias_x": 0.02}).run(duration=0.1)
+    with pytest.raises(InputError, match="need `simulation.control = 'sampled'`"):
+        paper(sensors={"type": f"{parts}:BiasedGyro", "bias_x": 0.02})
+    from so3control import sweep as sw
+
+    spec = sw.from_dict({"scenario": "paper", "trials": 3, "scenario_overrides": {
+        "controller.preset": "levant", **SAMPLED, "simulation.duration": 1.0,
+        "sensors": {"type": f"{parts}:BiasedGyro", "bias_x": 0.02}},
+        "param": [{"key": "sensors.bias_x", "dist": "uniform", "low": 0.01, "high": 0.03}]}, source="mine")
+    with open(os.devnull, "w") as null:
+        sw.run(spec, tmp_path / "sw", workers=1, report=False, stream=null)
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(tmp_path / "sw" / "trials.parquet").to_pydict()
+    assert all(0.01 <= v <= 0.03 for v in t["sensors.bias_x"]) and len(set(t["sensors.bias_x"])) == 3

@@ -1,5 +1,7 @@
-"""Files: reading a TOML file given as a path or as the name of one shipped with the package; safe
-file names from labels; atomic writes; the results folder of a one-shot command (``Output``)."""
+"""Files, for every command: reading a TOML file given as a path or as the name of one shipped with
+the package; safe file names from labels; atomic writes; the results folder of a one-shot command
+(``Output``: run, compare, reproduce, fly) and the resumable one of a sweep or a tuning
+(``ManifestDir``: the spec's manifest and a lock)."""
 
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ import tomllib
 from importlib import resources
 from pathlib import Path
 
-from so3control.exceptions import InputError, suggest
+from so3control.exceptions import InputError, suggest, warn
 
 # The largest spec file read: every shipped file is a few kB, and a file of many MB is a mistake
 # (or a device: ``run /dev/zero``) that would otherwise be read whole into memory.
@@ -270,3 +272,102 @@ class Output:
 
         body = {"command": self.command, "complete": complete, "version": __version__, "files": self.files}
         atomic_write_bytes(self.out / self.MANIFEST, (json.dumps(body, indent=1) + "\n").encode(), durable=False)
+
+
+# -- a resumable results directory (a sweep's, a tuning's) -----------------------------------------
+
+
+def first_difference(a, b, where="spec") -> str | None:
+    if type(a) is not type(b):
+        return where
+    if isinstance(a, dict):
+        for k in sorted(set(a) | set(b), key=str):
+            if k not in a or k not in b:
+                return f"{where}.{k}"
+            d = first_difference(a[k], b[k], f"{where}.{k}")
+            if d:
+                return d
+        return None
+    if isinstance(a, list):
+        if len(a) != len(b):
+            return f"{where} (length {len(a)} vs {len(b)})"
+        for i, (x, y) in enumerate(zip(a, b)):
+            d = first_difference(x, y, f"{where}[{i}]")
+            if d:
+                return d
+        return None
+    return None if a == b else where
+
+
+class ManifestDir:
+    """A results directory of one spec (a sweep's, a tuning's): ``MANIFEST`` (the spec, its digest,
+    the results format, the package version and sources) and a lock held by the one process that
+    writes it. Opening it again with the same spec resumes; with another spec it is refused with
+    the first field that differs."""
+
+    MANIFEST = "manifest.json"
+    WHAT = "results"  # what it holds, for the messages ("sweep", "tuning")
+
+    def __init__(self, out, format: int):
+        self.out = Path(out)
+        self.format = format
+        self.manifest_path = self.out / self.MANIFEST
+        self._lock = None
+
+    def open_manifest(self, digest: str, spec: dict, **extra) -> bool:
+        """Create or check DIR against (digest, spec) and lock it; True when it holds this spec's
+        results already (resume). ``extra`` goes into a new manifest."""
+        from so3control import __version__
+        from so3control._jit import _SOURCE_HASH
+
+        if self.out.exists() and not self.out.is_dir():
+            raise InputError(f"--out {str(self.out)!r} is a file; give a directory")
+        if self.out.is_dir() and any(self.out.iterdir()) and not self.manifest_path.exists():
+            raise InputError(f"--out {str(self.out)!r} exists and is not a {self.WHAT} directory (no "
+                             f"{self.MANIFEST}); give a new or empty directory")
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._acquire_lock()
+        if not self.manifest_path.exists():
+            manifest = {"format": self.format, "digest": digest, "version": __version__,
+                        "source_hash": _SOURCE_HASH.hex(), **extra, "spec": spec}
+            atomic_write_bytes(self.manifest_path, (json.dumps(manifest, indent=1, default=str) + "\n").encode())
+            return False
+        try:
+            old = json.loads(self.manifest_path.read_text())
+        except (OSError, ValueError) as e:
+            self.close()
+            raise InputError(f"{self.manifest_path} is unreadable ({e}); use a new --out directory") from None
+        if old.get("digest") != digest:
+            what = []
+            if old.get("format") != self.format:
+                what.append(f"it was written in results format {old.get('format')}, this is {self.format}")
+            if old.get("version") != __version__:
+                what.append(f"it was made by so3control {old.get('version')}, this is {__version__}")
+            diff = first_difference(old.get("spec"), json.loads(json.dumps(spec, default=str)))
+            if diff:
+                what.append(f"the spec differs at `{diff}`")
+            self.close()
+            raise InputError(
+                f"{self.out} holds the results of a different {self.WHAT} ({'; '.join(what) or 'digest differs'}); "
+                f"refusing to mix them: use a new --out directory, or delete {self.out} to start over")
+        if old.get("source_hash") != _SOURCE_HASH.hex():
+            warn(f"the package's source changed since this {self.WHAT} started in {self.out}; "
+                 "what remains runs the current code")
+        return True
+
+    def _acquire_lock(self) -> None:
+        import fcntl
+
+        f = open(self.out / ".lock", "a+")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            raise InputError(f"{self.out} is in use by another running {self.WHAT}; wait for it or use another "
+                             "--out") from None
+        self._lock = f
+
+    def close(self) -> None:
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None

@@ -39,27 +39,21 @@ from pathlib import Path
 
 from so3control import _files
 from so3control import scenario as sc
+from so3control._text import fmt as _fmt
 from so3control.controllers import controller_class
 from so3control.disturbances import Term
 from so3control.exceptions import InputError, check_keys, string, table, tables
+from so3control.metrics import select as select_metrics
 from so3control.progress import Progress
 
 SUITE_KEYS = {"name", "description", "controller", "scenario"}
 CONTROLLER_KEYS = {"label", "type", "preset", "gains", "only", "implementation", "precision"}
 SCENARIO_KEYS = {"name", "label", "overrides"}
 
-# (column, unit, description); every metric is better when smaller
-METRICS = (
-    ("settling_time", "s", "time until the error stays below 2 % of its initial value (0.1° from near rest)"),
-    ("final_error_deg", "°", "error angle at the end"),
-    ("rms_error_deg", "°", "RMS error angle over the run"),
-    ("peak_error_after_onset_deg", "°", "largest error angle after the disturbance onset"),
-    ("recovery_time", "s", "time after the onset until the error is back below the settling threshold"),
-    ("effort", "N²·m²·s", "∫‖τ‖² dt of the commanded torque"),
-    ("chattering_index", "N·m/s", "total variation of τ per second, every step"),
-    ("max_dtau_dt", "N·m/s", "largest max_i ‖Δτ_i‖/Δt between steps (∝ 1/dt for a discontinuous τ)"),
-    ("dhat_error_rms", "N·m", "RMS of d̄ − d after the onset, where the controller estimates d"),
-)
+# the comparison's columns, entries of ``metrics.REGISTRY``; every one is better when smaller
+COLUMNS = ("settling_time", "final_error_deg", "rms_error_deg", "peak_error_after_onset_deg", "recovery_time",
+           "effort", "chattering_index", "max_dtau_dt", "dhat_error_rms")
+METRICS = tuple((m.name, m.unit, m.meaning) for m in select_metrics(COLUMNS))  # (column, unit, meaning)
 
 
 @dataclass
@@ -195,26 +189,15 @@ def with_controller(scen: sc.Scenario, c: ControllerSpec) -> sc.Scenario:
 
 
 def measure(res, scen: sc.Scenario) -> dict:
-    """The comparison's metrics of one run (see ``METRICS``)."""
+    """The comparison's metrics of one run (``COLUMNS``): the loop's own and those of its log."""
     from so3control import metrics as M
 
     lm = res.loop_metrics
-    onset = scen.disturbance_onset
-    span = res.info["duration"]
-    row = {
-        "status": res.status,
-        "message": res.message,
-        "settling_time": lm["settling_time"],
-        "final_error_deg": lm["final_error_deg"],
-        "rms_error_deg": lm["rms_error_deg"],
-        "peak_error_after_onset_deg": lm["peak_error_after_onset_deg"] if onset is not None else math.nan,
-        "recovery_time": lm["recovery_time"],
-        "effort": lm["effort"],
-        "chattering_index": lm["tau_total_variation"] / span,
-        "max_dtau_dt": lm["max_tau_jump"] / res.info["dt"],
-        "dhat_error_rms": (M.estimation_error_rms(res.t, res.d, res.dhat, (onset, None))
-                           if onset is not None else math.nan),
-    }
+    log = M.log_metrics(res)
+    row = {"status": res.status, "message": res.message}
+    row.update({c: float(lm[c] if c in lm else log.get(c, math.nan)) for c in COLUMNS})
+    if scen.disturbance_onset is None:
+        row["peak_error_after_onset_deg"] = math.nan
     return row
 
 
@@ -254,8 +237,8 @@ def run_suite(suite: Suite, out_dir, progress=True, tuned=None, workers: int | N
     and no loop is compiled twice (measured: faster than compiling the first group here before the
     fork, 40 s against 44 s cold for the standard suite). tuned: (tuning directory, labels of the
     controllers whose gains come from it), for the report."""
+    from so3control import executors
     from so3control.plotting import overlay
-    from so3control.sweep import executors
 
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise InputError(f"--workers must be a whole number ≥ 1, got {workers!r}")
@@ -336,14 +319,6 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
         w.writerow([r[c] if not isinstance(r[c], float) else (repr(r[c]) if math.isfinite(r[c]) else "nan")
                     for c in cols])
     _files.atomic_write_bytes(path, text.getvalue().encode())
-
-
-def _fmt(v) -> str:
-    if not isinstance(v, float) or not math.isfinite(v):
-        return "—"
-    if v == 0:
-        return "0"
-    return f"{v:.3g}" if 1e-3 <= abs(v) < 1e5 else f"{v:.2e}"
 
 
 def _report(suite: Suite, rows: list[dict], elapsed: float, tuned=None) -> str:

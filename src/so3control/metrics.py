@@ -1,16 +1,143 @@
-"""Performance metrics: documented pure functions of logged signals.
+"""Performance metrics: the one registry of every metric the package reports, and documented
+pure functions of logged signals.
+
+``REGISTRY`` defines each metric once (name, unit, label, meaning, and where it is computed), and
+every command reads it: ``run`` and ``simulate`` (``SimulationResult.loop_metrics`` and
+``summary()``), ``compare`` (its columns), ``sweep`` (a column per run metric), ``tune`` (any of them
+as an objective or constraint) and ``fly`` (a flight's metrics). Where a metric is computed:
+
+- ``LOOP``: accumulated inside the compiled loop at every integration step (``simulator``), no log needed;
+- ``RUN``: derived from those accumulators at the end of a run (``simulator``);
+- ``PROOF``: the Theorem 1 monitor's results (``monitor``), NaN for a controller without it;
+- ``LOG``: from the decimated log (``log_metrics``; a sweep keeps no log and has none of them);
+- ``FLIGHT``: of a RotorPy flight (``flight.run.measure``), after its start-up.
 
 Signals are numpy arrays on a common time grid ``t`` [s] (n,), vectors shaped (n, 3). Angles are
 the attitude error angle θ [deg] with Ψ = 1 − cos θ (eq. 4). A window ``(t0, t1)`` selects
 t0 ≤ t ≤ t1 (None: all). Every function returns NaN when its window is empty.
-
-Metrics that need every integration step (largest step-to-step jump of tau and dtau/dt) are
-accumulated inside the compiled loop instead, see ``simulator.LOOP_METRICS``.
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
+
+from so3control import monitor
+
+LOOP, RUN, PROOF, LOG, FLIGHT = "loop", "run", "proof", "log", "flight"
+ESTIMATE_DELAY = 2.0  # [s] after the onset before the estimate's settled error is scored (claim 4: onset + 2 s)
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One metric: its key, SI unit ("-": none), a short label for tables, what it measures, and
+    where it is computed (``LOOP``, ``RUN``, ``PROOF``, ``LOG``, ``FLIGHT``)."""
+
+    name: str
+    unit: str
+    label: str
+    meaning: str
+    where: str
+
+    @property
+    def header(self) -> str:
+        """``label [unit]`` (the label alone without a unit)."""
+        return f"{self.label} [{self.unit}]" if self.unit not in ("", "-") else self.label
+
+
+_M = Metric
+_PROOF_UNITS = {  # the monitor's results (``monitor.WINDOW_RESULTS``): unit, meaning
+    "t1": ("s", "first time after which |d̄ − d| stays below tol_d (step 1)"),
+    "t2": ("s", "first time after which |s| of (16) stays below tol_s (step 2)"),
+    "t3": ("s", "first time after which |x1| of (9) stays below tol_x1 (step 3)"),
+    "first_d_exceed": ("s", "first time |d̄ − d| exceeds tol_d"),
+    "max_d_error": ("N·m", "largest |d̄ − d|, in the law's units (J/α)"),
+    "max_s": ("-", "largest |s| of (16)"),
+    "max_x1": ("N·m·s", "largest |x1| of (9)"),
+    "V_o_increase_fraction": ("-", "fraction of the time after t₁ in which V_o of (28) rises"),
+    "psi_increase_fraction_after_t1": ("-", "fraction of the time after t₁ in which Ψ rises"),
+    "psi_increase_fraction_after_t3": ("-", "fraction of the time after t₃ in which Ψ rises"),
+    "psi_rate": ("1/s", "measured exponential decay rate of Ψ after t₃"),
+    "psi_rate_bound": ("1/s", "mean of the bound k2 = k1 λmin(J⁻¹)(2 − Ψ) over the same time"),
+    "k2_min": ("1/s", "least k2 over the same time"),
+    "psi_bound_excess": ("-", "max of ln Ψ(t) − ln Ψ(t₃) + ∫k2 dt: ≤ 0 when (34) holds at every step"),
+}
+_PROOF = tuple(
+    _M(f"proof_{n}{w}", _PROOF_UNITS[n][0], f"{n}{w}", _PROOF_UNITS[n][1]
+       + (", after the onset (times from the onset)" if w else ", before the onset (the whole run without one)"),
+       PROOF)
+    for w in ("", "_after_onset") for n in monitor.WINDOW_RESULTS)
+_METRICS = (
+    # LOOP: in the order the compiled loop accumulates them (``_loop_parts``)
+    _M("max_dtau_jump", "N·m/s", "max step change of dτ/dt", "max over steps of max_i |dτ_i(t_k+1) − dτ_i(t_k)|", LOOP),
+    _M("max_tau_jump", "N·m", "max step change of τ", "max over steps of max_i |τ_i(t_k+1) − τ_i(t_k)|", LOOP),
+    _M("tau_total_variation", "N·m", "total variation of τ", "Σ_k ‖τ(t_k+1) − τ(t_k)‖ over every step", LOOP),
+    _M("effort", "N²·m²·s", "effort", "∫‖τ‖² dt of the commanded torque", LOOP),
+    _M("max_error_deg", "°", "max error", "largest attitude error angle", LOOP),
+    _M("error_sq_integral", "deg²·s", "∫θ² dt", "integral of the squared error angle", LOOP),
+    _M("peak_error_after_onset_deg", "°", "peak error after the onset",
+       "largest error angle after the disturbance onset (NaN: no step after it)", LOOP),
+    _M("last_above_threshold_before_onset", "s", "last time above the band before the onset",
+       "end of the last step with θ above the settling threshold, before the onset", LOOP),
+    _M("last_above_threshold_after_onset", "s", "last time above the band after the onset",
+       "end of the last step with θ above the settling threshold, after the onset", LOOP),
+    _M("max_abs_tau", "N·m", "max |τ_i|", "largest component of the commanded torque", LOOP),
+    _M("max_rate", "rad/s", "max ‖Ω‖", "largest body rate", LOOP),
+    # RUN: from the accumulators, at the end of a run
+    _M("final_error_deg", "°", "final error", "error angle at the end", RUN),
+    _M("rms_error_deg", "°", "RMS error", "RMS error angle over the run (over the time reached if it diverged)", RUN),
+    _M("settling_threshold_deg", "°", "settling threshold",
+       "the settling band: 2 % of the initial error (0.1° from within 5°)", RUN),
+    _M("settling_time", "s", "settling time",
+       "time until the error stays inside the settling band, before the onset (NaN: never)", RUN),
+    _M("recovery_time", "s", "recovery time",
+       "time after the onset until the error is back inside the settling band (NaN: never)", RUN),
+    _M("diverged_at", "s", "diverged at", "time of divergence (NaN: none)", RUN),
+    _M("chattering_index", "N·m/s", "chattering index",
+       "total variation of τ per second, every step (tau_total_variation / time reached)", RUN),
+    _M("max_dtau_dt", "N·m/s", "max |Δτ|/Δt",
+       "largest max_i |Δτ_i|/Δt between integration steps (∝ 1/dt for a discontinuous τ)", RUN),
+    *_PROOF,
+    # LOG: from the decimated log
+    _M("initial_error_deg", "°", "initial error", "error angle at t = 0", LOG),
+    _M("chattering_index_log", "N·m/s", "chattering index (log)",
+       "total variation of τ per second over the logged samples (a lower bound of chattering_index)", LOG),
+    _M("max_abs_dtau", "N·m/s", "max ‖dτ/dt‖", "largest ‖dτ/dt‖ of the law's own derivative, logged samples", LOG),
+    _M("max_error_before_onset_deg", "°", "max error before the onset", "largest error angle before the onset", LOG),
+    _M("rms_error_after_onset_deg", "°", "RMS error after the onset", "RMS error angle after the onset", LOG),
+    _M("dhat_error_rms", "N·m", "RMS of d̄ − d",
+       "RMS of d̄ − d after the onset (a flight: after the start-up), where the controller estimates d", LOG),
+    _M("dhat_error_rms_settled", "N·m", "settled RMS of d̄ − d",
+       f"RMS of d̄ − d from {ESTIMATE_DELAY:g} s after the onset (the estimate settled)", LOG),
+    _M("dhat_error_ratio", "-", "d̄ error ratio",
+       "dhat_error_rms_settled / RMS(d) over the same window (claim 4's measure)", LOG),
+    _M("rotor_saturation_fraction", "-", "rotor saturation fraction",
+       "share of the logged commanded torques a quadrotor mixer cannot give without clipping a rotor "
+       "(0 for other actuators)", LOG),
+    # FLIGHT: a RotorPy flight, after its start-up
+    _M("position_rms_mm", "mm", "position RMS", "RMS of |x − x_ref| after the start-up", FLIGHT),
+    _M("position_peak_mm", "mm", "position peak", "largest |x − x_ref| after the start-up", FLIGHT),
+    _M("attitude_rms_deg", "°", "attitude RMS",
+       "RMS of the angle between R and the position loop's R_d after the start-up", FLIGHT),
+    _M("attitude_peak_deg", "°", "attitude peak", "largest such angle after the start-up", FLIGHT),
+    _M("saturation_time_s", "s", "saturation time",
+       "time any rotor is commanded outside [rotor_speed_min, rotor_speed_max]", FLIGHT),
+    _M("disturbance_rms", "N·m", "RMS of d", "RMS of the true disturbance torque d after the start-up", FLIGHT),
+    _M("wall_time_s", "s", "wall time", "wall-clock time of the flight (RotorPy is pure Python)", FLIGHT),
+)
+REGISTRY: dict[str, Metric] = {m.name: m for m in _METRICS}
+
+
+def names(*where: str) -> tuple[str, ...]:
+    """The metrics computed in ``where`` (``LOOP``, ...), in the registry's order."""
+    return tuple(m.name for m in _METRICS if m.where in where)
+
+
+def select(keys) -> tuple[Metric, ...]:
+    """The registry's entries for ``keys``, in that order (a ``KeyError`` names an unknown one)."""
+    return tuple(REGISTRY[k] for k in keys)
 
 
 def _window(t, window):
@@ -156,20 +283,21 @@ def summarize(result, disturbance_onset=None, settle_fraction=0.02) -> dict:
             "peak_error_after_onset_deg": peak_after(t, ang, onset),
             "rms_error_after_onset_deg": rms(t, ang, after),
             "recovery_time": recovery_time(t, ang, onset, thr),
-            "dhat_error_rms_after_onset": estimation_error_rms(t, result.d, result.dhat, after),
+            "dhat_error_rms": estimation_error_rms(t, result.d, result.dhat, after),
         })
     return out
 
 
-def log_metrics(result, settle_fraction=0.02) -> dict:
-    """The metrics that only the log can give (the loop's own, every step, are in
-    ``result.loop_metrics``): the initial error, the chattering index and largest |dtau/dt| of the
-    logged samples, and around the disturbance onset the largest error before it, the RMS error
-    after it and the RMS error of the disturbance estimate after it."""
+def log_metrics(result, actuator=None) -> dict:
+    """The ``LOG`` metrics of a run (the loop's own, every step, are in ``result.loop_metrics``): the
+    initial error, the chattering index and largest |dτ/dt| of the logged samples; around the
+    disturbance onset the largest error before it, the RMS error after it and the disturbance
+    estimate's error after it (and, settled, from ``ESTIMATE_DELAY`` after it); with ``actuator``,
+    the rotor saturation fraction."""
     t = result.t
     if len(t) == 0:
         return {}
-    ang = error_angle_deg(result.psi)
+    ang = result.error_angle_deg if hasattr(result, "error_angle_deg") else error_angle_deg(result.psi)
     out = {
         "initial_error_deg": float(ang[0]),
         "chattering_index_log": chattering_index(t, result.tau),
@@ -178,9 +306,32 @@ def log_metrics(result, settle_fraction=0.02) -> dict:
     onset = result.disturbance_onset
     if onset is not None:
         after = (onset, None)  # every function here is NaN on an empty window
+        settled = (onset + ESTIMATE_DELAY, None)
+        err = estimation_error_rms(t, result.d, result.dhat, settled) if result.success else math.nan
+        d_rms = rms(t, result.d, settled)
         out.update({
             "max_error_before_onset_deg": max_abs(t, ang, (None, onset)),
             "rms_error_after_onset_deg": rms(t, ang, after),
-            "dhat_error_rms_after_onset": estimation_error_rms(t, result.d, result.dhat, after),
+            "dhat_error_rms": estimation_error_rms(t, result.d, result.dhat, after),
+            "dhat_error_rms_settled": err,
+            "dhat_error_ratio": float(err / d_rms) if d_rms > 0 else math.nan,
         })
+    if actuator is not None:
+        out["rotor_saturation_fraction"] = rotor_saturation_fraction(result.tau, actuator)
     return out
+
+
+def rotor_saturation_fraction(tau, actuator) -> float:
+    """Share of the torques ``tau`` (n, 3) that ``actuator``, a quadrotor mixer, cannot give at its
+    collective thrust without clipping a rotor; 0 for an actuator without rotors, NaN for none."""
+    from so3control.actuators import QuadXMixer
+
+    if not isinstance(actuator, QuadXMixer):
+        return 0.0
+    Minv = np.linalg.inv(actuator.mixer_matrix)
+    tau = np.asarray(tau, float)
+    ok = np.all(np.isfinite(tau), axis=1)
+    u = np.column_stack([np.full(len(tau), actuator.collective_thrust), tau])
+    f = u[ok] @ Minv.T
+    clipped = np.any((f < actuator.thrust_min - 1e-12) | (f > actuator.thrust_max + 1e-12), axis=1)
+    return float(clipped.mean()) if len(clipped) else math.nan

@@ -28,6 +28,7 @@ import numpy as np
 from so3control import _files, monitor, proof
 from so3control import metrics as M
 from so3control import scenario as sc
+from so3control._text import jsonable as _jsonable
 
 PRESETS = ("paper", "levant")
 BOUND_SLACK = monitor.BOUND_SLACK  # ln Ψ above the bound of (34) still counted as holding
@@ -461,16 +462,6 @@ def _report(rows, summary, base, dt, steps, tolerances, accuracy, grid, sp=None)
         lines += _single_precision_section(sp)
     lines += ["", "## Errata of the paper", "", ERRATA, ""]
     return "\n".join(lines)
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def _list(nums) -> str:

@@ -12,11 +12,12 @@ Status: one vocabulary across the package, ``STATUSES``: "ok" (the run completed
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from so3control._text import jsonable as _jsonable
 
 SUCCESS, DIVERGED, INVALID = "ok", "diverged", "invalid"
 STATUSES = (SUCCESS, DIVERGED, INVALID)
@@ -228,15 +229,3 @@ def _rotations(q: np.ndarray) -> np.ndarray:
         np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
         np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
     ], -2)
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x

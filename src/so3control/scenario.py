@@ -90,7 +90,8 @@ SECTION_KEYS = {
     "simulation": {"integrator", "dt", "duration", "control", "control_rate_hz", "log_interval"},
     "controller": {"type", "preset", "J", "J_scale", "gains", "implementation", "precision"},
     "proof": {"tol_d", "tol_s", "tol_x1", "psi_floor"},
-    "sensors": {"gyro_noise_std", "gyro_bias", "gyro_bias_walk", "attitude_noise_std_deg", "delay_periods", "seed"},
+    "sensors": {"type", "gyro_noise_std", "gyro_bias", "gyro_bias_walk", "attitude_noise_std_deg", "delay_periods",
+                "seed"},
 }
 ACTUATOR_KEYS = {
     "ideal": {"type"},
@@ -139,7 +140,7 @@ BOOL_KEYS = {"project"}
 WHOLE_KEYS = {"seed", "delay_periods"}
 TABLE_KEYS = {"plant", "initial", "reference", "controller", "simulation", "sensors", "actuators", "gains", "proof"}
 TABLE_ARRAY_KEYS = {"disturbance", "terms"}
-USER_SLOTS = {"disturbance", "reference", "actuators"}  # tables whose type may be a user's 'module:Class'
+USER_SLOTS = {"disturbance", "reference", "actuators", "sensors"}  # tables whose type may be a user's 'module:Class'
 
 
 @dataclass(frozen=True)
@@ -168,9 +169,16 @@ class Scenario:
 
     def __init__(self, spec: Mapping, source: str = "<dict>"):
         spec = _normalize(spec, source)
-        parts = _build(spec)
+        object.__setattr__(self, "_spec", spec)
+        object.__setattr__(self, "_parts", _build(spec))
+
+    @classmethod
+    def _checked(cls, spec: dict, parts: _Parts) -> Scenario:
+        """A scenario of an already normalized ``spec`` and the parts built from it (no check again)."""
+        self = object.__new__(cls)
         object.__setattr__(self, "_spec", spec)
         object.__setattr__(self, "_parts", parts)
+        return self
 
     def __setattr__(self, name, value):
         raise AttributeError(f"a Scenario is immutable: use with_overrides({{{name!r}: ...}}) for a changed copy")
@@ -211,10 +219,17 @@ class Scenario:
     def with_overrides(self, changes: Mapping) -> Scenario:
         """A new scenario with dotted keys replaced, e.g. {"controller.preset": "paper"}; list items by
         index ("disturbance.0.onset"); a value of None removes the key."""
-        spec = self.to_dict()
+        spec = dict(self._spec)  # the sections no key touches are shared, never changed in place
+        changed = set()
+        for key in changes:
+            section = str(key).split(".", 1)[0]
+            if section not in changed and section in spec:
+                spec[section] = copy.deepcopy(spec[section])
+            changed.add(section)
         for key, value in changes.items():
             _set_dotted(spec, str(key), value)
-        return Scenario(spec, source=f"{self.name} (with overrides)")
+        spec = _normalize(spec, f"{self.name} (with overrides)", only=changed)
+        return Scenario._checked(spec, _build(spec, self._parts, changed))
 
     def __eq__(self, other):
         if not isinstance(other, Scenario):
@@ -330,9 +345,9 @@ class Scenario:
         if changed:
             settings = Settings.check(**{**settings.as_dict(), **changed})
             run_budget(settings, self.sensors, self.disturbance)
-        kw = dict(J=self._parts.J, R0=self._parts.R0, Omega0=self._parts.Omega0, **settings.as_dict(),
+        kw = dict(J=self._parts.J, R0=self._parts.R0, Omega0=self._parts.Omega0, settings=settings,
                   actuator=self.actuator, sensors=self.sensors, seed=self.seed, proof=self.proof)
-        kw.update(overrides)
+        kw.update({k: v for k, v in overrides.items() if k not in changed})  # changed settings: in ``settings``
         return simulate(self.controller, self.reference, list(self.disturbance), **kw)
 
 
@@ -426,19 +441,35 @@ def _check_number(node, where: str) -> None:
         raise InputError(f"`{where}` must be a number or an array of numbers, got {_describe(node)}")
 
 
-def _normalize(raw, source: str) -> dict:
-    """The spec of ``raw``: plain types checked, a single disturbance table as a list, the name."""
+def _normalize(raw, source: str, only=None) -> dict:
+    """The spec of ``raw``: plain types checked, a single disturbance table as a list, the name.
+    With ``only`` (top-level keys), the other sections are taken as already normalized."""
     if not isinstance(raw, Mapping):
         raise InputError(f"{source}: a scenario must be a table of sections, got {type(raw).__name__}")
-    spec = _plain(raw, "")
+    if only is None:
+        spec = _plain(raw, "")
+    else:
+        spec = dict(raw)
+        for k in only:
+            if k in spec:
+                v = _plain({k: spec[k]}, "")
+                if k in v:
+                    spec[k] = v[k]
+                else:
+                    del spec[k]  # a value of None removes the key
     if isinstance(spec.get("disturbance"), dict):
         spec["disturbance"] = [spec["disturbance"]]
     spec.setdefault("name", Path(source).stem)
     check_keys("", spec, TOP_KEYS)  # unknown keys first: their message names the closest valid key
     for sec, allowed in SECTION_KEYS.items():
-        if isinstance(spec.get(sec), dict):
+        if isinstance(spec.get(sec), dict) and (only is None or sec in only) and not _users(spec[sec], sec):
             check_keys(f"{sec}.", spec[sec], allowed)
-    _check_types(spec, "", None)
+    if only is None:
+        _check_types(spec, "", None)
+    else:
+        for k in only:
+            if k in spec:
+                _check_types({k: spec[k]}, "", None)
     return spec
 
 
@@ -576,22 +607,95 @@ def from_dict(raw: Mapping, source: str = "<dict>") -> Scenario:
     return Scenario(raw, source)
 
 
-def _build(raw: dict) -> _Parts:
-    """The run's objects from a normalized spec, every value validated."""
+# which sections of a spec decide each part (``with_overrides`` rebuilds only what a change touches)
+_DEPENDS = {
+    "J": {"plant"},
+    "initial": {"initial"},
+    "reference": {"reference"},
+    "disturbance": {"disturbance"},
+    "settings": {"simulation"},
+    "controller": {"controller", "plant", "simulation"},
+    "actuator": {"actuators"},
+    "sensors": {"sensors", "simulation"},
+    "budget": {"simulation", "sensors", "disturbance"},
+    "proof": {"proof"},
+}
+
+
+def _build(raw: dict, old: _Parts | None = None, changed=None) -> _Parts:
+    """The run's objects from a normalized spec, every value validated. With ``old`` (the parts of
+    the same spec before a change of the top-level sections ``changed``), what no change touches is
+    taken from ``old``: each value is checked once, where it is built."""
+    def todo(part: str) -> bool:
+        return old is None or bool(_DEPENDS[part] & changed)
+
     check_keys("", raw, TOP_KEYS)
     for sec, allowed in SECTION_KEYS.items():
-        check_keys(f"{sec}.", _table(raw, sec), allowed)
-    plant = _table(raw, "plant")
-    if "J" not in plant:
-        raise InputError("`plant.J` is required: the inertia [kg·m²], 3x3 or its 3 diagonal entries")
-    J = spd_matrix("plant.J", plant["J"])
-    init = _table(raw, "initial")
-    R0 = _attitude("initial", init, default_identity=True)
-    Omega0 = finite_array("initial.Omega", init.get("Omega", [0.0, 0.0, 0.0]), (3,))
-    reference = _reference(_table(raw, "reference"))
-    disturbance = parse_disturbances(raw.get("disturbance", []))
-
+        if (old is None or sec in changed) and not _users(_table(raw, sec), sec):
+            check_keys(f"{sec}.", _table(raw, sec), allowed)
+    if todo("J"):
+        plant = _table(raw, "plant")
+        if "J" not in plant:
+            raise InputError("`plant.J` is required: the inertia [kg·m²], 3x3 or its 3 diagonal entries")
+        J = spd_matrix("plant.J", plant["J"])
+    else:
+        J = old.J
+    if todo("initial"):
+        init = _table(raw, "initial")
+        R0 = _attitude("initial", init, default_identity=True)
+        Omega0 = finite_array("initial.Omega", init.get("Omega", [0.0, 0.0, 0.0]), (3,))
+    else:
+        R0, Omega0 = old.R0, old.Omega0
+    reference = _reference(_table(raw, "reference")) if todo("reference") else old.reference
+    disturbance = parse_disturbances(raw.get("disturbance", [])) if todo("disturbance") else old.disturbance
     csec = _table(raw, "controller")
+    if todo("settings"):
+        sim = {**SIMULATION_DEFAULTS, **_table(raw, "simulation")}
+        if "log_interval" not in _table(raw, "simulation"):
+            sim["log_interval"] = None  # the default: the shortest whole number of dt ≥ 1 ms, at most the run
+        settings = Settings.check(sim["dt"], sim["duration"], sim["integrator"], sim["control"],
+                                  sim["control_rate_hz"], sim["log_interval"], names=SETTING_NAMES)
+    else:
+        settings = old.settings
+    controller = _implementation(csec, _controller(csec, J), settings) if todo("controller") else old.controller
+    actuator = _actuator(_table(raw, "actuators")) if todo("actuator") else old.actuator
+    if todo("sensors"):
+        sens = _table(raw, "sensors")
+        seed = sens.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise InputError(f"`sensors.seed` must be a whole number ≥ 0, got {seed!r}")
+        if _users(sens, "sensors"):  # a user's sensor model: a Sensors subclass owning its keys
+            sensors = build_component(sens["type"], {k: v for k, v in sens.items() if k != "seed"}, Sensors,
+                                      "sensors")
+        else:
+            sensors = Sensors(sens.get("gyro_noise_std", 0.0), sens.get("gyro_bias", 0.0),
+                              sens.get("gyro_bias_walk", 0.0),
+                              np.radians(float(finite_array("sensors.attitude_noise_std_deg",
+                                                            sens.get("attitude_noise_std_deg", 0.0), ()))),
+                              sens.get("delay_periods", 0))
+        if not sensors.ideal and not settings.sampled:
+            raise InputError("`[sensors]` noise, bias and delay need `simulation.control = 'sampled'` "
+                             "with `control_rate_hz`")
+    else:
+        sensors, seed = old.sensors, old.seed
+    if todo("budget"):
+        run_budget(settings, sensors, disturbance)
+    if todo("proof"):
+        proof = Tolerances(**{k: float(finite_array(f"proof.{k}", v, ())) for k, v in _table(raw, "proof").items()})
+    else:
+        proof = old.proof
+    return _Parts(J=J, R0=R0, Omega0=Omega0, reference=reference, disturbance=disturbance, controller=controller,
+                  settings=settings, actuator=actuator, sensors=sensors, seed=seed, proof=proof)
+
+
+def _users(table, section: str) -> bool:
+    """Whether a section's table names a user's class (its keys are then that class's own)."""
+    return section in USER_SLOTS and isinstance(table, dict) and is_user_type(table.get("type"))
+
+
+def _controller(csec: dict, J: np.ndarray) -> Controller:
+    """The ``[controller]`` table's law for a plant of inertia J: its class, its gains (checked once,
+    by the gains' own class), its model inertia (J, or ``J``/``J_scale`` of the table)."""
     ctype = csec.get("type", "continuous_smc")
     gains = _table(csec, "gains")
     cls = controller_class(ctype)
@@ -609,30 +713,7 @@ def _build(raw: dict) -> _Parts:
     else:
         Jc = spd_matrix("controller.J", csec["J"]) if "J" in csec else J
         J_ref = None
-    controller = cls(Jc, csec.get("preset"), J_ref=J_ref, **gains)
-
-    sim = {**SIMULATION_DEFAULTS, **_table(raw, "simulation")}
-    if "log_interval" not in _table(raw, "simulation"):
-        sim["log_interval"] = None  # the default: the shortest whole number of dt ≥ 1 ms, at most the run
-    settings = Settings.check(sim["dt"], sim["duration"], sim["integrator"], sim["control"], sim["control_rate_hz"],
-                              sim["log_interval"], names=SETTING_NAMES)
-    controller = _implementation(csec, controller, settings)
-    actuator = _actuator(_table(raw, "actuators"))
-    sens = _table(raw, "sensors")
-    seed = sens.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InputError(f"`sensors.seed` must be a whole number ≥ 0, got {seed!r}")
-    sensors = Sensors(sens.get("gyro_noise_std", 0.0), sens.get("gyro_bias", 0.0), sens.get("gyro_bias_walk", 0.0),
-                      np.radians(float(finite_array("sensors.attitude_noise_std_deg",
-                                                    sens.get("attitude_noise_std_deg", 0.0), ()))),
-                      sens.get("delay_periods", 0))
-    if not sensors.ideal and not settings.sampled:
-        raise InputError("`[sensors]` noise, bias and delay need `simulation.control = 'sampled'` "
-                         "with `control_rate_hz`")
-    run_budget(settings, sensors, disturbance)
-    proof = Tolerances(**{k: float(finite_array(f"proof.{k}", v, ())) for k, v in _table(raw, "proof").items()})
-    return _Parts(J=J, R0=R0, Omega0=Omega0, reference=reference, disturbance=disturbance, controller=controller,
-                  settings=settings, actuator=actuator, sensors=sensors, seed=seed, proof=proof)
+    return cls(Jc, csec.get("preset"), J_ref=J_ref, **gains)
 
 
 def _implementation(csec: dict, controller: Controller, settings: Settings) -> Controller:
@@ -691,5 +772,10 @@ def builtin_text(name: str) -> str:
 
 def load(path_or_name) -> Scenario:
     """A scenario from a TOML file, or a built-in scenario by name."""
+    return from_dict(*read_raw(path_or_name))
+
+
+def read_raw(path_or_name) -> tuple[dict, str]:
+    """The parsed TOML of a scenario file or built-in name, not yet checked, and its source."""
     text, source, _ = _files.read(path_or_name, "so3control.scenarios", "scenario")
-    return loads(text, source=source)
+    return _files.parse_toml(text, source), source

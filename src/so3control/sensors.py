@@ -10,6 +10,11 @@ taken ``delay_periods`` control periods earlier (whole periods; the first sample
 initial state). The noise is drawn before the run from ``numpy.random.default_rng(seed)``, so a
 run is reproducible from its seed whatever the compiled or uncompiled path. Noise and delay need
 ``control = "sampled"``: white noise in the integrator's stages would not be a sensor.
+
+A sensor model of your own is a subclass of ``Sensors`` named in a scenario's ``[sensors]`` table
+(``type = "my_sensors.py:MyGyro"``, its other keys its constructor's arguments; ``seed`` stays the
+scenario's): it overrides ``noise_table`` (and ``ideal`` where it differs), and its table is drawn
+once before the run, so the compiled loop reads it as it reads the built-in one.
 """
 
 from __future__ import annotations
@@ -49,7 +54,9 @@ class Sensors:
                 and not np.any(self.gyro_bias) and self.delay_periods == 0)
 
     def noise_table(self, n_samples: int, T: float, seed) -> np.ndarray:
-        """(n_samples, 6): attitude noise rotation vector [rad], gyro error (bias + noise) [rad/s]."""
+        """(n_samples, 6): at each control sample k (period T [s]), the attitude noise as a rotation
+        vector [rad] (R_meas = R exp(hat n_R)) and the gyro error (bias + noise) [rad/s], drawn from
+        ``seed``."""
         rng = np.random.default_rng(seed)
         out = np.zeros((n_samples, 6))
         if self.attitude_noise_std > 0:

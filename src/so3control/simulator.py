@@ -39,6 +39,7 @@ import numpy as np
 
 from so3control import _la, monitor
 from so3control import disturbances as dist_mod
+from so3control import metrics as metrics_mod
 from so3control import references as ref_mod
 from so3control._kernel import kernel
 from so3control.exceptions import InputError, finite_array, positive
@@ -54,23 +55,12 @@ COLUMNS = (
     "s_x", "s_y", "s_z", "x1_x", "x1_y", "x1_z",  # s (16), x1 (9) of the paper's law, on its body J/α (NaN: none)
 )  # fmt: skip
 METHODS = {"rk4": 0, "euler": 1}  # settings.METHODS, numbered for the loop
-LOOP_METRICS = (
-    "max_dtau_jump",  # max over steps of max_i |dtau_i(t_k+1) − dtau_i(t_k)| [N·m/s]
-    "max_tau_jump",  # max over steps of max_i |tau_i(t_k+1) − tau_i(t_k)| [N·m]
-    "tau_total_variation",  # Σ_k |tau(t_k+1) − tau(t_k)| [N·m]
-    "effort",  # ∫ |tau|² dt [N²·m²·s]
-    "max_error_deg",  # max attitude error angle [deg]
-    "error_sq_integral",  # ∫ θ² dt [deg²·s]
-    "peak_error_after_onset_deg",  # max θ for t ≥ onset [deg] (NaN: no step after the onset)
-    "last_above_threshold_before_onset",  # end of the last step with θ > threshold, t < onset [s]
-    "last_above_threshold_after_onset",  # the same for t ≥ onset [s]
-    "max_abs_tau",  # max over steps of max_i |tau_i| (commanded) [N·m]
-    "max_rate",  # max |Omega| [rad/s]
-)
-DERIVED_METRICS = ("final_error_deg", "rms_error_deg", "settling_threshold_deg", "settling_time", "recovery_time",
-                   "diverged_at")
-# the monitor of Theorem 1 (``monitor``): NaN for a controller without it
-PROOF_METRICS = monitor.METRIC_NAMES
+# the metrics of the loop's accumulators, in their order, those derived from them at the end of a
+# run, and the Theorem 1 monitor's (NaN for a controller without it): ``metrics.REGISTRY``
+LOOP_METRICS = metrics_mod.names(metrics_mod.LOOP)
+DERIVED_METRICS = metrics_mod.names(metrics_mod.RUN)
+PROOF_METRICS = metrics_mod.names(metrics_mod.PROOF)
+assert PROOF_METRICS == monitor.METRIC_NAMES, "the registry lists the monitor's results in its order"
 METRIC_NAMES = LOOP_METRICS + DERIVED_METRICS + PROOF_METRICS  # the keys of SimulationResult.loop_metrics, in order
 OMEGA_LIMIT = 1e4  # |Omega| [rad/s] beyond which a run is declared diverged
 
@@ -106,7 +96,7 @@ def run_budget(settings, sensors, disturbance) -> int:
 def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None, dt=1e-4,
              duration=20.0, method="rk4", control="continuous", control_rate=None,
              log_interval=None, actuator=None, sensors=None, seed=0, settle_threshold_deg=None,
-             chunk_steps=5000, proof=None):
+             chunk_steps=5000, proof=None, settings=None):
     """Simulate the closed loop and return a ``SimulationResult``.
 
     controller: a ``Controller`` (its own J is its model; ``J`` here is the plant's) [kg·m²].
@@ -117,6 +107,8 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     dt [s], duration [s]: fixed step and length (rounded to whole steps); method: rk4 | euler.
     control: continuous | sampled, with control_rate [Hz] for sampled (1/rate a whole number of dt).
     log_interval [s]: a whole number of steps (default the shortest ≥ 1 ms, at most the run).
+    settings: a ``settings.Settings`` already checked (a scenario's), in place of dt, duration,
+    method, control, control_rate and log_interval, which are then not read.
     actuator: ``actuators.TorqueSaturation``, ``actuators.QuadXMixer`` or None (ideal).
     sensors: ``sensors.Sensors`` (noise, bias, delay; sampled control only) or None (exact).
     seed: seed of the sensor noise.
@@ -140,7 +132,11 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     if not isinstance(controller, Controller):
         raise InputError(f"`controller` must be a so3control Controller, got {type(controller).__name__}")
     J = spd_matrix("J", J)
-    settings = Settings.check(dt, duration, method, control, control_rate, log_interval)
+    if settings is None:
+        settings = Settings.check(dt, duration, method, control, control_rate, log_interval)
+    elif not isinstance(settings, Settings):
+        raise InputError(f"`settings` must be a so3control.settings.Settings (Settings.check(...)), "
+                         f"got {type(settings).__name__}")
     dt, n_steps, log_every = settings.dt, settings.n_steps, settings.log_every
     sampled = settings.sampled
     sample_every = settings.sample_every if sampled else 1
@@ -201,8 +197,11 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     tau_hold, aux = np.zeros(3), np.full(AUX_SIZE, np.nan)
     metrics, prev = np.zeros(len(LOOP_METRICS)), np.zeros(7)
     metrics[6] = -1.0  # no step after the onset yet
-    noise = (sensors.noise_table(n_steps // sample_every + 1, T_ctrl, seed) if not sensors.ideal
-             else np.zeros((0, 6)))
+    n_samples = n_steps // sample_every + 1
+    noise = np.zeros((0, 6)) if sensors.ideal else np.asarray(sensors.noise_table(n_samples, T_ctrl, seed), float)
+    if not sensors.ideal and (noise.shape != (n_samples, 6) or not np.all(np.isfinite(noise))):
+        raise InputError(f"{type(sensors).__name__}.noise_table({n_samples}, T, seed) must return finite values of "
+                         f"shape ({n_samples}, 6) (attitude noise [rad], gyro error [rad/s]), got shape {noise.shape}")
     meas = np.zeros((sensors.delay_periods + 1, 12))
     theta0 = math.degrees(rotation_angle_t(_la.mat(ref0[0].T @ R0)))
     if settle_threshold_deg is None:
@@ -294,4 +293,6 @@ def _derived_metrics(m, y, reference, t_end, span, onset, threshold, h, diverged
         "settling_time": settling,
         "recovery_time": max(0.0, m[8] - onset) if 0.0 < onset and reached_onset and settled else math.nan,
         "diverged_at": t_end if diverged else math.nan,
+        "chattering_index": m[2] / span if span > 0 else math.nan,
+        "max_dtau_dt": m[1] / h,
     }

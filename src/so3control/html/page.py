@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from so3control._text import fmt
+
 CSS = """
 body { font: 15px/1.45 system-ui, -apple-system, "Segoe UI", sans-serif; margin: 0 auto; max-width: 1200px;
        padding: 0 1.2em 3em; color: #1d232b; }
@@ -52,23 +54,6 @@ document.querySelectorAll("table.data.sortable").forEach(function (table) {
   });
 });
 """
-
-
-def fmt(v, digits: int = 3) -> str:
-    """A number as a table shows it: 3 significant digits, "—" for a missing or non-finite one."""
-    if v is None:
-        return "—"
-    if isinstance(v, (bool, np.bool_)):
-        return "yes" if v else "no"
-    if isinstance(v, (int, np.integer)):
-        return f"{int(v):,}"
-    if isinstance(v, (float, np.floating)):
-        if not math.isfinite(v):
-            return "—"
-        if v == 0:
-            return "0"
-        return f"{v:.{digits}g}" if 1e-3 <= abs(v) < 1e5 else f"{v:.2e}"
-    return str(v)
 
 
 def _number(v) -> float | None:

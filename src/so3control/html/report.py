@@ -15,6 +15,7 @@ import numpy as np
 from so3control.exceptions import InputError
 from so3control.html import figures as F
 from so3control.html.page import Page, data_blob, fmt
+from so3control.metrics import select as select_metrics
 
 REPORT = "report.html"
 KINDS = ("run", "reproduce", "compare", "sweep", "tune", "fly", "fly --compare")
@@ -94,9 +95,9 @@ def read_run(folder: Path):
                             disturbance_onset=metrics.get("disturbance_onset"))
 
 
-RUN_METRICS = (("status", ""), ("settling_time", "s"), ("final_error_deg", "°"), ("rms_error_deg", "°"),
-               ("peak_error_after_onset_deg", "°"), ("recovery_time", "s"), ("effort", "N²·m²·s"),
-               ("max_abs_tau", "N·m"))
+RUN_METRICS = (("status", ""),) + tuple((m.name, m.unit) for m in select_metrics((  # entries of metrics.REGISTRY
+    "settling_time", "final_error_deg", "rms_error_deg", "peak_error_after_onset_deg", "recovery_time", "effort",
+    "max_abs_tau")))
 
 
 def run_section(page: Page, res, title: str) -> None:

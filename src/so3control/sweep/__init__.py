@@ -15,12 +15,12 @@ One module per concern, each importing only those before it:
     sampling    trial k's seed, drawn values and scenario
     spec        ``Sweep``, ``Param``: parsing and validation of a spec, its digest, its table's columns
     storage     ``ResultsDir``: the manifest, the lock, atomic chunk files, the assembled table
-    executors   where chunks run: this process, a pool of forked processes, Dask
+    (so3control.executors: where chunks run, this process, a pool of forked processes, Dask)
     report      ``report.md`` and its figures, from the table alone
     runner      ``run`` (resumable), ``run_single`` (``--trial K``), ``compute_chunk``
 """
 
-from so3control.sweep.executors import ClusterError, cpu_count
+from so3control.executors import ClusterError, cpu_count
 from so3control.sweep.report import rerun_command, write_report
 from so3control.sweep.runner import (
     TrialRun,

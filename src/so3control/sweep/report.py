@@ -17,22 +17,17 @@ from pathlib import Path
 
 import numpy as np
 
+from so3control._text import fmt as _fmt
+from so3control.metrics import select as select_metrics
 from so3control.monitor import BOUND_SLACK
 from so3control.sweep.sampling import grid_point
 from so3control.sweep.storage import atomic_write_bytes
 
 QUANTILES = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
-METRICS = (  # column, label, shown only with a disturbance onset
-    ("settling_time", "settling time [s]", False),
-    ("final_error_deg", "final error [deg]", False),
-    ("max_error_deg", "max error [deg]", False),
-    ("peak_error_after_onset_deg", "peak error after the onset [deg]", True),
-    ("recovery_time", "recovery time [s]", True),
-    ("rms_error_deg", "RMS error [deg]", False),
-    ("effort", "effort ∫‖tau‖² dt [N²·m²·s]", False),
-    ("max_tau_jump", "max step change of tau [N·m]", False),
-    ("max_dtau_jump", "max step change of dtau/dt [N·m/s]", False),
-)
+ONSET_ONLY = {"peak_error_after_onset_deg", "recovery_time"}  # shown only with a disturbance onset
+METRICS = tuple((m.name, m.header, m.name in ONSET_ONLY) for m in select_metrics((  # column, label, onset only
+    "settling_time", "final_error_deg", "max_error_deg", "peak_error_after_onset_deg", "recovery_time",
+    "rms_error_deg", "effort", "max_tau_jump", "max_dtau_jump")))
 N_WORST = 10
 
 
@@ -57,14 +52,6 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
 
     ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
     return float(ci.low), float(ci.high)
-
-
-def _fmt(x, digits=3) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "–"
-    if isinstance(x, (float, np.floating)):
-        return f"{x:.{digits}g}"
-    return str(x)
 
 
 def angle_bins(angle: np.ndarray) -> list[tuple[float, float, np.ndarray]]:

@@ -19,9 +19,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from so3control import executors
 from so3control.exceptions import InputError
 from so3control.progress import Progress
-from so3control.sweep import executors
 from so3control.sweep.report import write_report
 from so3control.sweep.spec import Sweep, from_dict, metric_names
 from so3control.sweep.storage import ResultsDir, atomic_write_bytes, atomic_write_table

@@ -334,7 +334,10 @@ def _scalar_keys(base: sc.Scenario) -> list[str]:
             "controller": {"type", "gains", "J"}, "simulation": {"log_interval"}}
     keys = []
     for section, allowed in sc.SECTION_KEYS.items():
-        keys += [f"{section}.{k}" for k in sorted(allowed) if k not in skip.get(section, ())]
+        table = base.raw.get(section, {})
+        if section in sc.USER_SLOTS and is_user_type(table.get("type")):
+            continue  # a user's component: its own keys, below
+        keys += [f"{section}.{k}" for k in sorted(allowed) if k not in skip.get(section, ()) and k != "type"]
     keys += [f"controller.gains.{f}" for f in base.controller.GainsType.__dataclass_fields__]
     def own(prefix: str, table: dict) -> list[str]:  # a user's component: its table's numeric keys
         return [f"{prefix}.{k}" for k, v in sorted(table.items())
@@ -352,6 +355,9 @@ def _scalar_keys(base: sc.Scenario) -> list[str]:
                                                                                        *ATTITUDE_KEYS)]
     for i, _ in enumerate(ref.get("terms", [])):
         keys += [f"reference.terms.{i}.{k}" for k in ("amplitude_deg", "frequency_hz", "phase_deg")]
+    sens = base.raw.get("sensors", {})
+    if is_user_type(sens.get("type")):
+        keys += own("sensors", sens)
     act = base.raw.get("actuators", {})
     act_keys = sc.ACTUATOR_KEYS.get(act.get("type", "ideal"), ())
     keys += own("actuators", act) if is_user_type(act.get("type")) else [
@@ -388,48 +394,51 @@ def _try_value(base: sc.Scenario, where: str, key: str, value) -> None:
 
 
 def _base_scenario(raw_scenario, overrides: dict, base_dir: Path | None) -> sc.Scenario:
-    """The scenario with the overrides applied; only its own warnings are shown (not those of the
+    """The scenario with the overrides applied, checked once: the overrides are applied to the
+    parsed file, then the result is built (so only its own warnings are shown, not those of the
     scenario before the overrides, e.g. of a preset that an override replaces)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        raw = _overridden_raw(raw_scenario, overrides, base_dir)
-    return sc.from_dict(raw, source=str(raw.get("name", "scenario")))
-
-
-def _overridden_raw(raw_scenario, overrides: dict, base_dir: Path | None) -> dict:
-    if isinstance(raw_scenario, dict):
-        base = sc.from_dict(copy.deepcopy(raw_scenario), source="scenario (inline)")
-    elif isinstance(raw_scenario, str):
-        p = Path(raw_scenario)
-        if base_dir is not None and not p.is_absolute() and _files.exists(base_dir / p):
-            p = base_dir / p
-        base = sc.load(p if _files.exists(p) else raw_scenario)
-    else:
-        raise InputError(f"`scenario` must be a built-in name, a path or a table, got {raw_scenario!r}")
-    raw = copy.deepcopy(base.raw)
-    if isinstance(raw.get("disturbance"), dict):
-        raw["disturbance"] = [raw["disturbance"]]
-    # Setting one attitude form replaces the others (the scenario accepts only one).
-    for section in ("initial", "reference"):
-        given = [k for k in ATTITUDE_KEYS if f"{section}.{k}" in overrides]
-        if given and isinstance(raw.get(section), dict):
-            for k in ATTITUDE_KEYS:
-                if k not in given:
-                    raw[section].pop(k, None)
-    base = sc.from_dict(raw, source=base.name)
+    raw, source = _raw_scenario(raw_scenario, base_dir)
     if not overrides:
-        return base.raw
+        return sc.from_dict(raw, source)
     for key in overrides:
         head = key.split(".")[0]
         if head not in sc.TOP_KEYS:
             raise InputError(f"unknown key `scenario_overrides.{key}`{_closest(head, sc.TOP_KEYS)}")
+    spec = copy.deepcopy(raw)
+    if isinstance(spec.get("disturbance"), dict):
+        spec["disturbance"] = [spec["disturbance"]]
+    # Setting one attitude form replaces the others (the scenario accepts only one).
+    for section in ("initial", "reference"):
+        given = [k for k in ATTITUDE_KEYS if f"{section}.{k}" in overrides]
+        if given and isinstance(spec.get(section), dict):
+            for k in ATTITUDE_KEYS:
+                if k not in given:
+                    spec[section].pop(k, None)
     try:
-        return base.with_overrides(overrides).raw
+        for key, value in overrides.items():
+            sc._set_dotted(spec, key, value)
     except InputError as e:
         raise InputError(f"scenario_overrides: {e}") from None
-    except (IndexError, KeyError, ValueError, TypeError) as e:
-        raise InputError(f"scenario_overrides: a key does not exist in scenario {base.name!r} ({e}); "
-                         "index disturbances from 0, e.g. `disturbance.0.amplitude`") from None
+    try:
+        return sc.from_dict(spec, source=str(raw.get("name", Path(source).stem)))
+    except InputError as e:
+        with warnings.catch_warnings():  # the scenario's own error is named as its own
+            warnings.simplefilter("ignore")
+            sc.from_dict(raw, source)
+        raise InputError(f"scenario_overrides: {e}") from None
+
+
+def _raw_scenario(raw_scenario, base_dir: Path | None) -> tuple[dict, str]:
+    """A sweep's `scenario`, parsed: a table, a path (relative to the spec's folder, then to the
+    working one) or a built-in name."""
+    if isinstance(raw_scenario, dict):
+        return copy.deepcopy(raw_scenario), "scenario (inline)"
+    if isinstance(raw_scenario, str):
+        p = Path(raw_scenario)
+        if base_dir is not None and not p.is_absolute() and _files.exists(base_dir / p):
+            p = base_dir / p
+        return sc.read_raw(p if _files.exists(p) else raw_scenario)
+    raise InputError(f"`scenario` must be a built-in name, a path or a table, got {raw_scenario!r}")
 
 
 def _param(i: int, raw: dict, base: sc.Scenario, scalar_keys: list[str]) -> Param:

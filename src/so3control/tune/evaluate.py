@@ -2,7 +2,7 @@
 of every executor), and the aggregation of a candidate's runs into its score.
 
 A batch of candidates is flattened into items ``(candidate j, case c, sample k)``, candidate
-major; the executors of ``so3control.sweep.executors`` run contiguous pieces of it anywhere (this
+major; the executors of ``so3control.executors`` run contiguous pieces of it anywhere (this
 process, forked workers, Dask) and ``compute_piece`` depends only on its arguments, so a
 candidate's runs are the same whichever worker runs them.
 """

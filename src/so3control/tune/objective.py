@@ -1,13 +1,11 @@
 """What a candidate is scored by: metrics per sample, aggregated over the samples by a statistic,
 and the constraints it must meet.
 
-Metrics are the simulator's per-run metrics (``simulator.METRIC_NAMES``) and three computed here
-from a decimated log (run only when a spec asks for them):
-
-    dhat_error_rms             RMS(d̄ − d) after the onset + 2 s [N·m] (the estimate's settled error)
-    dhat_error_ratio           dhat_error_rms / RMS(d) over the same window [-] (claim 4's measure)
-    rotor_saturation_fraction  share of the logged commanded torques that a quadrotor mixer cannot
-                               give without clipping a rotor [-] (0 for other actuators)
+Metrics are any of the package's run metrics (``metrics.REGISTRY``): the simulator's, accumulated
+every step (``simulator.METRIC_NAMES``), and those of a decimated log (``metrics.LOG``: the
+estimate's error ``dhat_error_rms``, ``dhat_error_rms_settled``, ``dhat_error_ratio`` (claim 4's
+measure), ``rotor_saturation_fraction``, ...), for which a 100 Hz log is kept only when a spec asks
+for one of them.
 
 Statistics over the samples (``STATISTICS``): mean, median, max, min, std, and quantiles written
 ``q90`` (the 0.90 quantile) or ``q99.5``. A sample on which a metric is undefined (NaN: a run that
@@ -22,12 +20,12 @@ import re
 
 import numpy as np
 
+from so3control import metrics as M
 from so3control.exceptions import InputError, check_keys, suggest, tables
 from so3control.simulator import METRIC_NAMES
 
-LOG_METRICS = ("dhat_error_rms", "dhat_error_ratio", "rotor_saturation_fraction")
+LOG_METRICS = M.names(M.LOG)
 ALL_METRICS = tuple(METRIC_NAMES) + LOG_METRICS
-ESTIMATE_DELAY = 2.0  # [s] after the onset before the estimate is scored (claim 4 uses 12 s = onset + 2 s)
 STATISTICS = ("mean", "median", "max", "min", "std", "qNN")
 _Q = re.compile(r"^q(\d+(\.\d+)?)$")
 DIRECTIONS = ("minimize", "maximize")
@@ -168,28 +166,7 @@ def parse_constraints(named: dict, general) -> tuple[bool, tuple[Constraint, ...
 
 
 def log_metrics(res, scen) -> dict[str, float]:
-    """``LOG_METRICS`` of one run with a log (see the module docstring)."""
-    from so3control import metrics as M
-    from so3control.actuators import QuadXMixer
-
-    out = {m: math.nan for m in LOG_METRICS}
-    onset = scen.disturbance_onset
-    if onset is not None and res.success:
-        window = (onset + ESTIMATE_DELAY, None)
-        if res.t[-1] > window[0]:
-            err = M.estimation_error_rms(res.t, res.d, res.dhat, window)
-            d_rms = M.rms(res.t, res.d, window)
-            out["dhat_error_rms"] = float(err)
-            out["dhat_error_ratio"] = float(err / d_rms) if d_rms > 0 else math.nan
-    act = scen.actuator
-    if isinstance(act, QuadXMixer):
-        Minv = np.linalg.inv(act.mixer_matrix)
-        tau = np.asarray(res.tau, float)
-        ok = np.all(np.isfinite(tau), axis=1)
-        u = np.column_stack([np.full(len(tau), act.collective_thrust), tau])
-        f = u[ok] @ Minv.T
-        clipped = np.any((f < act.thrust_min - 1e-12) | (f > act.thrust_max + 1e-12), axis=1)
-        out["rotor_saturation_fraction"] = float(clipped.mean()) if len(clipped) else math.nan
-    else:
-        out["rotor_saturation_fraction"] = 0.0
+    """``LOG_METRICS`` of one run with a log (``metrics.log_metrics``, its scenario's actuator)."""
+    out = dict.fromkeys(LOG_METRICS, math.nan)
+    out.update(M.log_metrics(res, scen.actuator))
     return out

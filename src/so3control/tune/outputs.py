@@ -22,6 +22,7 @@ import warnings
 import numpy as np
 import tomli_w
 
+from so3control._text import jsonable as _jsonable
 from so3control.sweep.storage import atomic_write_bytes, atomic_write_table
 from so3control.tune import evaluate as ev
 from so3control.tune.spec import StudySpec, Tune
@@ -258,15 +259,3 @@ def _write_best(tune: Tune, out, results) -> None:
 
 def _num(v) -> str:
     return f"{v:.4g}" if isinstance(v, float) and math.isfinite(v) else "undefined"
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, (np.floating, np.integer)):
-        return _jsonable(x.item())
-    return x

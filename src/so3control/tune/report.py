@@ -13,15 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
+from so3control._text import fmt
 from so3control.tune.spec import Tune
 
 
 def _fmt(v) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "—"
-    if isinstance(v, (int, np.integer)):
-        return str(v)
-    return f"{v:.4g}"
+    return fmt(v, 4)
 
 
 def _default_preset(st) -> str:

@@ -2,7 +2,7 @@
 
 ``run`` opens the directory (``study``), loads the compiled loops and the samples once (before any
 fork), then for each controller asks fixed batches of ``search.batch`` candidates, evaluates every
-(candidate, scenario, sample) run on an executor of ``so3control.sweep.executors`` (this process,
+(candidate, scenario, sample) run on an executor of ``so3control.executors`` (this process,
 a fork pool, Dask), scores each candidate (``evaluate.score``) and tells the scores in ask order.
 When the budget is spent it writes the outputs (``outputs``: best.toml, trials.parquet,
 validation) and the report (``report``).
@@ -14,8 +14,8 @@ import math
 import sys
 import time
 
+from so3control import executors
 from so3control.exceptions import InputError
-from so3control.sweep import executors
 from so3control.tune import evaluate as ev
 from so3control.tune.spec import Tune
 from so3control.tune.study import PENALTY, TuneDir, sampler_for, told

@@ -1,4 +1,5 @@
-"""Where the chunks of a sweep run: in this process, in a pool of forked processes, or on Dask.
+"""Where the pieces of a batch run (a sweep's chunks, a tuning's candidates, a comparison's runs): in this
+process, in a pool of forked processes, or on Dask.
 
 Each executor calls ``fn(*args, start, stop)`` for every piece ``(start, stop)`` and hands each
 result to ``on_done`` in this process, as soon as it arrives (this process alone writes files).

@@ -1,0 +1,41 @@
+"""How the package writes a number for a reader, and a value for JSON: one function each, used by
+every report (markdown and HTML) and every ``*.json`` it writes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def fmt(v, digits: int = 3) -> str:
+    """A number as a table shows it: ``digits`` significant digits (scientific outside 1e-3 ... 1e5),
+    whole numbers with thousands separators, "—" for a missing or non-finite one, "yes"/"no" for a
+    bool; anything else as ``str``."""
+    if v is None:
+        return "—"
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "no"
+    if isinstance(v, (int, np.integer)):
+        return f"{int(v):,}"
+    if isinstance(v, (float, np.floating)):
+        if not math.isfinite(v):
+            return "—"
+        if v == 0:
+            return "0"
+        return f"{v:.{digits}g}" if 1e-3 <= abs(v) < 1e5 else f"{v:.{max(digits - 1, 0)}e}"
+    return str(v)
+
+
+def jsonable(x):
+    """``x`` with what JSON cannot hold made plain: NaN and ±inf become null (JSON has no NaN),
+    numpy scalars Python numbers, tuples lists, and keys strings."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, (np.bool_, np.floating, np.integer)):
+        return jsonable(x.item())
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
