@@ -148,6 +148,11 @@ class Actuator:
         law = type(self).applied_law
         return np.array(law(tuple(map(float, tau_cmd)), np.resize(w, 4).astype(float), 0, self.params()))
 
+    def rotors_clipped(self, tau) -> np.ndarray:
+        """For commanded torques ``tau`` (n, 3) [N·m]: which ones a rotor of this actuator cannot give
+        without clipping (n,) bool; none for an actuator without rotors."""
+        return np.zeros(len(np.asarray(tau)), dtype=bool)
+
 
 class IdealActuator(Actuator):
     """Applied torque = commanded torque: the saturation's law at infinite limits (a clip to ±inf
@@ -239,3 +244,12 @@ class QuadXMixer(Actuator):
             return np.zeros(0)
         f = np.array(_rotor_commands(self.params(), tuple(map(float, tau0))))
         return np.sqrt(f / self.thrust_coefficient)
+
+    def rotors_clipped(self, tau) -> np.ndarray:
+        """Which commanded torques (n, 3) need a rotor thrust outside [thrust_min, thrust_max] at the
+        collective thrust (n,) bool; a non-finite torque counts as not clipped."""
+        tau = np.asarray(tau, float)
+        u = np.column_stack([np.full(len(tau), self.collective_thrust), tau])
+        with np.errstate(invalid="ignore"):
+            f = u @ np.linalg.inv(self.mixer_matrix).T
+            return np.any((f < self.thrust_min - 1e-12) | (f > self.thrust_max + 1e-12), axis=1)

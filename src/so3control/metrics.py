@@ -322,16 +322,10 @@ def log_metrics(result, actuator=None) -> dict:
 
 
 def rotor_saturation_fraction(tau, actuator) -> float:
-    """Share of the torques ``tau`` (n, 3) that ``actuator``, a quadrotor mixer, cannot give at its
-    collective thrust without clipping a rotor; 0 for an actuator without rotors, NaN for none."""
-    from so3control.actuators import QuadXMixer
-
-    if not isinstance(actuator, QuadXMixer):
-        return 0.0
-    Minv = np.linalg.inv(actuator.mixer_matrix)
+    """Share of the finite torques ``tau`` (n, 3) that ``actuator`` cannot give without clipping a
+    rotor (``Actuator.rotors_clipped``: 0 for an actuator without rotors); NaN for none."""
     tau = np.asarray(tau, float)
     ok = np.all(np.isfinite(tau), axis=1)
-    u = np.column_stack([np.full(len(tau), actuator.collective_thrust), tau])
-    f = u[ok] @ Minv.T
-    clipped = np.any((f < actuator.thrust_min - 1e-12) | (f > actuator.thrust_max + 1e-12), axis=1)
-    return float(clipped.mean()) if len(clipped) else math.nan
+    if not ok.any():
+        return math.nan
+    return float(np.mean(actuator.rotors_clipped(tau[ok])))

@@ -344,7 +344,7 @@ class Scenario:
         changed = {k: overrides[k] for k in settings.as_dict() if k in overrides}
         if changed:
             settings = Settings.check(**{**settings.as_dict(), **changed})
-            run_budget(settings, self.sensors, self.disturbance)
+            run_budget(settings, self.sensors, self.disturbance, self.actuator)
         kw = dict(J=self._parts.J, R0=self._parts.R0, Omega0=self._parts.Omega0, settings=settings,
                   actuator=self.actuator, sensors=self.sensors, seed=self.seed, proof=self.proof)
         kw.update({k: v for k, v in overrides.items() if k not in changed})  # changed settings: in ``settings``
@@ -617,7 +617,7 @@ _DEPENDS = {
     "controller": {"controller", "plant", "simulation"},
     "actuator": {"actuators"},
     "sensors": {"sensors", "simulation"},
-    "budget": {"simulation", "sensors", "disturbance"},
+    "budget": {"simulation", "sensors", "disturbance", "actuators"},
     "proof": {"proof"},
 }
 
@@ -679,7 +679,7 @@ def _build(raw: dict, old: _Parts | None = None, changed=None) -> _Parts:
     else:
         sensors, seed = old.sensors, old.seed
     if todo("budget"):
-        run_budget(settings, sensors, disturbance)
+        run_budget(settings, sensors, disturbance, actuator)
     if todo("proof"):
         proof = Tolerances(**{k: float(finite_array(f"proof.{k}", v, ())) for k, v in _table(raw, "proof").items()})
     else:

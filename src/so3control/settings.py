@@ -35,7 +35,7 @@ MAX_STEPS_ENV = "SO3CONTROL_MAX_STEPS"
 MAX_MEMORY_ENV = "SO3CONTROL_MAX_MEMORY_GB"
 
 # bytes per item of what a run allocates before it starts (simulator.simulate)
-LOG_ROW_BYTES = 47 * 8  # one row of the log: len(simulator.COLUMNS) + 4 rotor speeds, float64
+LOG_COLUMNS = 47  # the log's columns by default: len(simulator.COLUMNS) + 4 rotor speeds (float64 each)
 DELAY_PERIOD_BYTES = 12 * 8  # one delayed measurement (R, Omega)
 GUST_SAMPLE_BYTES = 3 * 3 * 8  # a gust sample (3 axes), drawn, filtered and concatenated: 3 copies
 NOISE_SAMPLE_BYTES = 4 * 6 * 8  # a control sample's sensor noise (6 values), ~4 temporaries
@@ -171,10 +171,10 @@ def _limit(value, env: str, default: float, scale: float, what: str) -> float:
 
 
 def check_budget(n_steps, log_rows, delay_periods=0, gust_samples=0, noise_samples=0, *, max_steps=None,
-                 max_bytes=None) -> int:
+                 max_bytes=None, log_columns=LOG_COLUMNS) -> int:
     """Refuse, before any work, a run whose steps or memory exceed the limit; else its memory [bytes].
 
-    n_steps: integration steps; log_rows: rows of the log; delay_periods: ``sensors.delay_periods``;
+    n_steps: integration steps; log_rows, log_columns: the log's size; delay_periods: ``sensors.delay_periods``;
     gust_samples: pre-drawn gust samples of all gust terms; noise_samples: control samples with
     sensor noise (0 with exact sensors). Limits: ``max_steps`` (default: ``SO3CONTROL_MAX_STEPS``,
     else ``DEFAULT_MAX_STEPS``) and ``max_bytes`` (default: ``SO3CONTROL_MAX_MEMORY_GB`` GB, else
@@ -189,7 +189,7 @@ def check_budget(n_steps, log_rows, delay_periods=0, gust_samples=0, noise_sampl
             f"{MAX_STEPS_ENV}={_up(n_steps)}" + (" (in Python also max_steps=)" if max_steps is None else "")
         )
     parts = {
-        "the log (`log_interval`)": int(log_rows) * LOG_ROW_BYTES,
+        "the log (`log_interval`)": int(log_rows) * int(log_columns) * 8,
         "the delay buffer (`sensors.delay_periods`)": (int(delay_periods) + 1) * DELAY_PERIOD_BYTES,
         "the gust samples (a gust's `cutoff_hz`)": int(gust_samples) * GUST_SAMPLE_BYTES,
         "the sensor noise (`control_rate_hz`)": int(noise_samples) * NOISE_SAMPLE_BYTES,

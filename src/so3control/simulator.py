@@ -68,10 +68,10 @@ OMEGA_LIMIT = 1e4  # |Omega| [rad/s] beyond which a run is declared diverged
 # -- Python front -----------------------------------------------------------------------------
 
 
-def run_budget(settings, sensors, disturbance) -> int:
+def run_budget(settings, sensors, disturbance, actuator=None) -> int:
     """``settings.check_budget`` with the sizes of what ``simulate`` allocates for this run: the
-    log, the delay buffer, the pre-drawn gust samples and sensor noise. Its memory [bytes], or an
-    InputError before any work."""
+    log (``COLUMNS`` and the actuator's state), the delay buffer, the pre-drawn gust samples and
+    sensor noise. Its memory [bytes], or an InputError before any work."""
     from so3control.settings import check_budget
 
     t_end = settings.n_steps * settings.dt
@@ -89,8 +89,9 @@ def run_budget(settings, sensors, disturbance) -> int:
                                  f"{term.spacing:.3g} s, finer than dt = {dt:g} s (the loop would alias it); give "
                                  f"cutoff_hz ≤ {1.0 / (20.0 * dt):.4g} Hz (1/(20 dt)) or a smaller dt")
             gust += max(2, math.ceil(max(t_end - term.onset, 0.0) / term.spacing) + 2)
+    columns = len(COLUMNS) + (actuator.state_size if actuator is not None else 0)
     return check_budget(settings.n_steps, settings.log_rows, sensors.delay_periods, gust,
-                        0 if sensors.ideal else settings.control_samples)
+                        0 if sensors.ideal else settings.control_samples, log_columns=columns)
 
 
 def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None, dt=1e-4,
@@ -168,7 +169,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         raise InputError("`disturbance` may hold at most one user callable; sum them in one function")
     user_d = calls[0] if calls else None
     terms = dist_mod.as_terms([x for x in items if x is not None and x not in calls])
-    run_budget(settings, sensors, terms)
+    run_budget(settings, sensors, terms, actuator)
     builtin = [x for x in terms if isinstance(x, dist_mod.Term)]
     compiled = [x for x in terms if not isinstance(x, dist_mod.Term)]
     for term in compiled:
