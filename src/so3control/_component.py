@@ -17,6 +17,35 @@ import inspect
 from so3control.exceptions import InputError, suggest
 
 
+def builtin_types(base: type) -> dict[str, type]:
+    """The package's own classes of a slot, found by discovery: every subclass of ``base`` defined in
+    so3control that names its ``TYPE`` (the table's ``type``), by that name. Each owns its table:
+    ``KEYS`` (every key it reads) and ``from_table(table, where)``."""
+    out, todo = {}, list(base.__subclasses__())
+    while todo:
+        cls = todo.pop()
+        todo.extend(cls.__subclasses__())
+        kind = cls.__dict__.get("TYPE")
+        if kind and cls.__module__.startswith("so3control."):
+            out[kind] = cls
+    return dict(sorted(out.items()))
+
+
+def builtin(kind, table: dict, base: type, where: str, default: str):
+    """The built-in component of ``base``'s slot that ``table`` names (its ``type``, default
+    ``default``), built by its own ``from_table`` after its own ``KEYS`` are checked."""
+    from so3control.exceptions import check_keys
+
+    types = builtin_types(base)
+    kind = table.get("type", default) if kind is None else kind
+    if kind not in types:
+        raise InputError(f"`{where}.type` is {kind!r}" + suggest(kind, types)
+                         + " (or a class of your own, 'module:Class' / 'file.py:Class')")
+    cls = types[kind]
+    check_keys(f"{where}.", table, cls.KEYS)
+    return cls.from_table(table, where)
+
+
 def is_user_type(kind) -> bool:
     """Whether a table's ``type`` names a user's class ('module:Class' or 'file.py:Class')."""
     return isinstance(kind, str) and ":" in kind

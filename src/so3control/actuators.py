@@ -27,6 +27,7 @@ into dx[i:...]), and ``params()``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -160,6 +161,12 @@ class IdealActuator(Actuator):
 
     applied_law = builtin_applied
     rates_law = builtin_rates
+    TYPE = "ideal"
+    KEYS = frozenset({"type"})
+
+    @classmethod
+    def from_table(cls, sec: dict, where: str) -> IdealActuator:
+        return cls()
 
     def params(self) -> tuple:
         return _packed([SATURATION, math.inf, math.inf, math.inf])
@@ -172,6 +179,14 @@ class TorqueSaturation(Actuator):
     tau_max: np.ndarray
     applied_law = builtin_applied
     rates_law = builtin_rates
+    TYPE = "saturation"
+    KEYS = frozenset({"type", "tau_max"})
+
+    @classmethod
+    def from_table(cls, sec: dict, where: str) -> TorqueSaturation:
+        if "tau_max" not in sec:
+            raise InputError(f"`{where}.tau_max` [N·m] is required with type = 'saturation'")
+        return cls(sec["tau_max"])
 
     def __post_init__(self):
         a = finite_array("actuators.tau_max", self.tau_max)
@@ -253,3 +268,14 @@ class QuadXMixer(Actuator):
         with np.errstate(invalid="ignore"):
             f = u @ np.linalg.inv(self.mixer_matrix).T
             return np.any((f < self.thrust_min - 1e-12) | (f > self.thrust_max + 1e-12), axis=1)
+
+    TYPE = "quad_x"
+
+    @classmethod
+    def from_table(cls, sec: dict, where: str) -> QuadXMixer:
+        """An ``[actuators]`` table of type quad_x: its other keys are the mixer's fields."""
+        return cls(**{k: v for k, v in sec.items() if k != "type"})
+
+
+
+QuadXMixer.KEYS = frozenset({"type"} | {f.name for f in dataclasses.fields(QuadXMixer)})  # its table: its fields

@@ -131,9 +131,33 @@ class Disturbance:
 
 
 class Term(Disturbance):
-    """A built-in term: one row of the table that ``table_law`` sums."""
+    """A built-in term: one row of the table that ``table_law`` sums. Each kind owns its table in a
+    scenario file: ``TYPE`` (its ``type``), ``KEYS``, ``REQUIRED`` and ``from_table``."""
 
     law = table_law
+    TYPE = ""
+    KEYS: frozenset = frozenset()
+    REQUIRED: tuple = ()  # the keys it cannot do without (a default of zero would be a silent no-op)
+
+    @classmethod
+    def from_table(cls, sec: dict, where: str):
+        """The term of a ``[[disturbance]]`` table (its keys checked against ``KEYS`` by the caller)."""
+        for req in cls.REQUIRED:
+            if req not in sec:
+                raise InputError(f"`{where}.{req}` is required with type = {cls.TYPE!r}: {HINTS[req]}")
+        for key in ("frequency_hz", "cutoff_hz"):
+            if key in sec:
+                f = finite_array(f"{where}.{key}", sec[key])
+                if np.any(f <= 0):
+                    raise InputError(f"`{where}.{key}` must be positive [Hz], got {sec[key]!r}")
+        try:
+            return cls._from_keys(sec, where, sec.get("onset", 0.0))
+        except InputError as e:
+            raise InputError(f"{where}: {e}") from None
+
+    @classmethod
+    def _from_keys(cls, sec: dict, where: str, onset):
+        raise NotImplementedError
 
     def row(self) -> np.ndarray:
         raise NotImplementedError
@@ -141,6 +165,16 @@ class Term(Disturbance):
     def __call__(self, t: float, R=None, Omega=None) -> np.ndarray:
         """d at time t [N·m], shape (3,) (built-in terms depend on t alone)."""
         return np.array(table_law(float(t), (0.0,) * 9, (0.0,) * 3, pack([self], float(t) + 1.0)))
+
+
+HINTS = {  # what a required key holds, for the message that asks for it
+    "value": "the torque [N·m], a number or 3 (x, y, z)",
+    "amplitude": "the amplitude [N·m], a number or 3 (x, y, z)",
+    "frequency_hz": "the frequency [Hz] > 0, a number or 3 (x, y, z)",
+    "slope": "the slope [N·m/s], a number or 3 (x, y, z)",
+    "impulse": "the impulse [N·m·s], a number or 3 (x, y, z)",
+    "std": "the standard deviation [N·m] per axis, a number or 3 (x, y, z)",
+}
 
 
 def _vec(name, v):
@@ -158,6 +192,13 @@ class Constant(Term):
 
     value: np.ndarray
     onset: float = 0.0
+    TYPE = "constant"
+    KEYS = frozenset({"type", "value", "onset"})
+    REQUIRED = ("value",)
+
+    @classmethod
+    def _from_keys(cls, sec, where, onset):
+        return cls(sec["value"], onset)
 
     def __post_init__(self):
         object.__setattr__(self, "value", _vec("value", self.value))
@@ -175,6 +216,14 @@ class Sinusoid(Term):
     frequency: np.ndarray
     phase: np.ndarray = 0.0
     onset: float = 0.0
+    TYPE = "sinusoid"
+    KEYS = frozenset({"type", "amplitude", "frequency_hz", "phase_deg", "onset"})
+    REQUIRED = ("amplitude", "frequency_hz")
+
+    @classmethod
+    def _from_keys(cls, sec, where, onset):
+        phase = np.radians(finite_array(f"{where}.phase_deg", sec.get("phase_deg", 0.0)))
+        return cls(sec["amplitude"], sec["frequency_hz"], phase, onset)
 
     def __post_init__(self):
         for name in ("amplitude", "frequency", "phase"):
@@ -200,6 +249,13 @@ class Ramp(Term):
     slope: np.ndarray
     onset: float = 0.0
     duration: float = 1e300
+    TYPE = "ramp"
+    KEYS = frozenset({"type", "slope", "onset", "duration"})
+    REQUIRED = ("slope",)
+
+    @classmethod
+    def _from_keys(cls, sec, where, onset):
+        return cls(sec["slope"], onset, sec.get("duration", 1e300))
 
     def __post_init__(self):
         object.__setattr__(self, "slope", _vec("slope", self.slope))
@@ -217,6 +273,13 @@ class Impulse(Term):
     impulse: np.ndarray
     onset: float = 0.0
     width: float = 0.01
+    TYPE = "impulse"
+    KEYS = frozenset({"type", "impulse", "onset", "width"})
+    REQUIRED = ("impulse",)
+
+    @classmethod
+    def _from_keys(cls, sec, where, onset):
+        return cls(sec["impulse"], onset, sec.get("width", 0.01))
 
     def __post_init__(self):
         object.__setattr__(self, "impulse", _vec("impulse", self.impulse))
@@ -238,6 +301,13 @@ class Gust(Term):
     cutoff: float = 2.0
     onset: float = 0.0
     seed: int = 0
+    TYPE = "gust"
+    KEYS = frozenset({"type", "std", "cutoff_hz", "onset", "seed"})
+    REQUIRED = ("std",)
+
+    @classmethod
+    def _from_keys(cls, sec, where, onset):
+        return cls(sec["std"], sec.get("cutoff_hz", 2.0), onset, sec.get("seed", 0))
 
     def __post_init__(self):
         object.__setattr__(self, "std", _vec("std", self.std))

@@ -157,6 +157,33 @@ def _packed(values):
     return tuple(v + [0.0] * (PARAMS_SIZE - len(v)))
 
 
+def attitude_from_table(where: str, sec: dict, default_identity: bool) -> np.ndarray:
+    """The attitude (3, 3) a table gives as one of ``R``, ``quat_wxyz`` (w, x, y, z) or
+    ``euler_zyx_deg`` (yaw, pitch, roll [deg]); ``project = true`` takes a non-rotation R's nearest
+    rotation. The identity when none is given and ``default_identity``."""
+    from so3control.so3 import R_from_euler_zyx, R_from_quat_wxyz
+
+    given = [k for k in ("R", "quat_wxyz", "euler_zyx_deg") if k in sec]
+    if len(given) > 1:
+        raise InputError(f"`{where}` gives {' and '.join(given)}: give only one attitude")
+    if not given:
+        if default_identity:
+            return np.eye(3)
+        raise InputError(f"`{where}` needs an attitude: one of R, quat_wxyz, euler_zyx_deg")
+    key = given[0]
+    project = sec.get("project", False)
+    if not isinstance(project, bool):
+        raise InputError(f"`{where}.project` must be true or false, got {project!r}")
+    if key == "R":
+        return rotation_matrix(f"{where}.R", sec["R"], project=project)
+    if key == "quat_wxyz":
+        q = finite_array(f"{where}.quat_wxyz", sec[key], (4,))
+        if np.linalg.norm(q) == 0:
+            raise InputError(f"`{where}.quat_wxyz` is zero; give a unit quaternion (w, x, y, z)")
+        return R_from_quat_wxyz(q)
+    return R_from_euler_zyx(np.radians(finite_array(f"{where}.euler_zyx_deg", sec[key], (3,))))
+
+
 @dataclass(frozen=True)
 class ConstantAttitude(Reference):
     """A fixed desired attitude ``R_d`` (3, 3). ``project=True`` accepts a non-rotation and uses
@@ -165,6 +192,13 @@ class ConstantAttitude(Reference):
     R_d: np.ndarray
     project: bool = False
     law = attitude_law
+    TYPE = "constant"
+    KEYS = frozenset({"type", "R", "quat_wxyz", "euler_zyx_deg", "project"})
+
+    @classmethod
+    def from_table(cls, sec: dict, where: str) -> ConstantAttitude:
+        """A ``[reference]`` table's R_d: one of R, quat_wxyz, euler_zyx_deg (identity without)."""
+        return cls(attitude_from_table(where, sec, default_identity=True))
 
     def __post_init__(self):
         object.__setattr__(self, "R_d", rotation_matrix("reference.R", self.R_d, self.project))
@@ -200,6 +234,30 @@ class EulerZYXProfile(Reference):
     rate: np.ndarray = field(default_factory=lambda: np.zeros(3))
     terms: tuple[SineTerm, ...] = ()
     law = attitude_law
+    TYPE = "euler_zyx"
+    KEYS = frozenset({"type", "offset_deg", "rate_deg_s", "terms"})
+    TERM_KEYS = frozenset({"axis", "amplitude_deg", "frequency_hz", "phase_deg"})
+
+    @classmethod
+    def from_table(cls, sec: dict, where: str) -> EulerZYXProfile:
+        """A ``[reference]`` table in degrees: offset_deg, rate_deg_s, and ``[[reference.terms]]``
+        (axis, amplitude_deg, frequency_hz, phase_deg)."""
+        from so3control.exceptions import check_keys, positive
+
+        terms = []
+        for i, term in enumerate(sec.get("terms", [])):
+            at = f"{where}.terms[{i}]"
+            check_keys(f"{at}.", term, cls.TERM_KEYS)
+            for req in ("axis", "amplitude_deg", "frequency_hz"):
+                if req not in term:
+                    raise InputError(f"`{at}` needs `{req}`")
+            terms.append(SineTerm(term["axis"],
+                                  np.radians(float(finite_array(f"{at}.amplitude_deg", term["amplitude_deg"], ()))),
+                                  positive(f"{at}.frequency_hz", term["frequency_hz"]),
+                                  np.radians(float(finite_array(f"{at}.phase_deg", term.get("phase_deg", 0.0), ())))))
+        return cls(np.radians(finite_array(f"{where}.offset_deg", sec.get("offset_deg", [0, 0, 0]), (3,))),
+                   np.radians(finite_array(f"{where}.rate_deg_s", sec.get("rate_deg_s", [0, 0, 0]), (3,))),
+                   tuple(terms))
 
     def __post_init__(self):
         object.__setattr__(self, "offset", finite_array("offset", self.offset, (3,)))

@@ -70,17 +70,17 @@ import tomli_w
 from so3control import _files
 from so3control import disturbances as dist
 from so3control._component import build as build_component
-from so3control._component import is_user_type
-from so3control.actuators import Actuator, IdealActuator, QuadXMixer, TorqueSaturation
+from so3control._component import builtin as builtin_component
+from so3control._component import builtin_types, is_user_type
+from so3control.actuators import Actuator
 from so3control.controllers import Controller, controller_class
 from so3control.controllers.base import J_REF
-from so3control.exceptions import InputError, check_keys, finite_array, positive, rotation_matrix, spd_matrix, suggest
+from so3control.exceptions import InputError, check_keys, finite_array, spd_matrix, suggest
 from so3control.monitor import Tolerances
-from so3control.references import ConstantAttitude, EulerZYXProfile, Reference, SineTerm
+from so3control.references import EulerZYXProfile, Reference, attitude_from_table
 from so3control.sensors import Sensors
 from so3control.settings import Settings
 from so3control.simulator import run_budget, simulate
-from so3control.so3 import R_from_euler_zyx, R_from_quat_wxyz
 
 TOP_KEYS = {"name", "description", "plant", "initial", "reference", "disturbance", "controller", "simulation",
             "sensors", "actuators", "proof"}
@@ -93,40 +93,12 @@ SECTION_KEYS = {
     "sensors": {"type", "gyro_noise_std", "gyro_bias", "gyro_bias_walk", "attitude_noise_std_deg", "delay_periods",
                 "seed"},
 }
-ACTUATOR_KEYS = {
-    "ideal": {"type"},
-    "saturation": {"type", "tau_max"},
-    "quad_x": {"type", "arm_length", "thrust_coefficient", "drag_coefficient", "thrust_min", "thrust_max",
-               "motor_time_constant", "collective_thrust"},
-}
-REFERENCE_KEYS = {
-    "constant": {"type", "R", "quat_wxyz", "euler_zyx_deg", "project"},
-    "euler_zyx": {"type", "offset_deg", "rate_deg_s", "terms"},
-}
-TERM_KEYS = {"axis", "amplitude_deg", "frequency_hz", "phase_deg"}
-DISTURBANCE_KEYS = {
-    "constant": {"type", "value", "onset"},
-    "sinusoid": {"type", "amplitude", "frequency_hz", "phase_deg", "onset"},
-    "ramp": {"type", "slope", "onset", "duration"},
-    "impulse": {"type", "impulse", "onset", "width"},
-    "gust": {"type", "std", "cutoff_hz", "onset", "seed"},
-}
-# the keys a disturbance term cannot do without (a default of zero would be a silent no-op)
-DISTURBANCE_REQUIRED = {
-    "constant": ("value",),
-    "sinusoid": ("amplitude", "frequency_hz"),
-    "ramp": ("slope",),
-    "impulse": ("impulse",),
-    "gust": ("std",),
-}
-REQUIRED_HINTS = {
-    "value": "the torque [N·m], a number or 3 (x, y, z)",
-    "amplitude": "the amplitude [N·m], a number or 3 (x, y, z)",
-    "frequency_hz": "the frequency [Hz] > 0, a number or 3 (x, y, z)",
-    "slope": "the slope [N·m/s], a number or 3 (x, y, z)",
-    "impulse": "the impulse [N·m·s], a number or 3 (x, y, z)",
-    "std": "the standard deviation [N·m] per axis, a number or 3 (x, y, z)",
-}
+# each built-in component owns its table (``TYPE``, ``KEYS``, ``from_table``; ``_component.builtin_types``):
+# these are views of theirs, by type
+ACTUATOR_KEYS = {k: set(c.KEYS) for k, c in builtin_types(Actuator).items()}
+REFERENCE_KEYS = {k: set(c.KEYS) for k, c in builtin_types(Reference).items()}
+TERM_KEYS = set(EulerZYXProfile.TERM_KEYS)
+DISTURBANCE_KEYS = {k: set(c.KEYS) for k, c in builtin_types(dist.Disturbance).items()}
 SIMULATION_DEFAULTS = dict(integrator="rk4", dt=1e-4, duration=20.0, control="continuous",
                            control_rate_hz=None, log_interval=1e-3)
 # how the settings' arguments are spelled in a scenario file, for the messages
@@ -516,51 +488,14 @@ def _table(raw: dict, key: str) -> dict:
     return v
 
 
-def _attitude(where: str, sec: dict, default_identity: bool) -> np.ndarray:
-    given = [k for k in ("R", "quat_wxyz", "euler_zyx_deg") if k in sec]
-    if len(given) > 1:
-        raise InputError(f"`{where}` gives {' and '.join(given)}: give only one attitude")
-    if not given:
-        if default_identity:
-            return np.eye(3)
-        raise InputError(f"`{where}` needs an attitude: one of R, quat_wxyz, euler_zyx_deg")
-    key = given[0]
-    project = sec.get("project", False)
-    if not isinstance(project, bool):
-        raise InputError(f"`{where}.project` must be true or false, got {project!r}")
-    if key == "R":
-        return rotation_matrix(f"{where}.R", sec["R"], project=project)
-    if key == "quat_wxyz":
-        q = finite_array(f"{where}.quat_wxyz", sec[key], (4,))
-        if np.linalg.norm(q) == 0:
-            raise InputError(f"`{where}.quat_wxyz` is zero; give a unit quaternion (w, x, y, z)")
-        return R_from_quat_wxyz(q)
-    return R_from_euler_zyx(np.radians(finite_array(f"{where}.euler_zyx_deg", sec[key], (3,))))
+_attitude = attitude_from_table  # initial.R / quat_wxyz / euler_zyx_deg, as a reference's
 
 
 def _reference(sec: dict):
     kind = sec.get("type", "constant")
     if is_user_type(kind):
         return build_component(kind, sec, Reference, "reference")
-    if kind not in REFERENCE_KEYS:
-        raise InputError(f"unknown `reference.type` {kind!r}" + suggest(kind, REFERENCE_KEYS))
-    check_keys("reference.", sec, REFERENCE_KEYS[kind])
-    if kind == "constant":
-        return ConstantAttitude(_attitude("reference", sec, default_identity=True))
-    terms = []
-    for i, term in enumerate(sec.get("terms", [])):
-        check_keys(f"reference.terms[{i}].", term, TERM_KEYS)
-        for req in ("axis", "amplitude_deg", "frequency_hz"):
-            if req not in term:
-                raise InputError(f"`reference.terms[{i}]` needs `{req}`")
-        where = f"reference.terms[{i}]"
-        terms.append(SineTerm(term["axis"],
-                              np.radians(float(finite_array(f"{where}.amplitude_deg", term["amplitude_deg"], ()))),
-                              positive(f"{where}.frequency_hz", term["frequency_hz"]),
-                              np.radians(float(finite_array(f"{where}.phase_deg", term.get("phase_deg", 0.0), ())))))
-    return EulerZYXProfile(np.radians(finite_array("reference.offset_deg", sec.get("offset_deg", [0, 0, 0]), (3,))),
-                           np.radians(finite_array("reference.rate_deg_s", sec.get("rate_deg_s", [0, 0, 0]), (3,))),
-                           tuple(terms))
+    return builtin_component(None, sec, Reference, "reference", "constant")
 
 
 def parse_disturbances(items) -> tuple:
@@ -572,33 +507,10 @@ def parse_disturbances(items) -> tuple:
         if is_user_type(kind):
             out.append(build_component(kind, sec, dist.Disturbance, where))
             continue
-        if kind not in DISTURBANCE_KEYS:
-            raise InputError(f"`{where}.type` is {kind!r}" + suggest(kind, DISTURBANCE_KEYS))
-        check_keys(f"{where}.", sec, DISTURBANCE_KEYS[kind])
-        for req in DISTURBANCE_REQUIRED[kind]:
-            if req not in sec:
-                raise InputError(f"`{where}.{req}` is required with type = {kind!r}: {REQUIRED_HINTS[req]}")
-        for key in ("frequency_hz", "cutoff_hz"):
-            if key in sec:
-                f = finite_array(f"{where}.{key}", sec[key])
-                if np.any(f <= 0):
-                    raise InputError(f"`{where}.{key}` must be positive [Hz], got {sec[key]!r}")
-        onset = sec.get("onset", 0.0)
-        try:
-            if kind == "constant":
-                out.append(dist.Constant(sec["value"], onset))
-            elif kind == "ramp":
-                out.append(dist.Ramp(sec["slope"], onset, sec.get("duration", 1e300)))
-            elif kind == "impulse":
-                out.append(dist.Impulse(sec["impulse"], onset, sec.get("width", 0.01)))
-            elif kind == "gust":
-                out.append(dist.Gust(sec["std"], sec.get("cutoff_hz", 2.0), onset, sec.get("seed", 0)))
-            else:
-                out.append(dist.Sinusoid(sec["amplitude"], sec["frequency_hz"],
-                                         np.radians(finite_array(f"{where}.phase_deg", sec.get("phase_deg", 0.0))),
-                                         onset))
-        except InputError as e:
-            raise InputError(f"{where}: {e}") from None
+        if kind is None:
+            raise InputError(f"`{where}.type` is required: one of {', '.join(DISTURBANCE_KEYS)} "
+                             "(or a class of your own, 'module:Class' / 'file.py:Class')")
+        out.append(builtin_component(kind, sec, dist.Disturbance, where, "constant"))
     return tuple(out)
 
 
@@ -744,16 +656,7 @@ def _actuator(sec: dict):
     kind = sec.get("type", "ideal")
     if is_user_type(kind):
         return build_component(kind, sec, Actuator, "actuators")
-    if kind not in ACTUATOR_KEYS:
-        raise InputError(f"unknown `actuators.type` {kind!r}" + suggest(kind, ACTUATOR_KEYS))
-    check_keys("actuators.", sec, ACTUATOR_KEYS[kind])
-    if kind == "ideal":
-        return IdealActuator()
-    if kind == "saturation":
-        if "tau_max" not in sec:
-            raise InputError("`actuators.tau_max` [N·m] is required with type = 'saturation'")
-        return TorqueSaturation(sec["tau_max"])
-    return QuadXMixer(**{k: v for k, v in sec.items() if k != "type"})
+    return builtin_component(None, sec, Actuator, "actuators", "ideal")
 
 
 def loads(text: str, source: str = "<string>") -> Scenario:
