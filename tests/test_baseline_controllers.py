@@ -13,9 +13,10 @@ from tests.conftest import J_PAPER, RD_PRINTED
 
 BASELINES = [("continuous_smc", "levant"), ("geometric_pd", None), ("geometric_pid", None),
              ("px4_cascade", None), ("sliding_mode", "sign"), ("sliding_mode", "boundary_layer"),
-             ("super_twisting", None), ("indi", None), ("eso_geometric", None), ("ablation_estimator_pd", None),
-             ("ablation_sliding_only", None)]
-ESTIMATORS = {"continuous_smc", "super_twisting", "indi", "eso_geometric", "ablation_estimator_pd"}  # write d̄
+             ("super_twisting", None), ("indi", None), ("indi_rotor", None), ("eso_geometric", None),
+             ("ablation_estimator_pd", None), ("ablation_sliding_only", None)]
+ESTIMATORS = {"continuous_smc", "super_twisting", "indi", "indi_rotor", "eso_geometric",
+              "ablation_estimator_pd"}  # write d̄
 DT = 1e-4
 
 
@@ -203,6 +204,9 @@ def test_px4_recovers_from_a_half_turn_in_simulation():
     ("px4_cascade", "accel_scale", -5.0), ("sliding_mode", "K", 0.0), ("sliding_mode", "phi", -0.1),
     ("super_twisting", "k2", -1.0), ("super_twisting", "lam", "fast"),
     ("indi", "f_cut", 0.0), ("indi", "tau_act", -0.03), ("indi", "k_fb", 1.5), ("eso_geometric", "omega_o", -50.0),
+    ("indi_rotor", "rotor_inertia", -1e-5), ("indi_rotor", "arm_length", 0.0),
+    ("indi_rotor", "collective_thrust", 40.0),
+    ("indi_rotor", "thrust_max", 0.1), ("indi_rotor", "k_fb", -0.5),
     ("ablation_sliding_only", "xi", 1.5), ("ablation_sliding_only", "a", 10.0), ("ablation_estimator_pd", "L", 0.0),
 ])  # fmt: skip
 def test_invalid_gains_raise_an_input_error_naming_the_field(name, gain, value):

@@ -211,7 +211,7 @@ def test_the_inertia_normalisation_is_exact(name, quiet):
     assert np.allclose(a.Omega[early], b.Omega[early], atol=1e-7)
     assert np.allclose(c * a.tau[early], b.tau[early], rtol=1e-6, atol=1e-8 * c)
     assert abs(a.loop_metrics["peak_error_after_onset_deg"] - b.loop_metrics["peak_error_after_onset_deg"]) < 1e-3
-    if name in ("continuous_smc", "super_twisting", "indi", "eso_geometric", "ablation_estimator_pd"):
+    if name in ("continuous_smc", "super_twisting", "indi", "indi_rotor", "eso_geometric", "ablation_estimator_pd"):
         assert np.allclose(c * a.dhat[early], b.dhat[early], atol=1e-6 * c)
 
 

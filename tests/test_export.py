@@ -66,6 +66,10 @@ def _random_controller(cls, rng, k: int):
             gains[f.name] = rng.uniform(0.2, 1.0)
         elif f.name == "k_fb":  # INDI's actuator feedback, a blend in [0, 1]
             gains[f.name] = rng.uniform(0.0, 1.0)
+        elif f.name in ("thrust_min", "thrust_max", "collective_thrust"):  # a hover the rotors can hold
+            gains[f.name] = v * math.exp(rng.uniform(-0.1, 0.1))
+        elif f.name == "rotor_inertia":  # [kg·m²]: a rotor's, up to 10⁻⁴ (a 0.5 kg·m² one is 10⁴ times any)
+            gains[f.name] = 0.0 if rng.random() < 0.5 else rng.uniform(0.0, 1e-4)
         elif v == 0:  # k_aw, phi, rate feed-forward, ...: off half the time
             gains[f.name] = 0.0 if rng.random() < 0.5 else rng.uniform(0.0, 0.5)
         else:

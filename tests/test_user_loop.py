@@ -37,8 +37,9 @@ def plant_rk4(R, W, tau, dt, J):
 
 @pytest.mark.parametrize("make", [lambda: ContinuousSMC(J_PAPER, "levant"), lambda: GeometricPD(J_PAPER)]
                          + [lambda n=n: make_controller(n, J_PAPER) for n in
-                            ("indi", "eso_geometric", "ablation_estimator_pd", "ablation_sliding_only")],
-                         ids=["continuous_smc", "geometric_pd", "indi", "eso_geometric", "ablation_estimator_pd",
+                            ("indi", "indi_rotor", "eso_geometric", "ablation_estimator_pd", "ablation_sliding_only")],
+                         ids=["continuous_smc", "geometric_pd", "indi", "indi_rotor", "eso_geometric",
+                              "ablation_estimator_pd",
                               "ablation_sliding_only"])
 def test_user_loop_matches_the_simulators_sampled_mode(make):
     T, dt, n_ctrl = 2e-3, 5e-4, 250  # 500 Hz control, plant at 2 kHz, 0.5 s

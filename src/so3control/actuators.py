@@ -7,7 +7,13 @@
   demand cannot be met the collective thrust is kept and the torque is what the clipped rotors
   give), and each rotor's speed ω [rad/s] follows its command with a first-order lag
   (motor_time_constant [s]; 0 for none). Thrust f = k_f ω², drag torque q = k_m ω² (thrust and
-  drag coefficients). The applied torque is mixed back from the rotors' actual thrusts.
+  drag coefficients). The applied torque is mixed back from the rotors' actual thrusts, plus,
+  where the rotors have an inertia I_r about their axes (rotor_inertia [kg·m²], default 0: none),
+  the yaw reaction of their speed change, Σ s_i I_r dω_i/dt along z (s_i the rotor's yaw sign
+  below: a rotor the motor spins up pushes the body the way its drag does). With the first-order
+  lag dω_i/dt = (ω_cmd,i − ω_i)/τ_m, so I_r > 0 needs motor_time_constant > 0. The gyroscopic
+  torque of the rotors' angular momentum, Ω × Σ h_i, is not modelled (it is zero in a balanced
+  hover, Σ s_i ω_i = 0, and the actuator is not told Ω).
 
 Body axes of the mixer: x forward, y left, z up, thrust along +z. Rotors (PX4's quad-X order):
 1 front-right, 2 rear-left spinning counter-clockwise seen from above (reaction torque −z);
@@ -40,9 +46,10 @@ from so3control.exceptions import InputError, finite_array, positive
 # They are a tuple of PARAMS_SIZE floats, not an array: passed by value, the loop reads them as
 # loop invariants (an array might alias the ones it writes; measured: 18 % of the paper's loop).
 SATURATION, QUAD_X = 0.0, 1.0
-# packed parameters of QUAD_X after the kind: M (16), M⁻¹ (16), collective F, thrust_min, thrust_max, k_f, tau_m
-_M, _MINV, _F, _TMIN, _TMAX, _KF, _TAU = 1, 17, 33, 34, 35, 36, 37
-PARAMS_SIZE = 38
+# packed parameters of QUAD_X after the kind: M (16), M⁻¹ (16), collective F, thrust_min, thrust_max, k_f, tau_m,
+# rotor inertia I_r
+_M, _MINV, _F, _TMIN, _TMAX, _KF, _TAU, _IR = 1, 17, 33, 34, 35, 36, 37, 38
+PARAMS_SIZE = 39
 
 
 def _packed(values) -> tuple:
@@ -109,12 +116,26 @@ def builtin_rates(tau_cmd, x, dx, i, p):
 
 
 @jit
+def _rotor_reaction(p, tau_cmd, x, i):
+    """Yaw reaction [N·m] of the rotors' speed change: Σ s_i I_r dω_i/dt, s_i the sign of M's yaw row."""
+    f = _rotor_commands(p, tau_cmd)
+    r = 0.0
+    for k in range(4):
+        s = 1.0 if p[_M + 12 + k] > 0.0 else -1.0
+        r += s * (math.sqrt(f[k] / p[_KF]) - x[i + k]) / p[_TAU]
+    return p[_IR] * r
+
+
+@jit
 def quad_x_applied(tau_cmd, x, i, p):
     """Torque [N·m] the body receives for the command tau_cmd, with rotor speeds x[i:i+4] [rad/s]."""
     if p[_TAU] > 0.0:  # the rotors' actual speeds, whatever the command
         kf = p[_KF]
-        return _mix_torque(p, kf * x[i] * x[i], kf * x[i + 1] * x[i + 1], kf * x[i + 2] * x[i + 2],
-                           kf * x[i + 3] * x[i + 3])
+        tau = _mix_torque(p, kf * x[i] * x[i], kf * x[i + 1] * x[i + 1], kf * x[i + 2] * x[i + 2],
+                          kf * x[i + 3] * x[i + 3])
+        if p[_IR] > 0.0:  # the rotors' inertia: the yaw reaction of their speed change
+            return (tau[0], tau[1], tau[2] + _rotor_reaction(p, tau_cmd, x, i))
+        return tau
     f = _rotor_commands(p, tau_cmd)
     return _mix_torque(p, f[0], f[1], f[2], f[3])
 
@@ -185,7 +206,8 @@ class QuadXMixer(Actuator):
     """Quadrotor X mixer with rotor limits and first-order motor lag (see the module docstring).
 
     Defaults: a 1.5 kg, 0.17 m-arm quadrotor hovering (F = 14.7 N), k_f = 1.0e-5 N/(rad/s)²,
-    k_m = 1.6e-7 N·m/(rad/s)² (drag-to-thrust ratio 0.016 m), rotors 0.2-8 N each, 30 ms lag.
+    k_m = 1.6e-7 N·m/(rad/s)² (drag-to-thrust ratio 0.016 m), rotors 0.2-8 N each, 30 ms lag,
+    rotor inertia 0 (no yaw reaction of the rotors' speed change: every run before it existed).
     """
 
     arm_length: float = 0.17
@@ -195,13 +217,14 @@ class QuadXMixer(Actuator):
     thrust_max: float = 8.0
     motor_time_constant: float = 0.03
     collective_thrust: float = 14.7
+    rotor_inertia: float = 0.0  # [kg·m²] each rotor (propeller and motor bell) about its axis
     applied_law = builtin_applied
     rates_law = builtin_rates
 
     def __post_init__(self):
         for name in ("arm_length", "thrust_coefficient", "drag_coefficient", "thrust_max", "collective_thrust"):
             object.__setattr__(self, name, positive(f"actuators.{name}", getattr(self, name)))
-        for name in ("thrust_min", "motor_time_constant"):
+        for name in ("thrust_min", "motor_time_constant", "rotor_inertia"):
             v = float(finite_array(f"actuators.{name}", getattr(self, name), ()))
             if v < 0:
                 raise InputError(f"`actuators.{name}` must be ≥ 0, got {v:g}")
@@ -212,6 +235,9 @@ class QuadXMixer(Actuator):
         if not 4 * self.thrust_min < self.collective_thrust < 4 * self.thrust_max:
             raise InputError(f"`actuators.collective_thrust` = {self.collective_thrust:g} N must lie between "
                              f"4·thrust_min and 4·thrust_max ({4 * self.thrust_min:g}, {4 * self.thrust_max:g}) N")
+        if self.rotor_inertia > 0 and self.motor_time_constant == 0:
+            raise InputError(f"`actuators.rotor_inertia` = {self.rotor_inertia:g} kg·m² needs the rotors' speed "
+                             "change: set `actuators.motor_time_constant` > 0 [s], or rotor_inertia = 0")
 
     @property
     def state_size(self) -> int:
@@ -231,7 +257,7 @@ class QuadXMixer(Actuator):
         M = self.mixer_matrix
         return _packed(np.concatenate([[QUAD_X], M.ravel(), np.linalg.inv(M).ravel(),
                                [self.collective_thrust, self.thrust_min, self.thrust_max,
-                                self.thrust_coefficient, self.motor_time_constant]]))
+                                self.thrust_coefficient, self.motor_time_constant, self.rotor_inertia]]))
 
     def initial_state(self, tau0=(0.0, 0.0, 0.0)) -> np.ndarray:
         """Rotor speeds [rad/s] settled at the command (F, tau0)."""

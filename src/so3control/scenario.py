@@ -29,7 +29,8 @@ Sections and keys (SI units; angles in degrees only where the key says ``_deg``)
                   attitude_noise_std_deg, delay_periods, seed (sampled control only)
     [actuators]   type = "ideal" | "saturation" (tau_max [N·m]) | "quad_x" (arm_length [m],
                   thrust_coefficient, drag_coefficient, thrust_min, thrust_max [N],
-                  motor_time_constant [s], collective_thrust [N])
+                  motor_time_constant [s], collective_thrust [N], rotor_inertia [kg·m²]: the
+                  yaw reaction of the rotors' speed change, default 0)
     [proof]       tol_d [N·m], tol_s, tol_x1 [N·m·s], psi_floor: tolerances of the monitor of Theorem 1
                   (``monitor.Tolerances``; each by default a multiple of L·dt², ``monitor.default_tolerances``)
     [simulation]  integrator = "rk4"|"euler", dt [s], duration [s], control = "continuous"|"sampled",
@@ -96,7 +97,7 @@ ACTUATOR_KEYS = {
     "ideal": {"type"},
     "saturation": {"type", "tau_max"},
     "quad_x": {"type", "arm_length", "thrust_coefficient", "drag_coefficient", "thrust_min", "thrust_max",
-               "motor_time_constant", "collective_thrust"},
+               "motor_time_constant", "collective_thrust", "rotor_inertia"},
 }
 REFERENCE_KEYS = {
     "constant": {"type", "R", "quat_wxyz", "euler_zyx_deg", "project"},

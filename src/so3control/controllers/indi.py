@@ -53,7 +53,8 @@ Departures from the firmware: the rate and angular-acceleration feed-forward of 
 (``R_c Omega_d`` and its derivative; the firmware tracks attitude set-points only), the error on
 SO(3) (quaternion, not Euler angles), torque-level effectiveness J⁻¹ instead of the firmware's
 per-motor-command G1 and its yaw rotor-inertia term G2 (rotor-level effectiveness on the
-``quad_x`` mixer is not done), no clamp of the command (the actuator model saturates), the three
+``quad_x`` mixer is ``indi_rotor``, controllers/indi_rotor.py), no clamp of the command (the
+actuator model saturates), the three
 axes share one gain each (the firmware's defaults are equal on p, q, r).
 
 Preset ``crazyflie`` (controller_indi.h defaults): k_att = STABILIZATION_INDI_REF_ERR_P/Q/R = 5 1/s,
@@ -93,6 +94,16 @@ def butterworth2_rates(u, x, v, w):
 
 
 @jit
+def alpha_reference_t(R, Omega, R_d, Omega_d, dOmega_d, k_att, k_rate):
+    """alpha_ref [rad/s²]: attitude error → rate reference → angular-acceleration reference (table above)."""
+    R_c = _la.matTmul(R, R_d)
+    W_c = _la.matvec(R_c, Omega_d)
+    Omega_ref = _la.axpy(k_att, attitude_error_q_t(R, R_d), W_c)
+    ff = _la.sub(_la.matvec(R_c, dOmega_d), _la.cross(Omega, W_c))  # d/dt (R_c Omega_d)
+    return _la.axpy(k_rate, _la.sub(Omega_ref, Omega), ff)
+
+
+@jit
 def init_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, p, c):
     """The initial state into c (15 entries): the gyro filter at rest on the gyro (w_f = Omega), the
     rest zero (the firmware's reset)."""
@@ -109,11 +120,7 @@ def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, a
     u_act = _la.vec_at(c, 6)
     u_f, du_f = _la.vec_at(c, 9), _la.vec_at(c, 12)
 
-    R_c = _la.matTmul(R, R_d)
-    W_c = _la.matvec(R_c, Omega_d)
-    Omega_ref = _la.axpy(p.k_att, attitude_error_q_t(R, R_d), W_c)
-    ff = _la.sub(_la.matvec(R_c, dOmega_d), _la.cross(Omega, W_c))  # d/dt (R_c Omega_d)
-    alpha_ref = _la.axpy(p.k_rate, _la.sub(Omega_ref, Omega), ff)
+    alpha_ref = alpha_reference_t(R, Omega, R_d, Omega_d, dOmega_d, p.k_att, p.k_rate)
     tau = _la.add(u_f, _la.matvec(J, _la.sub(alpha_ref, a_f)))  # the increment
 
     dw, da = butterworth2_rates(Omega, w_f, a_f, w)
