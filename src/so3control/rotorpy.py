@@ -70,6 +70,9 @@ adapter adds, each a trap a user meets when writing this glue:
    ``state["rotor_speeds"]`` through the vehicle's allocation matrix ``f_to_TM``:
    τ = f_to_TM[1:4] · (k_η ω²), exactly the moment RotorPy's ``compute_body_wrench`` applies with
    the aerodynamics off (what the aerodynamics add is a disturbance the differentiator estimates).
+   The rotor-level INDI (``indi_rotor``) is given the vehicle's mixer (``vehicle_mixer_gains``) and
+   rebuilds the rotor speeds from that torque at the hover thrust (exact in the three torque
+   directions).
    With ``lead=True`` (default) a law that gives dτ/dt (the paper's) commands τ + τ_m dτ/dt, the
    inverse of the first-order lag to first order, so the applied torque follows the law's τ: on
    the Crazyflie's circle the attitude RMS drops from 2.8° (bounded, applied torque fed back, no
@@ -117,6 +120,26 @@ def applied_torque(rotor_speeds, f_to_TM, k_eta) -> np.ndarray:
     allocation of the rotor thrusts k_η ω² [N], without aerodynamic moments."""
     w = np.asarray(rotor_speeds, dtype=float)
     return f_to_TM[1:4] @ (k_eta * w * w)
+
+
+def vehicle_mixer_gains(controller, quad_params, J, J_ref=None) -> dict[str, float]:
+    """A law with a mixer model (``mixer_gains``: the rotor-level INDI) gets the vehicle's: arm length
+    (the rotors' mean distance from the centre; RotorPy's quadrotors are X-shaped), k_η, k_m, the hover
+    thrust m g as the collective, the rotor-speed limits as thrust limits, no rotor inertia (RotorPy's
+    rotors have none). Other laws: none."""
+    from so3control.controllers import controller_class
+
+    make = getattr(controller_class(controller), "mixer_gains", None)
+    if make is None:
+        return {}
+    if int(quad_params.get("num_rotors", 4)) != 4:
+        raise InputError(f"controller {controller!r} models a quadrotor X mixer; the vehicle has "
+                         f"{quad_params['num_rotors']} rotors")
+    arm = float(np.mean([np.hypot(r[0], r[1]) for r in quad_params["rotor_pos"].values()]))
+    k = float(quad_params["k_eta"])
+    return make(J, arm_length=arm, thrust_coefficient=k, drag_coefficient=float(quad_params["k_m"]),
+                collective_thrust=float(quad_params["mass"]) * G, thrust_min=k * quad_params["rotor_speed_min"] ** 2,
+                thrust_max=k * quad_params["rotor_speed_max"] ** 2, J_ref=J_ref)
 
 
 @jit
@@ -300,7 +323,8 @@ class SO3AttitudeControl(SE3Control):
         self.rates = rates
         self.applied = bool(applied)
         self.lead = bool(lead)
-        self.attitude = make_controller(controller, self.inertia, preset, J_ref=J_ref, **dict(gains or {}))
+        gains = {**vehicle_mixer_gains(controller, quad_params, self.inertia, J_ref), **dict(gains or {})}
+        self.attitude = make_controller(controller, self.inertia, preset, J_ref=J_ref, **gains)
         self.difference = FilteredDifference(filter_tau if filter_tau == 0 else positive("filter_tau", filter_tau))
         self.reset()
 
