@@ -97,7 +97,7 @@ def test_standard_suite_covers_the_issue():
     assert "standard" in builtin_suites()
     s = load_suite("standard")
     assert {c.type for c in s.controllers} == {"continuous_smc", "geometric_pd", "geometric_pid", "px4_cascade",
-                                               "sliding_mode", "super_twisting", "indi", "eso_geometric",
+                                               "sliding_mode", "super_twisting", "indi", "indi_rotor", "eso_geometric",
                                                "ablation_estimator_pd", "ablation_sliding_only"}
     names = {x.label for x in s.scenarios}
     assert names == {"paper", "step_torque", "gusts_noise", "tracking", "large_angle", "saturation_mismatch",

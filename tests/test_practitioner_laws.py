@@ -112,6 +112,36 @@ def test_eso_estimate_error_decays_at_its_bandwidth(omega_o):
     assert np.max(np.abs(res.dhat[~after])) < 1e-9  # no disturbance, exact model: nothing estimated
 
 
+@pytest.mark.parametrize("scenario", ["saturation_mismatch", "paper_flight"])
+def test_eso_fed_the_applied_torque_holds_where_fed_its_command_it_tumbles(scenario):
+    """Fed its own command, the observer reads the actuators' shortfall (a ±0.1 N·m clip; rotor limits
+    and 30 ms motor lag) as disturbance and the cancellation winds up; fed the torque the actuators
+    deliver (preset lee2010_gao_applied) it holds the attitude (measured: 0.073° and 0.145° final)."""
+    from so3control import scenario as sc
+
+    with pytest.warns(Warning):  # (35): its nearest rotation
+        base = sc.load(scenario)
+    final = {}
+    for preset in ("lee2010_gao", "lee2010_gao_applied"):
+        s = base.with_overrides({"controller.type": "eso_geometric", "controller.preset": preset})
+        final[preset] = s.run().loop_metrics["final_error_deg"]
+    assert final["lee2010_gao_applied"] < 0.5
+    assert final["lee2010_gao"] > 10.0
+
+
+def test_eso_applied_torque_off_is_the_observer_fed_its_command():
+    """k_fb = 0 (the default): the torque state is not advanced and the applied torque is not read."""
+    rng = np.random.default_rng(8)
+    ctrl = make_controller("eso_geometric", J_PAPER)
+    for _ in range(20):
+        inputs = random_inputs(rng)
+        c = rng.normal(size=9)
+        tau_a, dc_a, _ = call(ctrl, inputs, rng.normal(size=3), c.copy())
+        tau_b, dc_b, _ = call(ctrl, inputs, (0.0, 0.0, 0.0), c.copy())
+        assert np.array_equal(tau_a, tau_b) and np.array_equal(dc_a, dc_b)
+        assert np.array_equal(dc_a[6:9], np.zeros(3))
+
+
 # -- the ablation: the two halves of the paper's law -------------------------------------------------
 
 
@@ -182,3 +212,161 @@ def test_rejoined_halves_are_the_papers_law_in_closed_loop():
 def test_the_ablations_reuse_the_papers_functions():
     assert ablation_sliding_only.sliding_rate_t is continuous_smc.sliding_rate_t
     assert ablation_estimator_pd.estimator_t is continuous_smc.estimator_t
+
+
+# -- rotor-level INDI on the quad_x mixer --------------------------------------------------------
+
+
+def indi_rotor_step_run(d0, axis, tau_model=None, t0=0.05, duration=1.0, dt=1e-4):
+    """``indi_step_run`` for the rotor-level law: the body's quad_x rotors (an independent numpy
+    mixer, its rotor speeds lagging their command with the law's time constant) hold the identity;
+    d = d0 e_axis from t0. Returns t, the residual r on that axis, the gains and ω_f."""
+    from so3control import QuadXMixer
+
+    g = make_controller("indi_rotor", J_PAPER).gains
+    ctrl = make_controller("indi_rotor", J_PAPER, tau_act=tau_model or g.tau_act)
+    mix = QuadXMixer(motor_time_constant=g.tau_act)
+    M, kf, F = mix.mixer_matrix, mix.thrust_coefficient, mix.collective_thrust
+    Minv = np.linalg.inv(M)
+
+    def rotors(tau):
+        return np.sqrt(np.clip(Minv @ np.r_[F, tau], mix.thrust_min, mix.thrust_max) / kf)
+
+    w = rotors(np.zeros(3))
+    Jinv = np.linalg.inv(J_PAPER)
+    R, W, y = np.eye(3), np.zeros(3), np.zeros(3)
+    ctrl.reset(0.0, R, W, R_d=np.eye(3))
+    n = round(duration / dt)
+    t, r = np.zeros(n), np.zeros(n)
+    for k in range(n):
+        tk = k * dt
+        d = np.zeros(3)
+        if tk >= t0:
+            d[axis] = d0
+        tau = ctrl.update(tk, R, W, dt, R_d=np.eye(3))
+        tau_a = M[1:] @ (kf * w * w)
+        t[k], r[k] = tk, d[axis] + tau_a[axis] - y[axis]
+        y = y + dt / g.tau_act * (tau + ctrl.dhat - y)  # A(J alpha_ref), the lag linearised
+        W_next = W + dt * Jinv @ (tau_a + d - np.cross(W, J_PAPER @ W))
+        w = w + dt / g.tau_act * (rotors(tau) - w)
+        R, W = R @ so3.exp(dt * W), W_next
+    return t, r, g, ctrl.params.omega_f
+
+
+@pytest.mark.parametrize("axis, d0", [(0, 0.05), (2, 0.02)])
+def test_indi_rotor_cancels_a_torque_step_within_one_motor_time_constant_and_the_filter_delay(axis, d0):
+    """The torque-level law's fact on the rotors: ∫ r dt = d (tau_act + √2/ω_f), r → 0. Exact for a
+    linear actuator; the rotors' thrust is k_f ω², so d stays small beside the hover thrust
+    (measured: within 0.05 % on roll, 0.4 % on yaw, whose weak drag needs 6× larger rotor changes)."""
+    t, r, g, w = indi_rotor_step_run(d0, axis)
+    delay = g.tau_act + math.sqrt(2) / w
+    after = t >= 0.05
+    assert np.sum(r[after]) * 1e-4 == pytest.approx(d0 * delay, rel=0.01)
+    assert abs(r[t >= 0.05 + 5 * delay]).max() < 0.01 * d0
+    assert r[after][0] == pytest.approx(d0, rel=1e-9)
+
+
+def test_indi_rotor_with_a_wrong_motor_model_no_longer_has_that_delay():
+    g = make_controller("indi_rotor", J_PAPER).gains
+    t, r, _, w = indi_rotor_step_run(0.05, 0, tau_model=3 * g.tau_act)
+    delay = g.tau_act + math.sqrt(2) / w
+    assert abs(np.sum(r[t >= 0.05]) * 1e-4 / (0.05 * delay) - 1.0) > 0.1
+
+
+def rotor_law_inputs(rng, ctrl):
+    """Random filtered rotor speeds near hover, their rate, model rotors and a torque increment."""
+    from so3control.controllers import indi_rotor
+
+    W0 = np.array(indi_rotor.rotor_speeds_t(ctrl.params, (0.0, 0.0, 0.0)))
+    return (tuple(W0 * rng.uniform(0.7, 1.3, 4)), tuple(rng.normal(0, 200, 4)), tuple(W0 * rng.uniform(0.7, 1.3, 4)),
+            tuple(rng.normal(0, 0.3, 3)))
+
+
+@pytest.mark.parametrize("I_r", [0.0, 3e-5])
+def test_indi_rotor_increment_solves_the_linearised_rotor_equations(I_r):
+    """Δ solves [2 k_f W_fᵀ; G1 + G2/tau_act] Δ = [F − k_f |W_f|²; b − G2 ((W_f − ω_a)/tau_act − dW_f)],
+    with G1 the finite-difference Jacobian of the torque of four rotors k_f ω² through the mixer and
+    G2 = e_z I_r sᵀ (s: the yaw row's signs), solved here by numpy; the torque change is G1 Δ."""
+    from so3control import QuadXMixer
+    from so3control.controllers import indi_rotor
+
+    ctrl = make_controller("indi_rotor", J_PAPER, rotor_inertia=I_r)
+    mix = QuadXMixer()
+    M, kf, F, ta = mix.mixer_matrix, mix.thrust_coefficient, mix.collective_thrust, ctrl.gains.tau_act
+    s = np.sign(M[3])
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        W_f, dW_f, W_a, b = rotor_law_inputs(rng, ctrl)
+        Wf = np.array(W_f)
+        G1 = np.zeros((3, 4))
+        for i in range(4):
+            e = np.zeros(4)
+            e[i] = 1e-3 * Wf[i]
+            G1[:, i] = (M[1:] @ (kf * (Wf + e) ** 2) - M[1:] @ (kf * (Wf - e) ** 2)) / (2 * e[i])
+        G2 = np.outer([0.0, 0.0, 1.0], I_r * s)
+        A = np.vstack([2 * kf * Wf, G1 + G2 / ta])
+        rhs = np.r_[F - kf * Wf @ Wf, np.array(b) - G2 @ ((Wf - np.array(W_a)) / ta - np.array(dW_f))]
+        delta, G1D = indi_rotor.rotor_increment_t(ctrl.params, W_f, dW_f, W_a, b)
+        assert np.allclose(delta, np.linalg.solve(A, rhs), rtol=1e-9, atol=1e-9)
+        assert np.allclose(G1D, G1 @ np.array(delta), rtol=1e-9, atol=1e-12)
+        if I_r == 0.0:  # no rotor inertia: the G2 terms vanish and G1 Δ is the torque increment b itself
+            assert np.array_equal(G1D, b)
+
+
+def test_indi_rotor_without_rotor_inertia_is_the_increment_on_the_rotors_torque():
+    """With I_r = 0 the G2 term changes nothing: tau = τ(W_f) + J (alpha_ref − a_f), every state."""
+    from so3control.controllers import indi, indi_rotor
+
+    ctrl = make_controller("indi_rotor", J_PAPER)
+    p = ctrl.params
+    rng = np.random.default_rng(6)
+    for _ in range(30):
+        R, Omega, R_d, W, dW, ddW = random_inputs(rng)
+        W_f, dW_f, W_a, _ = rotor_law_inputs(rng, ctrl)
+        c = np.concatenate([rng.normal(size=9), W_f, dW_f])
+        c[6:9] = indi_rotor.rotor_torque_t(p, W_a)
+        tau, _, _ = call(ctrl, (R, Omega, R_d, W, dW, ddW), (0.0, 0.0, 0.0), c)
+        alpha_ref = np.array(indi.alpha_reference_t(R, Omega, R_d, W, dW, p.k_att, p.k_rate))
+        expected = np.array(indi_rotor.rotor_torque_t(p, W_f)) + J_PAPER @ (alpha_ref - c[3:6])
+        assert np.allclose(tau, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_rotor_inertia_gives_the_body_the_yaw_momentum_the_rotors_lose():
+    """Yaw of the body and its rotors: J_z ΔΩ_z = ∫ (drag yaw torque) dt + I_r Σ s_i Δω_i, the rotors'
+    spin momentum −s_i I_r ω_i exchanged with the body (a yaw step, roll and pitch at rest)."""
+    from so3control import QuadXMixer
+
+    I_r = 5e-5
+    act = QuadXMixer(motor_time_constant=0.03, rotor_inertia=I_r)
+    res = simulate(make_controller("indi_rotor", J_PAPER), ConstantAttitude(so3.exp([0.0, 0.0, 0.02])), None,
+                   J=J_PAPER, dt=1e-4, duration=0.4, actuator=act, log_interval=1e-4)
+    w = np.column_stack([res.column(f"rotor_{i}") for i in range(1, 5)])
+    M = act.mixer_matrix
+    drag = (w * w * act.thrust_coefficient) @ M[3]
+    s = np.sign(M[3])
+    dt = np.diff(res.t)
+    integral = np.sum(0.5 * (drag[1:] + drag[:-1]) * dt)
+    lhs = J_PAPER[2, 2] * (res.Omega[-1, 2] - res.Omega[0, 2])
+    exchange = I_r * s @ (w[-1] - w[0])
+    assert abs(exchange) > 0.05 * abs(lhs)  # the reaction matters in this manoeuvre
+    assert lhs == pytest.approx(integral + exchange, rel=1e-4)
+
+
+def yaw_tracking_rms(I_r_plant, I_r_model):
+    from so3control import EulerZYXProfile, QuadXMixer, SineTerm
+
+    act = QuadXMixer(motor_time_constant=0.03, rotor_inertia=I_r_plant)
+    ref = EulerZYXProfile([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], (SineTerm("yaw", 0.02, 1.0),))
+    ctrl = make_controller("indi_rotor", J_PAPER, rotor_inertia=I_r_model, tau_act=0.03)
+    res = simulate(ctrl, ref, None, J=J_PAPER, dt=1e-4, duration=4.0, actuator=act, control="sampled",
+                   control_rate=500)
+    assert res.success
+    return res.loop_metrics["rms_error_deg"]
+
+
+def test_the_g2_term_tracks_a_yaw_manoeuvre_better_where_the_rotors_have_inertia():
+    """A yaw sine of 1.1° at 1 Hz, 500 Hz sampling, 30 ms motors (the model exact): with I_r = 5e-5
+    kg·m² the reaction's effectiveness I_r/τ_m is 3× the drag's 2 k_m ω, and the law that knows it
+    (G2) tracks with a smaller RMS error (measured: 0.0503° against 0.0590°)."""
+    with_g2, without = yaw_tracking_rms(5e-5, 5e-5), yaw_tracking_rms(5e-5, 0.0)
+    assert with_g2 < 0.92 * without

@@ -195,13 +195,30 @@ def test_the_aerodynamics_switch_follows_the_vehicle_and_a_mismatch_is_refused()
 
 
 @pytest.mark.parametrize("controller", [{"type": "indi", "preset": "crazyflie_feedback"},
+                                        {"type": "indi_rotor", "preset": "crazyflie_feedback"},
+                                        {"type": "eso_geometric", "preset": "lee2010_gao_applied"},
                                         {"type": "eso_geometric", "gains": {"omega_o": 10.0}}])
 def test_the_practitioners_laws_fly_on_rotorpy(controller):
-    """INDI, told the torque of the rotor speeds RotorPy reports, and the ESO law (at a bandwidth
-    the Crazyflie's motors allow: at its default 50 rad/s it diverges here) fly RotorPy's circle."""
+    """INDI torque- and rotor-level, told the torque of the rotor speeds RotorPy reports (the
+    rotor-level law given the vehicle's mixer), and the ESO law fed that torque at its default
+    ω_o = 50 rad/s, or fed its command at a bandwidth the Crazyflie's 72 ms motors allow (at 50 rad/s
+    it diverges here), fly RotorPy's circle."""
     fl = F.from_dict({"vehicle": {"name": "crazyflie"}, "trajectory": {"type": "circle"},
                       "controller": [{**controller, "label": controller["type"]}],
                       "simulation": {"duration": 2.0, "startup": 1.0}})
     res = F.fly(fl)
     assert res.success
     assert res.metrics["attitude_rms_deg"] < 0.5 and res.metrics["position_rms_mm"] < 5.0
+
+
+def test_the_rotor_level_indi_gets_the_vehicles_mixer():
+    """Arm, k_η, k_m, m g and the rotor-speed limits of RotorPy's Crazyflie, the torque rows divided
+    by α = tr J / tr J_ref (the law's mixer is of the body J_ref)."""
+    qp = quad_params("crazyflie")
+    ctrl = SO3AttitudeControl(qp, "indi_rotor").attitude
+    g, a = ctrl.gains, ctrl.alpha
+    assert g.arm_length * a == pytest.approx(np.hypot(*qp["rotor_pos"]["r1"][:2]), rel=1e-12)
+    assert g.drag_coefficient * a == pytest.approx(qp["k_m"], rel=1e-12) and g.thrust_coefficient == qp["k_eta"]
+    assert g.collective_thrust == pytest.approx(qp["mass"] * 9.81, rel=1e-12)
+    assert g.thrust_max == pytest.approx(qp["k_eta"] * qp["rotor_speed_max"] ** 2, rel=1e-12)
+    assert SO3AttitudeControl(qp, "indi_rotor", gains={"arm_length": 0.3}).attitude.gains.arm_length == 0.3

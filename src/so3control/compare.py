@@ -413,4 +413,13 @@ def _report(suite: Suite, rows: list[dict], elapsed: float, tuned=None) -> str:
     if "indi" in types:
         lines.append("- INDI is fed only the gyro and its own first-order actuator model (time constant `tau_act`); "
                      "its d̄ is what its increment cancels, the Butterworth-filtered disturbance.")
+    if "indi_rotor" in types:
+        lines.append("- The rotor-level INDI (`indi_rotor`) solves the increment for the four rotor speeds of its "
+                     "quad_x mixer model (the `quad_x` defaults, clipped at their rotor limits), so on scenarios with "
+                     "other actuators it still believes in those rotors; `crazyflie_feedback` reads the rotor speeds "
+                     "from the torque the actuators deliver.")
+    if "eso_geometric" in types:
+        lines.append("- The ESO (`eso_geometric`) is fed its own command by default; `lee2010_gao_applied` feeds it "
+                     "the torque the actuators deliver (ADRC's anti-windup), so it does not read a saturation or a "
+                     "motor lag as disturbance.")
     return "\n".join(lines) + "\n"
