@@ -25,7 +25,7 @@ for preset in ("paper", "levant"):
     print(f"{preset:7s} settling {lm['settling_time']:.3g} s, peak error after the onset "
           f"{lm['peak_error_after_onset_deg']:.3g}°")
 
-fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+fig, ax = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
 plotting.plot_overlay(runs, ax=ax[0], title="attitude error angle: printed gains against Levant's")
-plotting.plot_paper_figure(runs["levant"], 4, ax=ax[1], title="levant")
+plotting.plot_paper_figure(runs["levant"], 4, ax=ax[1:], title="levant")  # Fig. 4: one panel per axis
 plt.tight_layout()

@@ -246,8 +246,23 @@ def _run_pieces(suite: Suite, order: list[int], start: int, stop: int) -> list[t
     return out
 
 
-def run_suite(suite: Suite, out_dir, progress=True, tuned=None, workers: int | None = None) -> list[dict]:
-    """Run every controller × scenario; write results.csv, report.md and plots into out_dir.
+class Comparison(list):
+    """What ``run_suite`` returns: the rows of results.csv (a list of dicts, one per run) and ``out``,
+    the results directory; in a notebook it shows the figures of the directory's report page."""
+
+    def __init__(self, rows, out):
+        super().__init__(rows)
+        self.out = Path(out)
+
+    def _repr_html_(self) -> str:
+        from so3control.html import directory_html
+
+        return directory_html(self.out)
+
+
+def run_suite(suite: Suite, out_dir, progress=True, tuned=None, workers: int | None = None) -> Comparison:
+    """Run every controller × scenario; write results.csv, report.md and plots into out_dir; return
+    the rows (``Comparison``).
 
     workers: processes (default: every core). The runs are grouped by the compiled loop they need
     and each group goes to one worker, so on an empty compile cache the groups compile side by side
@@ -307,7 +322,7 @@ def run_suite(suite: Suite, out_dir, progress=True, tuned=None, workers: int | N
 
     output.add([html.build(output.out)])
     output.done()
-    return rows
+    return Comparison(rows, output.out)
 
 
 def _write_logs(path: Path, by_scenario: dict) -> None:
@@ -346,6 +361,34 @@ def _fmt(v) -> str:
     return f"{v:.3g}" if 1e-3 <= abs(v) < 1e5 else f"{v:.2e}"
 
 
+def _own_controller(scen: sc.Scenario) -> str:
+    """The controller a scenario file sets itself (type, preset, gains), as the report names it; ""
+    when it sets none (the suite's controller replaces it either way)."""
+    own = scen.raw.get("controller", {})
+    if not any(k in own for k in ("type", "preset", "gains")):
+        return ""
+    words = [f"`{own.get('type', 'continuous_smc')}`"]
+    if "preset" in own:
+        words.append(f"preset `{own['preset']}`")
+    if own.get("gains"):
+        words.append("gains " + ", ".join(f"{k} = {v:g}" for k, v in own["gains"].items()))
+    return ", ".join(words)
+
+
+def gains_used(c: ControllerSpec) -> str:
+    """What a suite's controller runs with: its type and preset, every gain's value (the preset's,
+    then the suite's or the tuning's overrides, marked), and the source of the preset's values."""
+    cls = controller_class(c.type)
+    preset = c.preset or cls.DEFAULT_PRESET
+    values = {**cls.PRESETS.get(preset, {}), **c.gains}
+    shown = ", ".join(f"{k} = {v:g}" + (" (set here)" if k in c.gains else "") if isinstance(v, (int, float))
+                      else f"{k} = {v!r}" for k, v in values.items())
+    source = cls.GAINS_SOURCE
+    if isinstance(source, dict):  # a source per preset
+        source = source.get(preset, "")
+    return f"`{c.type}`, preset `{preset}`" + (f": {shown}" if shown else "") + (f" — {source}" if source else "")
+
+
 def _report(suite: Suite, rows: list[dict], elapsed: float, tuned=None) -> str:
     lines = [f"# Comparison suite `{suite.name}`", "", " ".join(suite.description.split()), "",
              f"{len(rows)} runs in {elapsed:.1f} s. Every metric is better when smaller; the best value of each "
@@ -358,6 +401,11 @@ def _report(suite: Suite, rows: list[dict], elapsed: float, tuned=None) -> str:
         mode = (f"sampled at {scen.control_rate:g} Hz" if scen.control == "sampled" else "continuous-time control")
         lines += ["", f"## {s.label}", "", " ".join(scen.description.split()),
                   f"({scen.integrator}, dt = {scen.dt:g} s, {scen.duration:g} s, {mode})", ""]
+        own = _own_controller(scen)
+        if own:
+            lines += [f"Here each row runs the controller and gains its label names (listed under “How the gains "
+                      f"were chosen”), not the scenario file's own controller ({own}), which applies only when the "
+                      "scenario runs alone.", ""]
         cols = [m[0] for m in METRICS]
         best = {}
         for col in cols:
@@ -384,15 +432,14 @@ def _report(suite: Suite, rows: list[dict], elapsed: float, tuned=None) -> str:
     lines += ["Where a scenario named `paper` is in the suite, its settling times are:", ""]
     ref = [r for r in rows if r["scenario"] == "paper"]
     if ref:
-        base = next((r["settling_time"] for r in ref if r["controller"].startswith("paper")), ref[0]["settling_time"])
+        first = next((r for r in ref if r["controller"].startswith("paper")), ref[0])
+        base = first["settling_time"]
         for r in ref:
             ratio = r["settling_time"] / base if base else math.nan
-            lines.append(f"- {r['controller']}: {_fmt(r['settling_time'])} s ({_fmt(ratio)} × the paper's controller)")
-    lines += ["", "Sources of the defaults:", ""]
+            lines.append(f"- {r['controller']}: {_fmt(r['settling_time'])} s ({_fmt(ratio)} × {first['controller']})")
+    lines += ["", "The gains each row uses, and where they come from:", ""]
     for c in suite.controllers:
-        cls = controller_class(c.type)
-        extra = f"; here with {', '.join(f'{k} = {v:g}' for k, v in c.gains.items())}" if c.gains else ""
-        lines.append(f"- {c.label} (`{c.type}`, preset `{c.preset or cls.DEFAULT_PRESET}`): {cls.GAINS_SOURCE}{extra}.")
+        lines.append(f"- {c.label}: {gains_used(c)}.")
     lines += ["", "Notes:", "",
               "- The paper's controller integrates its torque; under actuator limits it is fed the torque "
               "actually applied, so its differentiator estimates the disturbance, not the actuator's shortfall. "

@@ -576,6 +576,11 @@ class FlightResult:
     def t(self) -> np.ndarray:
         return self.column("t")
 
+    def _repr_html_(self) -> str:
+        from so3control.html import flight_html  # in a notebook: the figures of the fly report page
+
+        return flight_html(self)
+
     def to_parquet(self, path) -> Path:
         import pyarrow as pa
         import pyarrow.parquet as pq

@@ -57,13 +57,51 @@ def plot_components(result, quantity: str, ax=None, label: str | None = None, un
 
 
 def plot_paper_figure(result, figure: int, ax=None, title: str = ""):
-    """The paper's Fig. ``figure`` (1: e_R, 2: tau, 3: dtau/dt, 4: d̄ against d) of a run. Returns the axes."""
+    """The paper's Fig. ``figure`` (1: e_R, 2: tau, 3: dtau/dt, 4: d̄ against d) of a run. Returns the
+    axes. Fig. 4 is drawn one panel per axis (``plot_dhat``): with ``ax=None`` or three axes it
+    gets its own three; a single ``ax`` holds all six curves in one panel, where the paper's equal
+    d on every axis draws them on top of each other."""
     name = list(PAPER_FIGURES)[figure - 1]
     quantity, label, unit, caption = PAPER_FIGURES[name]
+    if quantity == "dhat" and (ax is None or np.ndim(ax) == 1):
+        return plot_dhat(result, ax, title=title)
     ax = plot_components(result, quantity, ax, label, unit, dotted="d" if quantity == "dhat" else None,
                          dotted_label="$d$")
     ax.set_title(f"{caption}{' - ' + title if title else ''}", fontsize=10)
     return ax
+
+
+DHAT_FROM = 12.0  # [s] the RMS of d̄ − d written on Fig. 4 is over t ≥ this (claim 4's window, reproduce)
+
+
+def plot_dhat(result, axes=None, title: str = ""):
+    """Fig. 4 one axis at a time: d̄_i (solid, in the axis' colour) on top of d_i (wide grey, dotted)
+    against t [s], x, y, z in three panels sharing t, each with RMS(d̄_i − d_i) over t ≥ 12 s (or the
+    last third of a shorter run) written in its corner. The paper's d is the same on every axis, so
+    in a single panel the six curves would draw as one. ``axes``: three axes (None: a new figure).
+    Returns the three axes."""
+    if axes is None:
+        import matplotlib.pyplot as plt
+
+        axes = plt.subplots(3, 1, figsize=(7, 6.4), sharex=True)[1]
+    t = result.t
+    start = DHAT_FROM if t[-1] > DHAT_FROM else t[0] + 2.0 * (t[-1] - t[0]) / 3.0
+    late = t >= start
+    for i, ax in enumerate(axes):
+        d, dhat = result.d[:, i], result.dhat[:, i]
+        ax.plot(t, d, color="0.55", lw=2.6, ls=":", label=f"$d_{AXIS_LABELS[i]}$ applied")
+        ax.plot(t, dhat, color=COLORS[i], lw=1.0, label=rf"$\bar d_{AXIS_LABELS[i]}$ estimate")
+        err = float(np.sqrt(np.mean((dhat[late] - d[late]) ** 2))) if late.any() else float("nan")
+        ax.text(0.01, 0.04, rf"RMS($\bar d_{AXIS_LABELS[i]} - d_{AXIS_LABELS[i]}$), t ≥ {start:.3g} s: {err:.2g} N·m",
+                transform=ax.transAxes, fontsize=7.5, ha="left", va="bottom",
+                bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.8", alpha=0.9))
+        ax.set_ylabel(f"{AXIS_LABELS[i]} [N·m]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)  # beside the axes: it covers no curve
+    axes[-1].set_xlabel("t [s]")
+    axes[0].set_title(f"{PAPER_FIGURES['fig4_dhat.png'][3]}, one panel per axis{' - ' + title if title else ''}",
+                      fontsize=10)
+    return axes
 
 
 def plot_error_angle(result, ax=None, title: str = "", label: str | None = None):
@@ -80,7 +118,8 @@ def plot_error_angle(result, ax=None, title: str = "", label: str | None = None)
 def plot_overlay(results: dict, quantity: str = "error_angle_deg", ax=None, ylabel: str = "error [deg]",
                  log: bool = True, title: str = ""):
     """One curve per labelled result of a scalar quantity (an attribute of SimulationResult; the norm
-    of a vector one). Returns the axes."""
+    of a vector one). The legend stands beside the axes, on the right, where it covers no curve
+    (leave room for it in a grid of your own). Returns the axes."""
     ax = _axes(ax)
     for label, r in results.items():
         y = getattr(r, quantity)
@@ -91,7 +130,8 @@ def plot_overlay(results: dict, quantity: str = "error_angle_deg", ax=None, ylab
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    # beside the axes: inside, a suite's dozen curves leave no corner free ("best" still covers some)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
     return ax
 
 
@@ -147,7 +187,7 @@ def plot_proof(result, ax=None, title: str = ""):
 def _save(ax, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
-    fig = ax.figure
+    fig = (ax if np.ndim(ax) == 0 else np.ravel(ax)[0]).figure
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -179,5 +219,5 @@ def overlay(results: dict, out_path, quantity: str = "error_angle_deg", ylabel: 
     """Write ``plot_overlay`` as a PNG file."""
     import matplotlib.pyplot as plt
 
-    ax = plt.subplots(figsize=(7, 3.8))[1]
+    ax = plt.subplots(figsize=(9, 3.8))[1]  # 7 wide for the axes, the rest for the legend beside them
     return _save(plot_overlay(results, quantity, ax, ylabel, log, title), Path(out_path))

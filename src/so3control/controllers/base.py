@@ -117,7 +117,7 @@ class Controller:
     Params: ClassVar[type]  # named tuple (J, Jinv, *gains, *DERIVED), made for each subclass
     PRESETS: ClassVar[dict[str, dict[str, float]]] = {}
     DEFAULT_PRESET: ClassVar[str] = "default"
-    GAINS_SOURCE: ClassVar[str] = ""  # one line: where the default gains come from
+    GAINS_SOURCE: ClassVar[str | dict[str, str]] = ""  # one line: where the default gains come from (or preset → line)
     monitor_law: ClassVar[object] = _monitor.no_monitor  # compiled in-loop check (``monitor``)
     MONITOR: ClassVar[tuple[str, ...]] = ()  # names of the monitor's results (loop_metrics keys)
 

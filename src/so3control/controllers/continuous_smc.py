@@ -209,8 +209,9 @@ class ContinuousSMC(Controller):
     DERIVED = ("ab", "kaL", "kbL", "kcL")
     PRESETS = {"paper": _PAPER, "levant": {**_PAPER, "k_a": 2.0, "k_b": 1.5, "k_c": 1.1}}
     DEFAULT_PRESET = "levant"
-    GAINS_SOURCE = ("the paper's (36) for k1, k_o, a, b, ξ, L; differentiator gains as printed (`paper`) or "
-                    "Levant's standard (2, 1.5, 1.1) (`levant`)")
+    GAINS_SOURCE = {"paper": "every gain as printed in the paper's (36)",
+                    "levant": "k1, k_o, a, b, ξ, L from the paper's (36); the differentiator's k_a, k_b, k_c Levant's "
+                              "standard (2, 1.5, 1.1) instead of (36)'s (2.5, 0.01, 0.01)"}
 
     monitor_law = monitor.theorem1_monitor
     MONITOR = monitor.RESULTS

@@ -18,6 +18,7 @@ COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c")
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
            "#bcbd22", "#17becf")
 FRAMES = 120  # frames of the 3-D animation
+MARK_ROW = 14  # [px] height of a row of the marks' labels (onset, t₁, t₂, t₃) above the first panel
 LOG_FLOOR = 1e-12  # a log axis cannot show 0: values at or below this are left out (said on the figure)
 
 
@@ -54,7 +55,10 @@ def run_timeseries(res, title: str = ""):
     if has_dtau:
         panels.append(("dτ/dt [N·m/s]", False))
     if has_dhat:
-        panels.append(("estimate d̄ (solid) and d (dotted) [N·m]", False))
+        same = np.allclose(res.d, res.d[:, :1], rtol=0, atol=1e-12 * max(1.0, float(np.nanmax(np.abs(res.d)))))
+        panels.append(("estimate d̄ (solid) and d (dotted) [N·m]"
+                       + ("; d is the same on x, y, z: its three curves are drawn on top of each other" if same
+                          else ""), False))
     if has_proof:
         panels.append(("Theorem 1: |d̄ − d|, |s|, |x1|, Ψ (log)", True))
     fig = make_subplots(rows=len(panels), cols=1, shared_xaxes=True, vertical_spacing=0.045,
@@ -89,13 +93,24 @@ def run_timeseries(res, title: str = ""):
             fig.add_trace(go.Scatter(x=t, y=_floored(y[i]), name=name, line=dict(color=color, width=1),
                                      legendgroup="proof"), row=row, col=1)
         fig.update_yaxes(type="log", row=row, col=1, exponentformat="power")
-    for name, x, color, dash in theorem_marks(res):
+    # the marks' labels in a strip above the first panel, staggered where marks are close (t₁, t₂, t₃
+    # a few ms apart), and the first panel's title lifted above the strip, so no label covers it
+    marks = sorted(theorem_marks(res), key=lambda m: m[1])
+    span = float(t[-1] - t[0]) or 1.0
+    levels, last = [], {}
+    for name, x, color, dash in marks:
+        level = next(k for k in range(len(marks) + 1) if x - last.get(k, -math.inf) > 0.025 * span)
+        last[level] = x
+        levels.append(level)
         fig.add_vline(x=x, line=dict(color=color, width=1, dash=dash), row="all", col=1)
         fig.add_annotation(x=x, y=1.0, yref="paper", text=name, showarrow=False, font=dict(color=color, size=11),
-                           xanchor="left", yanchor="bottom")
+                           xanchor="left", yanchor="bottom", yshift=MARK_ROW * level)
+    strip = MARK_ROW * (max(levels) + 1) if levels else 0
+    fig.layout.annotations[0].update(yshift=strip)  # the first panel's title (make_subplots' first annotation)
     fig.update_xaxes(title_text="t [s]", row=len(panels), col=1)
-    fig.update_layout(title=dict(text=title, x=0.01), height=230 * len(panels) + 80, hovermode="x unified",
-                      margin=dict(l=70, r=20, t=80, b=50), legend=dict(groupclick="toggleitem"),
+    fig.update_layout(title=dict(text=title, x=0.01, y=1.0, yref="container", yanchor="top", pad=dict(t=12)),
+                      height=230 * len(panels) + 80 + strip, hovermode="x unified",
+                      margin=dict(l=70, r=20, t=80 + strip, b=50), legend=dict(groupclick="toggleitem"),
                       template="plotly_white")
     fig.add_annotation(text=f"log panels: values ≤ {LOG_FLOOR:g} (exact zeros) left out", x=1, y=0,
                        xref="paper", yref="paper", xanchor="right", yanchor="top", yshift=-28, showarrow=False,

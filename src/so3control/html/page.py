@@ -1,12 +1,18 @@
 """One self-contained HTML page: headings, paragraphs, tables (sortable, the best cell of a column
 marked) and Plotly figures, with plotly.js inlined once in the page's head, so the page opens
-offline from a file:// URL (no script, style sheet or font is fetched from anywhere)."""
+offline from a file:// URL (no script, style sheet or font is fetched from anywhere).
+
+The same parts also make a fragment for a notebook's output (``Page.fragment``): its style scoped
+to the fragment, its element ids prefixed so that several outputs live in one notebook, and
+plotly.js inlined in the first output of the session only (``plotlyjs_once``)."""
 
 from __future__ import annotations
 
+import base64
 import html
 import json
 import math
+import uuid
 
 import numpy as np
 
@@ -30,8 +36,10 @@ select { font-size: 0.9em; margin: 0 0.8em 0 0.3em; }
 """
 
 # Click a header to sort by that column (numbers by their value, "—" last); a second click reverses.
+# ``root``: the page's document, or a notebook fragment's element (its tables only, once each).
 SORT_JS = """
-document.querySelectorAll("table.data.sortable").forEach(function (table) {
+(function (root) {
+root.querySelectorAll("table.data.sortable").forEach(function (table) {
   table.querySelectorAll("th").forEach(function (th, col) {
     th.title = "click to sort";
     th.addEventListener("click", function () {
@@ -51,7 +59,61 @@ document.querySelectorAll("table.data.sortable").forEach(function (table) {
     });
   });
 });
+})(%(root)s);
 """
+
+# A figure's div and the script that draws it; without plotly.js in the page (a notebook whose
+# first output, which carried it, was cleared) the div says so instead of failing silently.
+FIGURE_HTML = """<div style="height:%(height)s; width:100%%;"><div id="%(id)s" class="plotly-graph-div" \
+style="height:100%%; width:100%%;"></div><script>(function () {
+  var gd = document.getElementById("%(id)s");
+  if (!window.Plotly) { gd.textContent = %(missing)s; return; }
+  var fig = %(figure)s;
+  gd.drawn = Plotly.newPlot(gd, fig.data, fig.layout || {}, %(config)s).then(function () {
+    if (fig.frames) { return Plotly.addFrames(gd, fig.frames); }
+  });  // a page's own scripts wait for it: gd.drawn.then(...)
+})();</script></div>"""
+NO_PLOTLY = ("plotly.js is not loaded in this page: it came with the first result shown in this Python session, "
+             "and that output is gone. Run so3control.html.notebook_reset() and show the result again.")
+
+# the page's style inside a notebook: every rule scoped to the fragment, the body's to its root
+def _scoped(css: str, root: str) -> str:
+    out = []
+    for rule in css.split("}"):
+        if "{" not in rule:
+            continue
+        selectors, body = rule.split("{", 1)
+        scoped = [root if sel.strip() == "body" else f"{root} {sel.strip()}" for sel in selectors.split(",")]
+        out.append(", ".join(scoped) + " {" + body + "}")
+    return "\n".join(out)
+
+
+_SESSION = {"plotlyjs_sent": False}
+
+
+def plotlyjs_once() -> str:
+    """plotly.js as a ``<script>`` the first time it is asked for in this Python session (a
+    notebook's kernel), then "": a notebook's outputs share one page, so the first output's copy
+    serves every later one (4.8 MB once instead of once per output), and nothing is fetched."""
+    if _SESSION["plotlyjs_sent"]:
+        return ""
+    from plotly.offline import get_plotlyjs
+
+    _SESSION["plotlyjs_sent"] = True
+    return f"<script>{get_plotlyjs()}</script>"
+
+
+def notebook_reset() -> None:
+    """The next result shown carries plotly.js again (after its first carrier's output was cleared,
+    or to save a notebook whose every output stands alone)."""
+    _SESSION["plotlyjs_sent"] = False
+
+
+def figure_html(fig, div_id: str, height: str) -> str:
+    """A Plotly figure as a div and its drawing script (its arrays as typed arrays, no plotly.js)."""
+    figure = fig.to_json().replace("</", "<\\/")
+    return FIGURE_HTML % {"height": height, "id": div_id, "missing": json.dumps(NO_PLOTLY), "figure": figure,
+                          "config": json.dumps({"displaylogo": False, "responsive": True})}
 
 
 def fmt(v, digits: int = 3) -> str:
@@ -78,17 +140,22 @@ def _number(v) -> float | None:
 
 
 class Page:
-    """Parts added in order; ``render()`` gives the whole page as a string."""
+    """Parts added in order; ``render()`` gives the whole page as a string, ``fragment()`` the same
+    parts for a notebook's output. ``prefix``: prepended to every element id (and to the names of
+    the page's data in ``window``), so that several fragments can share one notebook;
+    ``notebook``: the builders link no files (a notebook's links do not resolve beside them)."""
 
-    def __init__(self, title: str):
+    def __init__(self, title: str, prefix: str = "", notebook: bool = False):
         self.title = title
+        self.prefix = prefix
+        self.notebook = notebook
         self.parts: list[str] = []
         self.sections: list[tuple[str, str]] = []
         self.n_figures = 0
 
     def heading(self, text: str, level: int = 2) -> None:
         if level == 2:
-            anchor = f"s{len(self.sections) + 1}"
+            anchor = f"{self.prefix}s{len(self.sections) + 1}"
             self.sections.append((anchor, text))
             self.parts.append(f'<h2 id="{anchor}">{html.escape(text)}</h2>')
         else:
@@ -112,7 +179,7 @@ class Page:
         drawn in red (diverged runs). Numeric cells carry their value, so sorting is by number."""
         best = best or {}
         cls = "data sortable" if sortable else "data"
-        tid = f' id="{html.escape(table_id)}"' if table_id else ""
+        tid = f' id="{html.escape(self.prefix + table_id)}"' if table_id else ""
         out = [f'<table class="{cls}"{tid}><thead><tr>']
         text_cols = {j for j in range(len(columns)) if all(_number(r[j]) is None for r in rows)}
         for j, c in enumerate(columns):
@@ -138,14 +205,11 @@ class Page:
         self.parts.append("".join(out))
 
     def figure(self, fig, height: int = 450, div_id: str | None = None, caption: str = "") -> str:
-        """A Plotly figure (its data as typed arrays, plotly.js not repeated); returns its div's id."""
-        import plotly.io as pio
-
+        """A Plotly figure (its data as typed arrays, plotly.js not repeated); returns its div's id
+        (``prefix`` + ``div_id``, default ``fig<n>``)."""
         self.n_figures += 1
-        div_id = div_id or f"fig{self.n_figures}"
-        markup = pio.to_html(fig, full_html=False, include_plotlyjs=False, div_id=div_id,
-                             default_height=f"{height}px", default_width="100%",
-                             config={"displaylogo": False, "responsive": True})
+        div_id = self.prefix + (div_id or f"fig{self.n_figures}")
+        markup = figure_html(fig, div_id, f"{height}px")
         cap = f'<p class="note">{html.escape(caption)}</p>' if caption else ""
         self.parts.append(f'<div class="figure">{markup}{cap}</div>')
         return div_id
@@ -166,7 +230,77 @@ class Page:
             # plotly.js, once, inlined: the page needs nothing from the network
             f"<script>{get_plotlyjs()}</script>",
             "</head><body>", f"<h1>{html.escape(self.title)}</h1>", nav, *self.parts,
-            f"<script>{SORT_JS}</script>", "</body></html>", ""])
+            f"<script>{SORT_JS % {'root': 'document'}}</script>", "</body></html>", ""])
+
+    def fragment(self, plotlyjs: bool | None = None) -> str:
+        """The page's parts as one ``<div>`` for a notebook's output: style scoped to it, its
+        tables sortable, plotly.js included when ``plotlyjs`` (None: once per session,
+        ``plotlyjs_once``). Build the page with a unique ``prefix`` (``new_prefix``)."""
+        from plotly.offline import get_plotlyjs
+
+        root = self.prefix.rstrip("-") or new_prefix().rstrip("-")
+        js = plotlyjs_once() if plotlyjs is None else (f"<script>{get_plotlyjs()}</script>" if plotlyjs else "")
+        title = f"<h3>{html.escape(self.title)}</h3>" if self.title else ""
+        return "".join([js, f'<div id="{root}" class="so3control-report">',
+                        f"<style>{_scoped(CSS, f'#{root}')}</style>", title, *self.parts,
+                        f"<script>{SORT_JS % {'root': f'document.getElementById({json.dumps(root)})'}}</script>",
+                        "</div>"])
+
+
+def new_prefix() -> str:
+    """A prefix of element ids no other output of the notebook has."""
+    return f"so3c-{uuid.uuid4().hex[:10]}-"
+
+
+def packed_column(v) -> dict:
+    """One column of a table, compact for a page: booleans and small integers as uint8/int32,
+    other integers as int64, floats as float32 (7 digits: what a scatter and a hover need), all
+    base64, a column of one value as that value, strings as categories and int32 codes. Decoded
+    by ``UNPACK_JS``."""
+    v = np.asarray(v)
+
+    def b64(a, dtype):
+        return base64.b64encode(np.ascontiguousarray(a, dtype=dtype).tobytes()).decode("ascii")
+
+    if v.dtype.kind == "b":
+        return {"u8": b64(v, "<u1")}
+    if v.dtype.kind in "iu":
+        if len(v) and v.min() >= -(2**31) and v.max() < 2**31:
+            return {"i32": b64(v, "<i4")}
+        return {"i64": b64(v, "<i8")}
+    if v.dtype.kind == "f":
+        finite = np.isfinite(v)
+        if len(v) and (np.all(v == v[0]) or not finite.any()):
+            return {"const": float(v[0]) if finite.any() else None, "n": len(v)}
+        return {"f32": b64(v, "<f4")}
+    cats, codes = np.unique(v.astype(str), return_inverse=True)
+    return {"cat": [str(c) for c in cats], "codes": b64(codes, "<i4")}
+
+
+# window.<name> = {column: array}, from packed_column's encodings (typed arrays; int64 as BigInt64Array)
+UNPACK_JS = """
+function so3cUnpack(packed) {
+  function buf(s) { var b = atob(s), a = new Uint8Array(b.length); for (var i = 0; i < b.length; i++) { a[i] = b.charCodeAt(i); } return a.buffer; }
+  var out = {};
+  Object.keys(packed).forEach(function (k) {
+    var p = packed[k];
+    if ("const" in p) { out[k] = new Float64Array(p.n).fill(p["const"] === null ? NaN : p["const"]); }
+    else if (p.f32) { out[k] = new Float32Array(buf(p.f32)); }
+    else if (p.i32) { out[k] = new Int32Array(buf(p.i32)); }
+    else if (p.i64) { out[k] = new BigInt64Array(buf(p.i64)); }
+    else if (p.u8) { out[k] = new Uint8Array(buf(p.u8)); }
+    else { var c = new Int32Array(buf(p.codes)); out[k] = Array.from(c, function (j) { return p.cat[j]; }); }
+  });
+  return out;
+}
+"""
+
+
+def packed_blob(name: str, columns: dict) -> str:
+    """A ``<script>`` that sets ``window[name]`` to the columns (name → array), packed
+    (``packed_column``) and unpacked in the browser."""
+    body = json.dumps({k: packed_column(v) for k, v in columns.items()}, separators=(",", ":"))
+    return f"<script>{UNPACK_JS}window[{json.dumps(name)}] = so3cUnpack({body});</script>"
 
 
 def data_blob(name: str, columns) -> str:

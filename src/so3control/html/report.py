@@ -14,7 +14,7 @@ import numpy as np
 
 from so3control.exceptions import InputError
 from so3control.html import figures as F
-from so3control.html.page import Page, data_blob, fmt
+from so3control.html.page import Page, packed_blob
 
 REPORT = "report.html"
 KINDS = ("run", "reproduce", "compare", "sweep", "tune", "fly", "fly --compare")
@@ -112,7 +112,8 @@ def run_section(page: Page, res, title: str) -> None:
     page.table(cols, [vals], sortable=False)
     if res.message:
         page.text(f"{res.message}.", note=True)
-    page.figure(F.run_timeseries(res, title=f"{title}: time series"), height=230 * 5 + 80,
+    fig = F.run_timeseries(res, title=f"{title}: time series")
+    page.figure(fig, height=fig.layout.height,
                 caption="Drag to zoom one panel, the others follow (double-click to reset); click a legend entry "
                         "to hide its curve. Vertical lines: the disturbance onset and Theorem 1's t₁, t₂, t₃ "
                         "(dashed; dash-dot with ' after the onset).")
@@ -121,17 +122,17 @@ def run_section(page: Page, res, title: str) -> None:
                         "inertial frame; ▶ play, or drag the slider.")
 
 
-def page_run(d: Path) -> Page:
+def page_run(d: Path, **page_options) -> Page:
     res = read_run(d)
-    page = Page(f"Run: {d.name}")
+    page = Page(f"Run: {d.name}", **page_options)
     page.heading("The run")
     run_section(page, res, d.name)
     _files_list(page, d)
     return page
 
 
-def page_reproduce(d: Path) -> Page:
-    page = Page("Reproduction of the paper's simulation")
+def page_reproduce(d: Path, **page_options) -> Page:
+    page = Page("Reproduction of the paper's simulation", **page_options)
     claims = json.loads((d / "claims.json").read_text()) if (d / "claims.json").exists() else {}
     presets = [p for p in ("paper", "levant") if (d / p).is_dir()]
     if claims:
@@ -180,13 +181,13 @@ def metrics_table(page: Page, rows: list[dict], label: str, cols: list[str], uni
     return {c: [r[label] for r in rows if best[c] is not None and r[c] == best[c]] for c in cols}
 
 
-def page_compare(d: Path) -> Page:
+def page_compare(d: Path, **page_options) -> Page:
     from so3control.compare import METRICS
 
     rows = _csv_rows(d / "results.csv")
     cols = [m[0] for m in METRICS]
     units = {m[0]: m[1] for m in METRICS}
-    page = Page(f"Comparison: {d.name}")
+    page = Page(f"Comparison: {d.name}", **page_options)
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     controllers = list(dict.fromkeys(r["controller"] for r in rows))
     logs = _compare_logs(d / "runs.parquet")
@@ -238,32 +239,68 @@ def _compare_logs(path: Path) -> dict:
     return out
 
 
+# The sweep's scatter: x and y chosen among the columns, each point's hover (the trial's drawn values,
+# metrics and rerun command) and the command of a clicked point, all built here in the browser from the
+# packed columns and the command's template, so the page carries each number once (a 10,000-trial
+# page carried its hover as 4 MB of text and every command written out).
 SCATTER_JS = """
 (function () {
-  var gd = document.getElementById("%(div)s"), cols = window.sweepColumns;
-  var xs = document.getElementById("scatter-x"), ys = document.getElementById("scatter-y");
-  function pick(name) {  // each trace's points are the rows in its customdata
-    return gd.data.map(function (tr) { return Array.from(tr.customdata, function (k) { return cols[name][k]; }); });
+  var P = %(prefix)s, gd = document.getElementById(P + "sweep-scatter"), cols = window[P + "sweepColumns"];
+  var parts = window[P + "sweepCommand"], drawn = %(drawn)s, shown = %(shown)s;
+  var xs = document.getElementById(P + "scatter-x"), ys = document.getElementById(P + "scatter-y");
+  function command(k) { return parts.join(String(cols.trial[k])); }
+  function fmt(v) {  // as the tables: 4 significant digits, "—" for a missing value
+    if (typeof v === "bigint") { return v.toLocaleString("en-US"); }
+    if (v === null || v === undefined || isNaN(v)) { return "—"; }
+    if (v === 0) { return "0"; }
+    var a = Math.abs(v);
+    return a >= 1e-3 && a < 1e5 ? String(Number(v.toPrecision(4))) : v.toExponential(2);
+  }
+  function esc(t) { return t.replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;"); }
+  function hover(k) {
+    var lines = ["<b>trial " + cols.trial[k] + "</b>: " + cols.status[k] + ", "
+                 + (cols.success[k] ? "success" : "failure")];
+    drawn.concat(shown).forEach(function (c) { lines.push(esc(c) + " = " + fmt(cols[c][k])); });
+    lines.push(esc(command(k)));
+    return lines.join("<br>");
+  }
+  // each trace's points are the rows in its customdata (decoded in _fullData: gd.data keeps the page's base64)
+  function rows() { return gd._fullData.map(function (tr) { return Array.from(tr.customdata); }); }
+  function pick(name) {
+    return rows().map(function (ks) { return ks.map(function (k) { return cols[name][k]; }); });
   }
   function update() {
     Plotly.restyle(gd, {x: pick(xs.value), y: pick(ys.value)});
     Plotly.relayout(gd, {"xaxis.title.text": xs.value, "yaxis.title.text": ys.value});
   }
-  xs.addEventListener("change", update); ys.addEventListener("change", update);
-  gd.on("plotly_click", function (ev) {
-    document.getElementById("scatter-picked").textContent = window.sweepCommand[ev.points[0].customdata];
+  if (!gd.drawn) { return; }  // no plotly.js: the figure's div says so
+  gd.drawn.then(function () {
+    Plotly.restyle(gd, {text: rows().map(function (ks) { return ks.map(hover); })});
+    xs.addEventListener("change", update); ys.addEventListener("change", update);
+    gd.on("plotly_click", function (ev) {
+      document.getElementById(P + "scatter-picked").textContent = command(ev.points[0].customdata);
+    });
   });
 })();
 """
 
+COMMAND_SLOT = 987654321987  # a trial number no sweep has: where the template's trial number goes
 
-def page_sweep(d: Path) -> Page:
+
+def command_template(spec_arg: str, d: Path) -> list[str]:
+    """``rerun_command`` split where the trial number goes: joined with k, the command of trial k."""
+    from so3control.sweep.report import rerun_command
+
+    return rerun_command(spec_arg, COMMAND_SLOT, d).split(str(COMMAND_SLOT))
+
+
+def page_sweep(d: Path, **page_options) -> Page:
     from so3control.sweep.report import angle_bins, rerun_command, wilson_interval, worst_trials
 
     manifest = json.loads((d / "sweep.json").read_text())
     spec_arg = manifest.get("spec_arg") or manifest.get("name", "SPEC")
     table = _read_table(d / "trials.parquet")
-    page = Page(f"Sweep {manifest.get('name', d.name)}")
+    page = Page(f"Sweep {manifest.get('name', d.name)}", **page_options)
     cols = {c: table.column(c).to_numpy(zero_copy_only=False) for c in table.column_names}
     n = table.num_rows
     success = cols["success"].astype(bool)
@@ -294,53 +331,53 @@ def page_sweep(d: Path) -> Page:
     page.figure(fig, height=420)
 
     page.heading("Explore the trials")
-    numeric = [c for c in table.column_names if cols[c].dtype.kind in "fiub" and c != "seed"]
+    numeric = [c for c in table.column_names if cols[c].dtype.kind in "fiub" and c != "seed"
+               and np.isfinite(cols[c].astype(float)).any()]  # a column of NaN only draws nothing
     x0 = "initial_error_deg" if "initial_error_deg" in numeric else numeric[0]
     y0 = "settling_time" if "settling_time" in numeric else numeric[1]
     trial = cols["trial"].astype(int)
-    status = cols["status"].astype(str)
     # what was drawn for a trial: the columns between "success" and "initial_error_deg" (the spec's
     # grid point and parameters, ``Sweep.schema``), the seed and the initial angle
     names = table.column_names
     drawn = ["seed"] + names[names.index("success") + 1: names.index("initial_error_deg") + 1]
-    hover, command = [], []
-    for i in range(n):
-        cmd = rerun_command(spec_arg, int(trial[i]), d)
-        command.append(cmd)
-        parts = [f"<b>trial {trial[i]}</b>: {status[i]}, {'success' if success[i] else 'failure'}"]
-        parts += [f"{c} = {fmt(_item(cols[c][i]), 4)}" for c in drawn]
-        parts += [f"{c} = {fmt(_item(cols[c][i]), 4)}" for c in ("final_error_deg", "settling_time") if c in cols]
-        parts.append(html.escape(cmd))
-        hover.append("<br>".join(parts))
+    shown = [c for c in ("final_error_deg", "settling_time") if c in cols]
     gl = go.Scattergl if n > 3000 else go.Scatter
     fig = go.Figure()
-    for name, m, color in (("success", success, "#1f77b4"), ("failure", ~success, "#d62728")):
-        idx = np.flatnonzero(m)
+    worst = worst_trials(table)
+    small = 6 if n < 2000 else 4
+    for name, idx, marker in (
+            ("success", np.flatnonzero(success), dict(color="#1f77b4", size=small, opacity=0.7)),
+            ("failure", np.flatnonzero(~success), dict(color="#d62728", size=small, opacity=0.7)),
+            # ringed, so the trials of the table below stand out among thousands
+            (f"the {len(worst)} worst (table below)", np.asarray(worst),
+             dict(color="rgba(0,0,0,0)", size=small + 7, line=dict(color="#111", width=1.6)))):
         if not len(idx):
             continue
-        fig.add_trace(gl(x=cols[x0].astype(float)[idx], y=cols[y0].astype(float)[idx], mode="markers", name=name,
-                         customdata=idx, text=[hover[i] for i in idx], hovertemplate="%{text}<extra></extra>",
-                         marker=dict(color=color, size=6 if n < 2000 else 4, opacity=0.7)))
+        fig.add_trace(gl(x=cols[x0].astype(np.float32)[idx], y=cols[y0].astype(np.float32)[idx], mode="markers",
+                         name=name, customdata=idx.astype(np.int32), hovertemplate="%{text}<extra></extra>",
+                         marker=marker))
     fig.update_layout(xaxis_title=x0, yaxis_title=y0, template="plotly_white", height=520,
                       title=dict(text="any two columns of trials.parquet: hover a trial for its parameters and the "
                                       "command that reruns it; click it to copy the command below", x=0.01))
+    pre = page.prefix
     options = "".join(f'<option value="{html.escape(c)}"{{sel}}>{html.escape(c)}</option>' for c in numeric)
-    page.raw('<p>x: <select id="scatter-x">' + options.replace("{sel}", "").replace(
-        f'value="{x0}">', f'value="{x0}" selected>') + '</select> y: <select id="scatter-y">' + options.replace(
+    page.raw(f'<p>x: <select id="{pre}scatter-x">' + options.replace("{sel}", "").replace(
+        f'value="{x0}">', f'value="{x0}" selected>') + f'</select> y: <select id="{pre}scatter-y">' + options.replace(
         "{sel}", "").replace(f'value="{y0}">', f'value="{y0}" selected>') + "</select></p>")
-    div = page.figure(fig, height=520, div_id="sweep-scatter")
-    page.raw('<pre class="cmd" id="scatter-picked">(click a trial)</pre>')
-    page.raw(data_blob("sweepColumns", {c: cols[c].astype(float) for c in numeric}))
-    page.raw(data_blob("sweepCommand", command))
-    page.script(SCATTER_JS % {"div": div})
+    page.figure(fig, height=520, div_id="sweep-scatter")
+    page.raw(f'<pre class="cmd" id="{pre}scatter-picked">(click a trial)</pre>')
+    packed = {c: cols[c] for c in dict.fromkeys(["trial", "status", "success", *drawn, *shown, *numeric])}
+    page.raw(packed_blob(pre + "sweepColumns", packed))
+    page.raw(f"<script>window[{json.dumps(pre + 'sweepCommand')}] = {json.dumps(command_template(spec_arg, d))};"
+             "</script>")
+    page.script(SCATTER_JS % {"prefix": json.dumps(pre), "drawn": json.dumps(drawn), "shown": json.dumps(shown)})
 
     page.heading("Worst trials")
     page.text("Failures first (by final error), then the successes slowest to settle. Rerun one alone, with its full "
               "time series and figures, by its command.")
-    worst = worst_trials(table)
     wcols = ["trial", "status", "success", "initial_error_deg", "final_error_deg", "settling_time"]
     wcols += [c for c in ("peak_error_after_onset_deg", "max_error_deg") if c in cols][:1]
-    rows = [[_item(cols[c][i]) for c in wcols] + [command[i]] for i in worst]
+    rows = [[_item(cols[c][i]) for c in wcols] + [rerun_command(spec_arg, int(trial[i]), d)] for i in worst]
     page.table(wcols + ["rerun"], rows, bad_rows={j for j, i in enumerate(worst) if not success[i]})
     _files_list(page, d)
     return page
@@ -350,7 +387,7 @@ def _item(v):
     return v.item() if hasattr(v, "item") else v
 
 
-def page_tune(d: Path) -> Page:
+def page_tune(d: Path, **page_options) -> Page:
     import optuna
 
     from so3control.tune.outputs import candidates, choose
@@ -360,7 +397,7 @@ def page_tune(d: Path) -> Page:
     tune = from_normalized(manifest["spec"])
     validation = json.loads((d / "validation.json").read_text()) if (d / "validation.json").exists() else {}
     storage = f"sqlite:///{(d / 'study.db').resolve()}"
-    page = Page(f"Tuning {tune.name}")
+    page = Page(f"Tuning {tune.name}", **page_options)
     page.text("Objective(s): " + "; ".join(f"{o.direction} {o.label}" for o in tune.objectives)
               + f"; sampler {tune.sampler}.")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -480,9 +517,7 @@ def _read_flight(path: Path, label: str, metrics: dict):
                         data, metrics, metrics.get("status", "ok"), has_dhat)
 
 
-def page_fly(d: Path) -> Page:
-    from so3control.flight import METRICS
-
+def page_fly(d: Path, **page_options) -> Page:
     kind = kind_of(d)
     flights, rows = {}, []
     if kind == "fly":
@@ -497,7 +532,16 @@ def page_fly(d: Path) -> Page:
             if p.exists():
                 flights[r["controller"]] = _read_flight(p, r["controller"], r)
         title = f"Flight {rows[0]['flight']} on the {rows[0]['vehicle']}" if rows else d.name
-    page = Page(title)
+    page = Page(title, **page_options)
+    fly_sections(page, flights, rows)
+    _files_list(page, d)
+    return page
+
+
+def fly_sections(page: Page, flights: dict, rows: list[dict]) -> None:
+    """A flight's (or several flights') metrics table, 3-D path, errors and rotor speeds."""
+    from so3control.flight import METRICS
+
     cols = [m[0] for m in METRICS if m[0] in rows[0]]
     units = {m[0]: m[1] for m in METRICS}
     page.heading("Metrics")
@@ -513,8 +557,6 @@ def page_fly(d: Path) -> Page:
         page.figure(F.rotor_speeds(flights, title="rotor speeds"), height=420)
     else:
         page.text("No flight logs in this folder (logs/LABEL.parquet): only the table.", note=True)
-    _files_list(page, d)
-    return page
 
 
 def _safe(label: str) -> str:
@@ -526,6 +568,10 @@ def _safe(label: str) -> str:
 def _files_list(page: Page, d: Path) -> None:
     names = sorted(p.name for p in d.iterdir() if p.is_file() and not p.name.startswith(".") and p.name != REPORT)
     page.heading("Files")
+    if page.notebook:  # links would resolve beside the notebook, not beside the files
+        page.raw(f"<p>In <code>{html.escape(str(d.resolve()))}</code>: " + ", ".join(html.escape(n) for n in names)
+                 + "</p>")
+        return
     page.raw("<p>" + ", ".join(f'<a href="{html.escape(n)}">{html.escape(n)}</a>' for n in names) + "</p>")
 
 

@@ -146,7 +146,8 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
         chunk_size: int | None = None, spec_arg: str | None = None, report: bool = True,
         plots: bool = True, stream=None,
         scheduler_timeout: float = executors.DEFAULT_SCHEDULER_TIMEOUT) -> dict:
-    """Run (or resume) the sweep into ``out``; returns a summary dict.
+    """Run (or resume) the sweep into ``out``; returns a summary dict (an
+    ``so3control.html.Summary``: in a notebook it shows the figures of the report page).
 
     workers: local processes (default all cores; 1 runs in this process). scheduler: a Dask
     scheduler address (then ``workers`` is ignored); every wait on it is bounded by
@@ -238,7 +239,9 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
                    "table": str(rd.out / "trials.parquet")}
         if report:
             summary["report"] = str(write_report(table, sweep, rd.out, spec_arg, plots=plots))
-        return summary
+        from so3control.html import Summary
+
+        return Summary(summary)  # a dict; in a notebook it shows the figures of the directory's report page
     finally:
         if client is not None:
             executors.close_client(client, scheduler_timeout)

@@ -184,7 +184,8 @@ class OptunaQuiet:
 def run(tune: Tune, out, *, workers: int | None = None, scheduler: str | None = None, spec_arg: str | None = None,
         progress: bool = True, outputs: bool = True, plots: bool = True, stream=None,
         scheduler_timeout: float = executors.DEFAULT_SCHEDULER_TIMEOUT) -> dict:
-    """Run (or resume) the study into ``out``; returns a summary dict.
+    """Run (or resume) the study into ``out``; returns a summary dict (an
+    ``so3control.html.Summary``: in a notebook it shows the figures of the report page).
 
     workers: local processes (default all cores; 1 runs here). scheduler: a Dask scheduler address
     (every wait bounded by ``scheduler_timeout`` [s]; a failing cluster is a ``ClusterError``)."""
@@ -234,7 +235,9 @@ def run(tune: Tune, out, *, workers: int | None = None, scheduler: str | None = 
             from so3control.tune import outputs as out_mod
 
             summary.update(out_mod.write_all(tune, rd, studies, evaluate, spec_arg, plots=plots, stream=stream))
-        return summary
+        from so3control.html import Summary
+
+        return Summary(summary)  # a dict; in a notebook it shows the figures of the directory's report page
     finally:
         if client is not None:
             executors.close_client(client, scheduler_timeout)
