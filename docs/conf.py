@@ -26,9 +26,8 @@ autodoc_default_options = {"members": True, "undoc-members": False}
 autodoc_typehints = "none"  # the docstrings give units and shapes; signatures stay short
 napoleon_google_docstring = True
 napoleon_numpy_docstring = True
-# the docstrings are written for `help()`: plain text with ``code``; a few constructs (a table in
-# a module docstring, an indented example) are not reST, so their markup is not checked
-suppress_warnings = ["docutils", "myst.xref_missing", "ref.python"]
+# every warning counts (make html builds with -W): the docstrings read well in help() and are valid
+# reST too (an indented example follows "::"; a norm is written ‖x‖, since |x| is a substitution)
 
 sphinx_gallery_conf = {
     "examples_dirs": "gallery",

@@ -139,17 +139,88 @@ def test_the_slider_turns_the_body(results, browser, tmp_path):
 
 
 def test_the_sweep_scatter_changes_axes_and_hovers_the_rerun_command(results, browser):
-    open_page(browser, results["sweep"] / "report.html")
+    """The hover and the commands are built in the browser from the packed columns: each point's
+    hover is its own trial's (its row of trials.parquet) and its command is ``rerun_command``'s."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    from so3control.sweep import rerun_command
+
+    d = results["sweep"]
+    table = pq.read_table(d / "trials.parquet").to_pydict()
+    manifest = json.loads((d / "sweep.json").read_text())
+    open_page(browser, d / "report.html")
     gd = browser.find_element(By.ID, "sweep-scatter")
-    text = browser.execute_script("return arguments[0]._fullData[0].text[0]", gd)
-    assert "so3control sweep" in text and "--trial" in text and "initial_error_deg" in text
-    before = browser.execute_script("return Array.from(arguments[0]._fullData[0].x).slice(0, 5)", gd)
+    rows = browser.execute_script("return arguments[0]._fullData.map(t => Array.from(t.customdata))", gd)
+    texts = browser.execute_script("return arguments[0]._fullData.map(t => Array.from(t.text))", gd)
+    names = browser.execute_script("return arguments[0]._fullData.map(t => t.name)", gd)
+    assert names[-1] == "the 10 worst (table below)" and set(names[:-1]) <= {"success", "failure"}
+    assert sorted(k for r in rows[:-1] for k in r) == list(range(len(table["trial"])))  # every trial once
+    for trace_rows, trace_texts in zip(rows, texts):
+        for k, text in list(zip(trace_rows, trace_texts))[:5]:
+            trial = table["trial"][k]
+            assert text.startswith(f"<b>trial {trial}</b>: {table['status'][k]}")
+            assert f"seed = {table['seed'][k]:,}" in text
+            assert f"initial_error_deg = {table['initial_error_deg'][k]:.4g}" in text
+            assert text.endswith(rerun_command(manifest.get("spec_arg") or manifest["name"], trial, d))
     browser.execute_script("var s = document.getElementById('scatter-x'); s.value = 'effort'; "
                            "s.dispatchEvent(new Event('change'));")
     time.sleep(0.5)
-    after = browser.execute_script("return Array.from(arguments[0]._fullData[0].x).slice(0, 5)", gd)
+    after = browser.execute_script("return Array.from(arguments[0]._fullData[0].x)", gd)
     title = browser.execute_script("return arguments[0]._fullLayout.xaxis.title.text", gd)
-    assert title == "effort" and after != before
+    assert title == "effort"
+    assert after == pytest.approx([table["effort"][k] for k in rows[0]], rel=1e-6)  # float32 in the page
+
+
+def test_the_marks_labels_cover_no_panel_title(results, browser):
+    """The onset and t₁, t₂, t₃ labels stand in a strip above the first panel, its title above them."""
+    open_page(browser, results["run"] / "report.html")
+    boxes = browser.execute_script("""
+        var gd = document.querySelectorAll('.plotly-graph-div')[0];
+        return Array.from(gd.querySelectorAll('g.annotation')).map(function (g) {
+          var r = g.getBoundingClientRect(); return [g.textContent, r.left, r.top, r.right, r.bottom]; });""")
+    marks = [b for b in boxes if b[0] in ("onset", "t₁", "t₂", "t₃", "t₁'", "t₂'", "t₃'")]
+    titles = [b for b in boxes if b[0].startswith("attitude error angle")]
+    assert any(b[0] == "onset" for b in marks) and len(titles) == 1
+
+    def overlap(a, b):
+        return a[1] < b[3] and b[1] < a[3] and a[2] < b[4] and b[2] < a[4]
+
+    assert not [(m[0], t[0]) for m in marks for t in titles if overlap(m, t)]
+    assert not [(a[0], b[0]) for i, a in enumerate(marks) for b in marks[i + 1:] if overlap(a, b)]
+
+
+def test_notebook_outputs_share_one_plotly_js_offline(results, browser, tmp_path):
+    """Three results shown in one notebook page: the first output carries plotly.js, the others
+    use it; every figure draws, nothing is fetched, the tables sort once per click, and an output
+    without plotly.js in the page says so instead of failing."""
+    from so3control import html
+    from so3control.compare import Comparison
+
+    html.notebook_reset()
+    res = html.read_run(results["run"])
+    outputs = [res._repr_html_(), Comparison([], results["compare"])._repr_html_(),
+               html.Summary({"out": str(results["sweep"])})._repr_html_()]
+    page = tmp_path / "notebook.html"
+    page.write_text('<!DOCTYPE html><html><head><meta charset="utf-8"></head><body>'
+                    + "".join(f'<div class="output">{o}</div>' for o in outputs) + "</body></html>")
+    assert not EXTERNAL.search(page.read_text())
+    errors = open_page(browser, page, tmp_path / "notebook.png")
+    assert errors == [], errors
+    figures = browser.execute_script(FIGURES_JS)
+    assert len(figures) == 2 + 1 + 2 and all(f["traces"] for f in figures)
+    # the comparison's scenario table (its first: who wins where)
+    compare_output = browser.find_elements(By.CSS_SELECTOR, "div.output")[1]
+    table = compare_output.find_elements(By.CSS_SELECTOR, "table.data.sortable")[1]
+    table.find_elements(By.CSS_SELECTOR, "th")[2].click()
+    values = [float(td.get_attribute("data-v")) for td in table.find_elements(By.CSS_SELECTOR, "tbody td:nth-child(3)")]
+    assert values == sorted(values)  # sorted once: a second listener would have reversed it
+    alone = tmp_path / "alone.html"  # a later output whose plotly.js carrier is gone
+    alone.write_text('<!DOCTYPE html><html><head><meta charset="utf-8"></head><body>' + outputs[1] + "</body></html>")
+    browser.get(alone.as_uri())
+    time.sleep(0.5)
+    assert "notebook_reset" in browser.find_element(By.CSS_SELECTOR, ".plotly-graph-div").text
 
 
 def test_a_metrics_table_sorts_and_marks_the_best(results, browser):

@@ -47,6 +47,9 @@ def test_small_suite_writes_a_row_per_run_and_a_report(tmp_path, capsys):
     assert float(by[("paper", "paper")]["dhat_error_rms"]) < 0.03  # RMS(d) = 0.071; includes the onset transient
     report = (out / "report.md").read_text()
     assert "## paper" in report and "## sat" in report and "How the gains were chosen" in report
+    # the paper scenario's description says "gains (36)"; the report says its rows do not run them
+    assert "not the scenario file's own controller (`continuous_smc`, preset `paper`)" in report
+    assert "- paper: `continuous_smc`, preset `levant`: k1 = 1.2" in report
     for label in ("paper", "sat"):
         assert_bold_is_the_best(report, label, [r for r in rows if r["scenario"] == label])
     assert (out / "paper_error.png").exists() and (out / "sat_torque.png").exists()
@@ -110,3 +113,22 @@ def test_standard_suite_covers_the_issue():
     flight = scen["paper_flight"]
     assert flight.control == "sampled" and flight.control_rate == 500 and not flight.sensors.ideal
     assert flight.actuator.motor_time_constant == 0.03 and flight.raw["controller"]["J_scale"] == 0.7
+
+
+def test_the_report_names_the_gains_each_row_uses(tmp_path):
+    """A `levant` row is not labelled with (36)'s differentiator gains, a `paper` row is; overrides
+    are marked; the scenario's own controller, which the rows replace, is named as such."""
+    import tomllib
+
+    from so3control import scenario as sc
+    from so3control.compare import ControllerSpec, _own_controller, gains_used, suite_from_dict
+
+    suite = suite_from_dict(tomllib.loads(SMALL), tmp_path, "small")
+    used = {c.label: gains_used(c) for c in suite.controllers}
+    assert "preset `levant`: k1 = 1.2" in used["paper"] and "k_a = 2, k_b = 1.5, k_c = 1.1" in used["paper"]
+    assert "Levant's standard" in used["paper"] and "as printed" not in used["paper"]
+    assert "k_aw = 50 (set here)" in used["aw"] and "preset `levant`" in used["aw"]  # the default preset
+    printed = gains_used(ControllerSpec("p", "continuous_smc", "paper"))
+    assert "k_a = 2.5, k_b = 0.01, k_c = 0.01" in printed and "as printed in the paper's (36)" in printed
+    assert "Lee, Leok and McClamroch" in used["pd"]
+    assert _own_controller(sc.load("paper")) == "`continuous_smc`, preset `paper`"

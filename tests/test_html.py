@@ -4,6 +4,8 @@ pages in Chromium)."""
 
 import json
 import math
+import os
+import re
 import warnings
 
 import numpy as np
@@ -52,10 +54,119 @@ def test_a_folder_of_something_else_is_refused_in_one_line(tmp_path, capsys):
     assert "error:" in capsys.readouterr().err
 
 
-def test_the_notebook_view_carries_its_figures_and_plotly(run_dir):
+def _plotlyjs_copies(text: str) -> int:
+    from plotly.offline import get_plotlyjs
+
+    return text.count(get_plotlyjs()[:2000])
+
+
+def test_the_notebook_view_carries_plotly_js_once_per_session(run_dir):
     res = html.read_run(run_dir)
-    out = res._repr_html_()
-    assert out.count("Plotly.newPlot") == 2 and "plotly.js" in out[:3000].lower()
+    html.notebook_reset()  # as a fresh kernel
+    first, second = res._repr_html_(), res._repr_html_()
+    assert _plotlyjs_copies(first) == 1 and _plotlyjs_copies(second) == 0
+    assert len(second) < 2_000_000 < len(first)
+    for out in (first, second):
+        assert out.count("Plotly.newPlot") == 2  # the time series and the 3-D attitude, as on its page
+        assert "<html" not in out and "<body" not in out
+    ids = [i for o in (first, second) for i in re.findall(r'<div id="([^"]+)" class="plotly-graph-div"', o)]
+    assert len(ids) == len(set(ids)) == 4  # two outputs in one notebook page: no id twice
+    html.notebook_reset()
+    assert _plotlyjs_copies(res._repr_html_()) == 1  # carried again after a reset
+
+
+def test_the_notebook_view_scopes_its_style_to_itself(run_dir):
+    html.notebook_reset()
+    out = html.read_run(run_dir)._repr_html_()
+    root = re.search(r'<div id="(so3c-[0-9a-f]+)" class="so3control-report">', out).group(1)
+    css = re.search(r"<style>(.*?)</style>", out, re.S).group(1)
+    selectors = [sel.strip() for rule in css.split("}") if "{" in rule for sel in rule.split("{")[0].split(",")]
+    assert selectors and all(sel.startswith(f"#{root}") for sel in selectors)  # the notebook's own page untouched
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    from tests import _tiny_results
+
+    return _tiny_results.make(tmp_path_factory.mktemp("tiny"), kinds=("compare", "sweep", "fly"))
+
+
+def test_compare_sweep_and_flight_results_show_their_report_pages_figures(tiny, tmp_path):
+    from so3control import compare, sweep
+    from so3control.flight import FlightResult
+
+    html.notebook_reset()
+    shown = []
+    rows = compare.Comparison([{"controller": "x"}], tiny["compare"])
+    summary = html.Summary({"out": str(tiny["sweep"])})
+    assert rows == [{"controller": "x"}] and summary["out"] == str(tiny["sweep"])  # still a list, a dict
+    for obj, d in ((rows, tiny["compare"]), (summary, tiny["sweep"])):
+        out = obj._repr_html_()
+        shown.append(out)
+        page = (d / "report.html").read_text()
+        assert out.count("Plotly.newPlot") == page.count("Plotly.newPlot") > 0
+    m = json.loads((tiny["fly"] / "metrics.json").read_text())
+    flight = html.report._read_flight(tiny["fly"] / "timeseries.parquet", m["controller"], m)
+    assert isinstance(flight, FlightResult)
+    out = flight._repr_html_()
+    shown.append(out)
+    assert out.count("Plotly.newPlot") == (tiny["fly"] / "report.html").read_text().count("Plotly.newPlot") == 3
+    assert [_plotlyjs_copies(o) for o in shown] == [1, 0, 0]
+    # what the package's functions return (tune.run returns the same Summary)
+    spec = sweep.load(tiny["sweep"].parent / "tiny_sweep.toml")
+    again = sweep.run(spec, tiny["sweep"], workers=1, report=False, stream=open(os.devnull, "w"))
+    assert isinstance(again, html.Summary) and "Plotly.newPlot" in again._repr_html_()
+
+
+def test_a_comparison_returns_rows_that_show_themselves(tmp_path):
+    from so3control import compare
+
+    suite = compare.suite_from_dict({
+        "name": "two", "controller": [{"type": "geometric_pd"}],
+        "scenario": [{"name": "paper", "overrides": {"simulation.duration": 1.0, "simulation.dt": 5e-3}}]},
+        tmp_path, "two")
+    rows = compare.run_suite(suite, tmp_path / "cmp", progress=False, workers=1)
+    assert isinstance(rows, compare.Comparison) and rows.out == tmp_path / "cmp" and len(rows) == 1
+    assert rows[0]["controller"] == "geometric_pd" and "Plotly.newPlot" in rows._repr_html_()
+
+
+def test_the_sweep_page_carries_each_number_once_not_a_hover_text_per_trial(tiny):
+    from so3control.sweep import rerun_command
+    from so3control.sweep.report import N_WORST
+
+    text = (tiny["sweep"] / "report.html").read_text()
+    manifest = json.loads((tiny["sweep"] / "sweep.json").read_text())
+    spec_arg = manifest.get("spec_arg") or manifest["name"]
+    # the commands of the scatter come from one template; the worst trials' table writes its own
+    parts = html.report.command_template(spec_arg, tiny["sweep"])
+    for k in (0, 7, 23, 10_000):
+        assert str(k).join(parts) == rerun_command(spec_arg, k, tiny["sweep"])
+    assert text.count("--trial") <= N_WORST + 1
+    assert "initial_error_deg = " not in text  # the hover is built in the browser (test_browser checks it)
+
+
+def test_packed_columns_round_trip():
+    from so3control.html.page import packed_column
+
+    def unpack(p, n):
+        import base64
+
+        if "const" in p:
+            return np.full(p["n"], np.nan if p["const"] is None else p["const"])
+        for key, dtype in (("f32", "<f4"), ("i32", "<i4"), ("i64", "<i8"), ("u8", "<u1")):
+            if key in p:
+                return np.frombuffer(base64.b64decode(p[key]), dtype)
+        return np.asarray(p["cat"])[np.frombuffer(base64.b64decode(p["codes"]), "<i4")]
+
+    cols = {"f": np.array([0.1, np.nan, -3e-9, 1e30]), "seed": np.array([7049807287812353940, 1, -5]),
+            "k": np.array([0, 1, 2**31 - 1]), "b": np.array([True, False, True]),
+            "s": np.array(["ok", "diverged", "ok"], dtype=object), "c": np.full(3, 1.5), "n": np.full(3, np.nan)}
+    for name, v in cols.items():
+        got = unpack(packed_column(v), len(v))
+        if v.dtype.kind == "f":
+            np.testing.assert_allclose(got, v, rtol=1e-7)
+        else:
+            assert list(got) == list(v), name
 
 
 def _angle_result(theta):

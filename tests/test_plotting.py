@@ -57,3 +57,42 @@ def test_paper_figures_skip_what_the_controller_does_not_have(result, tmp_path):
     names = [p.name for p in paper_figures(result, tmp_path)]
     assert names == ["fig1_e_R.png", "fig2_tau.png", "error_angle.png"]
     assert all((tmp_path / n).stat().st_size > 5_000 for n in names)
+
+
+def test_fig4_draws_each_axis_in_its_own_panel(result, tmp_path):
+    """The paper's d is the same on x, y and z, so in one panel d̄ and d of the three axes draw as
+    one curve: Fig. 4 gives each axis its panel, d̄_i on top of d_i."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from so3control import plotting
+
+    cols = list(COLUMNS)
+    data = result.data.copy()
+    for i, a in enumerate("xyz"):
+        data[:, cols.index(f"d_{a}")] = 0.1 * np.sin(np.pi * result.t)  # equal on every axis, as the paper's
+        data[:, cols.index(f"dhat_{a}")] = 0.1 * np.sin(np.pi * result.t) * (1 - 0.1 * (i + 1))
+    res = SimulationResult(COLUMNS, data)
+    axes = plotting.plot_paper_figure(res, 4)
+    assert len(axes) == 3 and len({id(ax) for ax in axes}) == 3
+    for i, ax in enumerate(axes):
+        d, dhat = (line.get_ydata() for line in ax.lines[:2])
+        np.testing.assert_allclose(d, res.d[:, i])
+        np.testing.assert_allclose(dhat, res.dhat[:, i])
+        late = res.t >= 2.0 * res.t[-1] / 3.0  # a run shorter than 12 s: its last third
+        rms = np.sqrt(np.mean((res.dhat[late, i] - res.d[late, i]) ** 2))
+        assert ax.texts[0].get_text().endswith(f": {rms:.2g} N·m") and rms > 0
+    assert "fig4_dhat.png" in [p.name for p in plotting.paper_figures(res, tmp_path)]
+
+
+def test_overlay_legends_stand_beside_the_axes(result):
+    from matplotlib.figure import Figure
+
+    from so3control import plotting
+
+    ax = Figure(figsize=(9, 3.8)).subplots()
+    plotting.plot_overlay({f"c{k}": result for k in range(12)}, quantity="tau", ax=ax, log=False)
+    legend = ax.get_legend()
+    x0 = legend.get_bbox_to_anchor().transformed(ax.transAxes.inverted()).x0
+    assert x0 > 1.0  # in axes coordinates: beside the axes, on the right
+    assert [line.get_linestyle() for line in ax.lines[9:12]] == ["-", "--", "--"]  # colours repeat from the 11th

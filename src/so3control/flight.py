@@ -1,6 +1,6 @@
 """Flights on RotorPy's quadrotor: a flight file, the flight, its log, metrics, figures, comparison.
 
-A flight file (TOML, SI units):
+A flight file (TOML, SI units)::
 
     name = "circle"
     description = "..."

@@ -121,13 +121,15 @@ def plot_overlay(results: dict, quantity: str = "error_angle_deg", ax=None, ylab
     of a vector one). The legend stands beside the axes, on the right, where it covers no curve
     (leave room for it in a grid of your own). Returns the axes."""
     ax = _axes(ax)
-    for label, r in results.items():
+    for j, (label, r) in enumerate(results.items()):
         y = getattr(r, quantity)
         if y.ndim > 1:
             y = np.linalg.norm(y, axis=1)
-        (ax.semilogy if log else ax.plot)(r.t, np.maximum(y, 1e-12) if log else y, lw=1.0, label=label)
+        # matplotlib's ten colours repeat from the 11th curve on: dashed, then dotted, tell them apart
+        (ax.semilogy if log else ax.plot)(r.t, np.maximum(y, 1e-12) if log else y, lw=1.0, label=label,
+                                          ls=("-", "--", ":")[(j // 10) % 3])
     ax.set_xlabel("t [s]")
-    ax.set_ylabel(ylabel)
+    ax.set_ylabel(f"{ylabel}\n(values ≤ 1e-12 drawn at 1e-12)" if log else ylabel, fontsize=8 if log else None)
     ax.set_title(title, fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     # beside the axes: inside, a suite's dozen curves leave no corner free ("best" still covers some)
@@ -136,7 +138,7 @@ def plot_overlay(results: dict, quantity: str = "error_angle_deg", ax=None, ylab
 
 
 def plot_proof(result, ax=None, title: str = ""):
-    """Theorem 1 step by step (``monitor``): |d̄ − d|, |s|, |x1| and Ψ of a logged run of the paper's
+    """Theorem 1 step by step (``monitor``): ‖d̄ − d‖, ‖s‖, ‖x1‖ and Ψ of a logged run of the paper's
     controller on a log scale, the tolerances dotted, t₁, t₂, t₃ marked (before the onset, and the
     re-convergence times after it, from ``loop_metrics``), and beside Ψ the bound of (34) from t₃,
     Ψ(t₃) exp(−∫ k2 dt) with k2 = k1 λmin(J⁻¹)(2 − Ψ). Returns the axes."""

@@ -195,7 +195,8 @@ class SimulationResult:
 
     def _repr_html_(self) -> str:
         """In a notebook, the result shows itself: the figures of its ``report.html`` (time series on
-        linked axes, the body frame against the desired frame animated), plotly.js included."""
+        linked axes, the body frame against the desired frame animated); plotly.js comes with the
+        first result shown in the session only (``so3control.html.result_html``)."""
         from so3control.html import result_html
 
         return result_html(self)

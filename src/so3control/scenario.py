@@ -1,6 +1,6 @@
 """Scenario files: one TOML file describes one run.
 
-Sections and keys (SI units; angles in degrees only where the key says ``_deg``):
+Sections and keys (SI units; angles in degrees only where the key says ``_deg``)::
 
     name, description
     [plant]       J = 3x3 [kg·m²] or its 3 diagonal entries

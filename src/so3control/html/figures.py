@@ -40,7 +40,7 @@ def _finite_any(x) -> bool:
 
 
 def run_timeseries(res, title: str = ""):
-    """The error angle, τ, dτ/dt, d̄ against d, and Theorem 1's quantities (|d̄ − d|, |s|, |x1|, Ψ)
+    """The error angle, τ, dτ/dt, d̄ against d, and Theorem 1's quantities (‖d̄ − d‖, ‖s‖, ‖x1‖, Ψ)
     of a ``SimulationResult`` on one shared time axis (zoom one, all follow), the disturbance onset
     and the monitor's t₁, t₂, t₃ marked as vertical lines on every panel."""
     import plotly.graph_objects as go
@@ -189,7 +189,7 @@ def attitude_animation(res, frames: int = FRAMES, title: str = ""):
 
 
 def overlay(curves: dict, title: str = ""):
-    """``curves``: label → (t, error angle [deg], |τ| [N·m]); error angle (log) and |τ| on a shared
+    """``curves``: label → (t, error angle [deg], ‖τ‖ [N·m]); error angle (log) and ‖τ‖ on a shared
     time axis, one colour and one legend entry per label (a click on it hides both panels' curves)."""
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
@@ -198,11 +198,12 @@ def overlay(curves: dict, title: str = ""):
                         subplot_titles=("attitude error angle [deg] (log)", "|τ| commanded [N·m]"))
     for j, (label, (t, ang, tau)) in enumerate(curves.items()):
         color = PALETTE[j % len(PALETTE)]
+        dash = ("solid", "dash", "dot")[(j // len(PALETTE)) % 3]  # the colours repeat from the 11th curve on
         i = thin(len(t))
         fig.add_trace(go.Scatter(x=t[i], y=_floored(ang[i]), name=label, legendgroup=label,
-                                 line=dict(color=color, width=1.3)), row=1, col=1)
+                                 line=dict(color=color, width=1.3, dash=dash)), row=1, col=1)
         fig.add_trace(go.Scatter(x=t[i], y=tau[i], name=label, legendgroup=label, showlegend=False,
-                                 line=dict(color=color, width=1.1)), row=2, col=1)
+                                 line=dict(color=color, width=1.1, dash=dash)), row=2, col=1)
     fig.update_yaxes(type="log", exponentformat="power", row=1, col=1)
     fig.update_xaxes(title_text="t [s]", row=2, col=1)
     fig.update_layout(title=dict(text=title, x=0.01), height=640, template="plotly_white", hovermode="x unified",

@@ -77,7 +77,7 @@ class Param:
 
     @property
     def columns(self) -> list[tuple[str, str]]:
-        """(column name, type) pairs: type "float64" or "string"."""
+        """The (column name, type) pairs of the table's columns, each type "float64" or "string"."""
         if self.key == "initial.attitude":
             return [("initial.angle_deg", "float64")] + [(f"initial.axis_{a}", "float64") for a in AXES]
         if self.key == "initial.Omega":
