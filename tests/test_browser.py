@@ -255,3 +255,20 @@ def test_a_docs_page_opens_offline(browser, tmp_path):
     assert "SimulationResult" in browser.page_source
     browser.save_screenshot(str(tmp_path / "docs_api.png"))
     assert [e for e in browser.get_log("browser") if e["level"] == "SEVERE"] == []
+
+
+def test_a_button_zooms_every_panel_to_the_transient_after_the_onset(results, browser, tmp_path):
+    """"after the onset" sets the time axis to the onset's window and each panel's values to its
+    curves there: the re-convergence fills the panels instead of a sliver at the right edge."""
+    open_page(browser, results["run"] / "report.html")
+    gd = browser.find_elements(By.CSS_SELECTOR, ".plotly-graph-div")[0]
+    button = [b for b in gd.find_elements(By.CSS_SELECTOR, "g.updatemenu-button") if "after the onset" in b.text]
+    assert len(button) == 1
+    full = browser.execute_script("return arguments[0]._fullLayout.yaxis.range.slice()", gd)
+    ActionChains(browser).move_to_element(button[0]).click().perform()
+    time.sleep(1.0)
+    x = browser.execute_script("return arguments[0]._fullLayout.xaxis5.range.slice()", gd)  # a lower panel follows
+    y = browser.execute_script("return arguments[0]._fullLayout.yaxis.range.slice()", gd)
+    browser.save_screenshot(str(tmp_path / "after_onset.png"))
+    assert x == pytest.approx([9.7, 11.0], abs=1e-6)  # the tiny run: onset at 10 s, 11 s long
+    assert y[1] < full[1] - 0.5  # the error angle's axis (log) tops at the transient's peak, not at the 38° start

@@ -108,6 +108,12 @@ def run_timeseries(res, title: str = ""):
     strip = MARK_ROW * (max(levels) + 1) if levels else 0
     fig.layout.annotations[0].update(yshift=strip)  # the first panel's title (make_subplots' first annotation)
     fig.update_xaxes(title_text="t [s]", row=len(panels), col=1)
+    buttons = _zoom_buttons(fig, t, res)
+    if buttons:  # in the top margin, beside the title, above the marks' strip
+        plot_h = 230 * len(panels) - 50  # the panels' height: the figure's less its top and bottom margins
+        fig.update_layout(updatemenus=[dict(type="buttons", direction="left", x=0.3, xanchor="left",
+                                            y=1.0 + (strip + 34) / plot_h, yanchor="bottom", showactive=True,
+                                            pad=dict(t=0, b=0), font=dict(size=11), buttons=buttons)])
     fig.update_layout(title=dict(text=title, x=0.01, y=1.0, yref="container", yanchor="top", pad=dict(t=12)),
                       height=230 * len(panels) + 80 + strip, hovermode="x unified",
                       margin=dict(l=70, r=20, t=80 + strip, b=50), legend=dict(groupclick="toggleitem"),
@@ -116,6 +122,43 @@ def run_timeseries(res, title: str = ""):
                        xref="paper", yref="paper", xanchor="right", yanchor="top", yshift=-28, showarrow=False,
                        font=dict(size=10, color="#666"))
     return fig
+
+
+def _zoom_buttons(fig, t, res) -> list[dict]:
+    """Buttons that show the whole run, its start, or the transient after the disturbance onset: the
+    time axis set to the window and every panel's value axis to its curves within it (a button sets
+    both, since Plotly's autorange would keep the whole run's values)."""
+    onset, t0, t1 = res.disturbance_onset, float(t[0]), float(t[-1])
+    settle = res.loop_metrics.get("settling_time")
+    start_end = min(t1, t0 + max(2.0, 3.0 * settle if settle and math.isfinite(settle) else 2.0))
+    if onset is not None and t0 < onset < t1:
+        start_end = min(start_end, onset)
+    windows = [("the start", t0, start_end)]
+    if onset is not None and t0 < onset < t1:
+        windows.append(("after the onset", max(t0, onset - 0.3), min(t1, onset + 3.0)))
+    if all(b - a > 0.6 * (t1 - t0) for _, a, b in windows):
+        return []  # a short run: the whole of it is already the transient
+    whole = {"xaxis.autorange": True}
+    axes = {}  # the layout name of each panel's value axis → [curves, log?]
+    for tr in fig.data:
+        name = "yaxis" + (tr.yaxis[1:] if tr.yaxis and tr.yaxis != "y" else "")
+        axes.setdefault(name, [[], fig.layout[name].type == "log"])[0].append(np.asarray(tr.y, float))
+    for name in axes:
+        whole[f"{name}.autorange"] = True
+    out = [dict(label="whole run", method="relayout", args=[whole])]
+    for label, a, b in windows:
+        m = (t >= a) & (t <= b)
+        args = {"xaxis.range": [a, b]}
+        for name, (curves, log) in axes.items():
+            v = np.concatenate([c[m] for c in curves])
+            v = v[np.isfinite(v) & (v > 0)] if log else v[np.isfinite(v)]
+            if not len(v):
+                continue
+            lo, hi = (np.log10(v.min()), np.log10(v.max())) if log else (v.min(), v.max())
+            pad = 0.06 * (hi - lo) if hi > lo else (0.3 if log else max(abs(hi), 1e-12) * 0.1)
+            args[f"{name}.range"] = [float(lo - pad), float(hi + pad)]
+        out.append(dict(label=f"{label} ({a:.3g}–{b:.3g} s)", method="relayout", args=[args]))
+    return out
 
 
 def theorem_marks(res) -> list[tuple[str, float, str, str]]:
@@ -183,7 +226,7 @@ def attitude_animation(res, frames: int = FRAMES, title: str = ""):
                                    dict(label="❚❚ pause", method="animate",
                                         args=[[None], dict(frame=dict(duration=0, redraw=False), mode="immediate",
                                                            transition=dict(duration=0))])])],
-        sliders=[dict(active=0, steps=steps, x=0.12, len=0.88, y=0.0, yanchor="top", pad=dict(t=30),
+        sliders=[dict(active=0, steps=steps, x=0.2, len=0.8, y=0.0, yanchor="top", pad=dict(t=30),  # clear of ▶ ❚❚
                       currentvalue=dict(prefix="t [s] = "))])
     return fig
 

@@ -114,8 +114,9 @@ def run_section(page: Page, res, title: str) -> None:
         page.text(f"{res.message}.", note=True)
     fig = F.run_timeseries(res, title=f"{title}: time series")
     page.figure(fig, height=fig.layout.height,
-                caption="Drag to zoom one panel, the others follow (double-click to reset); click a legend entry "
-                        "to hide its curve. Vertical lines: the disturbance onset and Theorem 1's t₁, t₂, t₃ "
+                caption="The buttons above show the whole run, its start, or the transient after the disturbance "
+                        "onset. Drag to zoom one panel, the others follow (double-click to reset); click a legend "
+                        "entry to hide its curve. Vertical lines: the disturbance onset and Theorem 1's t₁, t₂, t₃ "
                         "(dashed; dash-dot with ' after the onset).")
     page.figure(F.attitude_animation(res, title=title), height=620,
                 caption="The body frame (solid, R e_i) against the desired frame (dashed, R_d e_i) in the "
@@ -172,8 +173,9 @@ def _best_of(rows: list[dict], cols: list[str], ok=lambda r: r.get("status") == 
 
 def metrics_table(page: Page, rows: list[dict], label: str, cols: list[str], units: dict) -> dict:
     """A sortable table, one row per controller, the best (smallest, of the runs that completed)
-    of each column marked; returns column → the best controller(s)."""
-    best = _best_of(rows, cols)
+    of each column marked (when two or more completed: alone, a run is best at nothing); returns
+    column → the best controller(s)."""
+    best = _best_of(rows, cols) if sum(r["status"] == "ok" for r in rows) >= 2 else dict.fromkeys(cols)
     heads = [label, "status"] + [f"{c} [{units[c]}]" if units.get(c) else c for c in cols]
     body = [[r[label], r["status"]] + [r[c] for c in cols] for r in rows]
     page.table(heads, body, best={j + 2: best[c] for j, c in enumerate(cols)},
