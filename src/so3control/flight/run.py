@@ -62,6 +62,11 @@ class FlightResult:
     def t(self) -> np.ndarray:
         return self.column("t")
 
+    def _repr_html_(self) -> str:
+        from so3control.html import flight_html  # in a notebook: the figures of the fly report page
+
+        return flight_html(self)
+
     def to_arrow(self):
         """The log as a ``pyarrow.Table``, one float64 column per entry of ``columns``."""
         import pyarrow as pa

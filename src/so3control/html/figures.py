@@ -18,6 +18,7 @@ COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c")
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
            "#bcbd22", "#17becf")
 FRAMES = 120  # frames of the 3-D animation
+MARK_ROW = 14  # [px] height of a row of the marks' labels (onset, t₁, t₂, t₃) above the first panel
 LOG_FLOOR = 1e-12  # a log axis cannot show 0: values at or below this are left out (said on the figure)
 
 
@@ -39,7 +40,7 @@ def _finite_any(x) -> bool:
 
 
 def run_timeseries(res, title: str = ""):
-    """The error angle, τ, dτ/dt, d̄ against d, and Theorem 1's quantities (|d̄ − d|, |s|, |x1|, Ψ)
+    """The error angle, τ, dτ/dt, d̄ against d, and Theorem 1's quantities (‖d̄ − d‖, ‖s‖, ‖x1‖, Ψ)
     of a ``SimulationResult`` on one shared time axis (zoom one, all follow), the disturbance onset
     and the monitor's t₁, t₂, t₃ marked as vertical lines on every panel."""
     import plotly.graph_objects as go
@@ -54,7 +55,10 @@ def run_timeseries(res, title: str = ""):
     if has_dtau:
         panels.append(("dτ/dt [N·m/s]", False))
     if has_dhat:
-        panels.append(("estimate d̄ (solid) and d (dotted) [N·m]", False))
+        same = np.allclose(res.d, res.d[:, :1], rtol=0, atol=1e-12 * max(1.0, float(np.nanmax(np.abs(res.d)))))
+        panels.append(("estimate d̄ (solid) and d (dotted) [N·m]"
+                       + ("; d is the same on x, y, z: its three curves are drawn on top of each other" if same
+                          else ""), False))
     if has_proof:
         panels.append(("Theorem 1: |d̄ − d|, |s|, |x1|, Ψ (log)", True))
     fig = make_subplots(rows=len(panels), cols=1, shared_xaxes=True, vertical_spacing=0.045,
@@ -89,18 +93,72 @@ def run_timeseries(res, title: str = ""):
             fig.add_trace(go.Scatter(x=t, y=_floored(y[i]), name=name, line=dict(color=color, width=1),
                                      legendgroup="proof"), row=row, col=1)
         fig.update_yaxes(type="log", row=row, col=1, exponentformat="power")
-    for name, x, color, dash in theorem_marks(res):
+    # the marks' labels in a strip above the first panel, staggered where marks are close (t₁, t₂, t₃
+    # a few ms apart), and the first panel's title lifted above the strip, so no label covers it
+    marks = sorted(theorem_marks(res), key=lambda m: m[1])
+    span = float(t[-1] - t[0]) or 1.0
+    levels, last = [], {}
+    for name, x, color, dash in marks:
+        level = next(k for k in range(len(marks) + 1) if x - last.get(k, -math.inf) > 0.025 * span)
+        last[level] = x
+        levels.append(level)
         fig.add_vline(x=x, line=dict(color=color, width=1, dash=dash), row="all", col=1)
         fig.add_annotation(x=x, y=1.0, yref="paper", text=name, showarrow=False, font=dict(color=color, size=11),
-                           xanchor="left", yanchor="bottom")
+                           xanchor="left", yanchor="bottom", yshift=MARK_ROW * level)
+    strip = MARK_ROW * (max(levels) + 1) if levels else 0
+    fig.layout.annotations[0].update(yshift=strip)  # the first panel's title (make_subplots' first annotation)
     fig.update_xaxes(title_text="t [s]", row=len(panels), col=1)
-    fig.update_layout(title=dict(text=title, x=0.01), height=230 * len(panels) + 80, hovermode="x unified",
-                      margin=dict(l=70, r=20, t=80, b=50), legend=dict(groupclick="toggleitem"),
+    buttons = _zoom_buttons(fig, t, res)
+    if buttons:  # in the top margin, beside the title, above the marks' strip
+        plot_h = 230 * len(panels) - 50  # the panels' height: the figure's less its top and bottom margins
+        fig.update_layout(updatemenus=[dict(type="buttons", direction="left", x=0.3, xanchor="left",
+                                            y=1.0 + (strip + 34) / plot_h, yanchor="bottom", showactive=True,
+                                            pad=dict(t=0, b=0), font=dict(size=11), buttons=buttons)])
+    fig.update_layout(title=dict(text=title, x=0.01, y=1.0, yref="container", yanchor="top", pad=dict(t=12)),
+                      height=230 * len(panels) + 80 + strip, hovermode="x unified",
+                      margin=dict(l=70, r=20, t=80 + strip, b=50), legend=dict(groupclick="toggleitem"),
                       template="plotly_white")
     fig.add_annotation(text=f"log panels: values ≤ {LOG_FLOOR:g} (exact zeros) left out", x=1, y=0,
                        xref="paper", yref="paper", xanchor="right", yanchor="top", yshift=-28, showarrow=False,
                        font=dict(size=10, color="#666"))
     return fig
+
+
+def _zoom_buttons(fig, t, res) -> list[dict]:
+    """Buttons that show the whole run, its start, or the transient after the disturbance onset: the
+    time axis set to the window and every panel's value axis to its curves within it (a button sets
+    both, since Plotly's autorange would keep the whole run's values)."""
+    onset, t0, t1 = res.disturbance_onset, float(t[0]), float(t[-1])
+    settle = res.loop_metrics.get("settling_time")
+    start_end = min(t1, t0 + max(2.0, 3.0 * settle if settle and math.isfinite(settle) else 2.0))
+    if onset is not None and t0 < onset < t1:
+        start_end = min(start_end, onset)
+    windows = [("the start", t0, start_end)]
+    if onset is not None and t0 < onset < t1:
+        windows.append(("after the onset", max(t0, onset - 0.3), min(t1, onset + 3.0)))
+    if all(b - a > 0.6 * (t1 - t0) for _, a, b in windows):
+        return []  # a short run: the whole of it is already the transient
+    whole = {"xaxis.autorange": True}
+    axes = {}  # the layout name of each panel's value axis → [curves, log?]
+    for tr in fig.data:
+        name = "yaxis" + (tr.yaxis[1:] if tr.yaxis and tr.yaxis != "y" else "")
+        axes.setdefault(name, [[], fig.layout[name].type == "log"])[0].append(np.asarray(tr.y, float))
+    for name in axes:
+        whole[f"{name}.autorange"] = True
+    out = [dict(label="whole run", method="relayout", args=[whole])]
+    for label, a, b in windows:
+        m = (t >= a) & (t <= b)
+        args = {"xaxis.range": [a, b]}
+        for name, (curves, log) in axes.items():
+            v = np.concatenate([c[m] for c in curves])
+            v = v[np.isfinite(v) & (v > 0)] if log else v[np.isfinite(v)]
+            if not len(v):
+                continue
+            lo, hi = (np.log10(v.min()), np.log10(v.max())) if log else (v.min(), v.max())
+            pad = 0.06 * (hi - lo) if hi > lo else (0.3 if log else max(abs(hi), 1e-12) * 0.1)
+            args[f"{name}.range"] = [float(lo - pad), float(hi + pad)]
+        out.append(dict(label=f"{label} ({a:.3g}–{b:.3g} s)", method="relayout", args=[args]))
+    return out
 
 
 def theorem_marks(res) -> list[tuple[str, float, str, str]]:
@@ -168,13 +226,13 @@ def attitude_animation(res, frames: int = FRAMES, title: str = ""):
                                    dict(label="❚❚ pause", method="animate",
                                         args=[[None], dict(frame=dict(duration=0, redraw=False), mode="immediate",
                                                            transition=dict(duration=0))])])],
-        sliders=[dict(active=0, steps=steps, x=0.12, len=0.88, y=0.0, yanchor="top", pad=dict(t=30),
+        sliders=[dict(active=0, steps=steps, x=0.2, len=0.8, y=0.0, yanchor="top", pad=dict(t=30),  # clear of ▶ ❚❚
                       currentvalue=dict(prefix="t [s] = "))])
     return fig
 
 
 def overlay(curves: dict, title: str = ""):
-    """``curves``: label → (t, error angle [deg], |τ| [N·m]); error angle (log) and |τ| on a shared
+    """``curves``: label → (t, error angle [deg], ‖τ‖ [N·m]); error angle (log) and ‖τ‖ on a shared
     time axis, one colour and one legend entry per label (a click on it hides both panels' curves)."""
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
@@ -183,11 +241,12 @@ def overlay(curves: dict, title: str = ""):
                         subplot_titles=("attitude error angle [deg] (log)", "|τ| commanded [N·m]"))
     for j, (label, (t, ang, tau)) in enumerate(curves.items()):
         color = PALETTE[j % len(PALETTE)]
+        dash = ("solid", "dash", "dot")[(j // len(PALETTE)) % 3]  # the colours repeat from the 11th curve on
         i = thin(len(t))
         fig.add_trace(go.Scatter(x=t[i], y=_floored(ang[i]), name=label, legendgroup=label,
-                                 line=dict(color=color, width=1.3)), row=1, col=1)
+                                 line=dict(color=color, width=1.3, dash=dash)), row=1, col=1)
         fig.add_trace(go.Scatter(x=t[i], y=tau[i], name=label, legendgroup=label, showlegend=False,
-                                 line=dict(color=color, width=1.1)), row=2, col=1)
+                                 line=dict(color=color, width=1.1, dash=dash)), row=2, col=1)
     fig.update_yaxes(type="log", exponentformat="power", row=1, col=1)
     fig.update_xaxes(title_text="t [s]", row=2, col=1)
     fig.update_layout(title=dict(text=title, x=0.01), height=640, template="plotly_white", hovermode="x unified",
