@@ -15,7 +15,10 @@ The bound names:
   ``law(t, R, Omega, p)`` over dp = (p of each term) (``disturbances``);
 - ``applied_law(tau_cmd, x, i, p)``, ``rates_law(tau_cmd, x, dx, i, p)`` (``actuators``);
 - ``monitor_law(t, h, R, Omega, ref, x, d, aux, mon, ms)``: the controller's in-loop check of its
-  theory (``monitor``; ``monitor.no_monitor``, which compiles to nothing, for the others).
+  theory (``monitor``; ``monitor.no_monitor``, which compiles to nothing, for the others);
+- ``integrator_step(...)``: generated, one step of the run's integrator (``integrators``): this
+  template's ``rkmk4_step`` or ``euler_step``, or ``tableau_step`` with the integrator's Butcher
+  tableau as a constant. Only the one a kernel binds is compiled into it.
 
 State y = (R (9, row-major), Omega (3), controller state (nc), actuator state (na)). The loop's
 settings come in ``cfg`` (``LoopConfig``); the step methods, control modes, logging and in-loop
@@ -30,15 +33,17 @@ from collections import namedtuple
 import numpy as np
 
 from so3control import _la
-from so3control._jit import jit
+from so3control._jit import jit, jit_inline
 from so3control._loop_parts import accumulate, dexpinv_t, log_row, measure
 from so3control.attitude_error import error_angle_t
 from so3control.plant import dOmega_t
 from so3control.so3 import exp_t
 
 # <components> (replaced in every generated kernel by the imports of the run's components)
-controller_law = reference_law = disturbance = applied_law = rates_law = monitor_law = None
+controller_law = reference_law = disturbance = applied_law = rates_law = monitor_law = integrator_step = None
 # </components>
+
+MAX_STAGES = 7  # of an integrator's tableau (``integrators.MAX_STAGES``)
 
 LoopConfig = namedtuple("LoopConfig", (
     "method",  # 0 RKMK4, 1 Euler
@@ -87,6 +92,95 @@ def stage(t, R, Omega, x, ref, cfg, cp, dp, ap, J, Jinv, dx, aux, tau_hold, d_ex
     return tau, tau_a, d, dOmega_t(Omega, tau_a, d, J, Jinv)
 
 
+@jit_inline
+def rkmk4_step(t, h, R, Omega, x, a1, k1, k2, k3, k4, xtmp, ks, W3, rp, cfg, cp, dp, ap, J, Jinv, aux, th, d_extra):
+    """One step of RKMK4 (classical RK4 in the Lie algebra, R ← R exp(θ̂)) from the first stage's
+    slopes a1 (dOmega/dt) and k1 (dx/dt): returns (R, Omega), advances x."""
+    nx = len(x)
+    ref2 = reference_law(t + 0.5 * h, rp)
+    th2 = _la.scale(0.5 * h, Omega)
+    R2 = _la.matmul(R, exp_t(th2))
+    W2 = _la.axpy(0.5 * h, a1, Omega)
+    for i in range(nx):
+        xtmp[i] = x[i] + 0.5 * h * k1[i]
+    a2 = stage(t + 0.5 * h, R2, W2, xtmp, ref2, cfg, cp, dp, ap, J, Jinv, k2, aux, th, d_extra)[3]
+    K2 = dexpinv_t(th2, W2)
+    th3 = _la.scale(0.5 * h, K2)
+    R3 = _la.matmul(R, exp_t(th3))
+    W3_ = _la.axpy(0.5 * h, a2, Omega)
+    for i in range(nx):
+        xtmp[i] = x[i] + 0.5 * h * k2[i]
+    a3 = stage(t + 0.5 * h, R3, W3_, xtmp, ref2, cfg, cp, dp, ap, J, Jinv, k3, aux, th, d_extra)[3]
+    K3 = dexpinv_t(th3, W3_)
+    th4 = _la.scale(h, K3)
+    R4 = _la.matmul(R, exp_t(th4))
+    W4 = _la.axpy(h, a3, Omega)
+    for i in range(nx):
+        xtmp[i] = x[i] + h * k3[i]
+    ref4 = reference_law(t + h, rp)
+    a4 = stage(t + h, R4, W4, xtmp, ref4, cfg, cp, dp, ap, J, Jinv, k4, aux, th, d_extra)[3]
+    K4 = dexpinv_t(th4, W4)
+    theta = _la.scale(h / 6.0, _la.add(_la.add(Omega, K4), _la.scale(2.0, _la.add(K2, K3))))
+    R = _la.matmul(R, exp_t(theta))
+    Omega = _la.add(Omega, _la.scale(h / 6.0, _la.add(_la.add(a1, a4), _la.scale(2.0, _la.add(a2, a3)))))
+    for i in range(nx):
+        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    return R, Omega
+
+
+@jit_inline
+def euler_step(t, h, R, Omega, x, a1, k1, k2, k3, k4, xtmp, ks, W3, rp, cfg, cp, dp, ap, J, Jinv, aux, th, d_extra):
+    """One step of explicit Euler, R by the exponential map: returns (R, Omega), advances x."""
+    R = _la.matmul(R, exp_t(_la.scale(h, Omega)))
+    Omega = _la.axpy(h, a1, Omega)
+    for i in range(len(x)):
+        x[i] += h * k1[i]
+    return R, Omega
+
+
+@jit_inline
+def tableau_step(t, h, R, Omega, x, a1, k1, xtmp, ks, W3, rp, cfg, cp, dp, ap, J, Jinv, aux, th, d_extra, tb):
+    """One step of the explicit Runge-Kutta-Munthe-Kaas method of Butcher tableau ``tb``
+    (``integrators.Integrator.packed``: s, A (MAX_STAGES², row-major), b, c): stage i at
+    R exp(θ̂_i), θ_i = h Σ_j a_ij K_j with K_j = dexpinv(θ_j, Ω_j); returns (R, Omega), advances x."""
+    nx = len(x)
+    s = int(tb[0])
+    nb = 1 + MAX_STAGES * MAX_STAGES
+    for i in range(3):
+        W3[0, i] = Omega[i]  # K_1 = dexpinv(0, Ω) = Ω
+        W3[MAX_STAGES, i] = a1[i]
+    for i in range(nx):
+        ks[0, i] = k1[i]
+    for st in range(1, s):
+        theta = (0.0, 0.0, 0.0)
+        W = Omega
+        for i in range(nx):
+            xtmp[i] = x[i]
+        for j in range(st):
+            a = h * tb[1 + MAX_STAGES * st + j]
+            if a != 0.0:
+                theta = _la.axpy(a, (W3[j, 0], W3[j, 1], W3[j, 2]), theta)
+                W = _la.axpy(a, (W3[MAX_STAGES + j, 0], W3[MAX_STAGES + j, 1], W3[MAX_STAGES + j, 2]), W)
+                for i in range(nx):
+                    xtmp[i] += a * ks[j, i]
+        ts = t + tb[nb + MAX_STAGES + st] * h
+        a_s = stage(ts, _la.matmul(R, exp_t(theta)), W, xtmp, reference_law(ts, rp), cfg, cp, dp, ap, J, Jinv,
+                    ks[st], aux, th, d_extra)[3]
+        K = dexpinv_t(theta, W)
+        for i in range(3):
+            W3[st, i] = K[i]
+            W3[MAX_STAGES + st, i] = a_s[i]
+    theta = (0.0, 0.0, 0.0)
+    dW = (0.0, 0.0, 0.0)
+    for j in range(s):
+        b = h * tb[nb + j]
+        theta = _la.axpy(b, (W3[j, 0], W3[j, 1], W3[j, 2]), theta)
+        dW = _la.axpy(b, (W3[MAX_STAGES + j, 0], W3[MAX_STAGES + j, 1], W3[MAX_STAGES + j, 2]), dW)
+        for i in range(nx):
+            x[i] += b * ks[j, i]
+    return _la.matmul(R, exp_t(theta)), _la.add(Omega, dW)
+
+
 @jit
 def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, noise, meas, log, log_i,
               log_final, tau_hold, aux, metrics, prev, mon, ms):
@@ -106,6 +200,8 @@ def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, n
     k2 = np.zeros(nx)
     k3 = np.zeros(nx)
     k4 = np.zeros(nx)
+    ks = np.zeros((MAX_STAGES, nx))  # a tableau's stage slopes (tableau_step only)
+    W3 = np.zeros((2 * MAX_STAGES, 3))  # its stages' dexpinv-corrected rates and dOmega/dt
     th = (tau_hold[0], tau_hold[1], tau_hold[2])
     t = t0
     for k in range(n_steps):
@@ -129,40 +225,8 @@ def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, n
             # held torque meets, d at mid-period (the Euler-stepped differentiator's d̄ estimates it)
             d_mid = _la.add(disturbance(t + 0.5 * cfg.T_ctrl, R, Omega, dp), d_extra)
             monitor_law(t, cfg.T_ctrl, R, Omega, ref, x, d_mid, aux, mon, ms)
-        if cfg.method == 0:  # RKMK4
-            ref2 = reference_law(t + 0.5 * h, rp)
-            th2 = _la.scale(0.5 * h, Omega)
-            R2 = _la.matmul(R, exp_t(th2))
-            W2 = _la.axpy(0.5 * h, a1, Omega)
-            for i in range(nx):
-                xtmp[i] = x[i] + 0.5 * h * k1[i]
-            a2 = stage(t + 0.5 * h, R2, W2, xtmp, ref2, cfg, cp, dp, ap, J, Jinv, k2, aux, th, d_extra)[3]
-            K2 = dexpinv_t(th2, W2)
-            th3 = _la.scale(0.5 * h, K2)
-            R3 = _la.matmul(R, exp_t(th3))
-            W3 = _la.axpy(0.5 * h, a2, Omega)
-            for i in range(nx):
-                xtmp[i] = x[i] + 0.5 * h * k2[i]
-            a3 = stage(t + 0.5 * h, R3, W3, xtmp, ref2, cfg, cp, dp, ap, J, Jinv, k3, aux, th, d_extra)[3]
-            K3 = dexpinv_t(th3, W3)
-            th4 = _la.scale(h, K3)
-            R4 = _la.matmul(R, exp_t(th4))
-            W4 = _la.axpy(h, a3, Omega)
-            for i in range(nx):
-                xtmp[i] = x[i] + h * k3[i]
-            ref4 = reference_law(t + h, rp)
-            a4 = stage(t + h, R4, W4, xtmp, ref4, cfg, cp, dp, ap, J, Jinv, k4, aux, th, d_extra)[3]
-            K4 = dexpinv_t(th4, W4)
-            theta = _la.scale(h / 6.0, _la.add(_la.add(Omega, K4), _la.scale(2.0, _la.add(K2, K3))))
-            R = _la.matmul(R, exp_t(theta))
-            Omega = _la.add(Omega, _la.scale(h / 6.0, _la.add(_la.add(a1, a4), _la.scale(2.0, _la.add(a2, a3)))))
-            for i in range(nx):
-                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        else:  # explicit Euler, R by the exponential map
-            R = _la.matmul(R, exp_t(_la.scale(h, Omega)))
-            Omega = _la.axpy(h, a1, Omega)
-            for i in range(nx):
-                x[i] += h * k1[i]
+        R, Omega = integrator_step(t, h, R, Omega, x, a1, k1, k2, k3, k4, xtmp, ks, W3, rp, cfg, cp, dp, ap, J, Jinv,
+                                   aux, th, d_extra)
         bad = not (abs(Omega[0]) + abs(Omega[1]) + abs(Omega[2]) < cfg.omega_limit)
         for i in range(nx):
             if not math.isfinite(x[i]):

@@ -168,7 +168,7 @@ def rms(t, x, window=None) -> float:
 
 
 def max_abs(t, x, window=None) -> float:
-    """max |x| over the window (norm per sample for vectors)."""
+    """max ‖x‖ over the window (norm per sample for vectors)."""
     x = np.asarray(x, float)
     m = _window(t, window)
     if not m.any():
@@ -203,7 +203,7 @@ def recovery_time(t, angle, onset, threshold) -> float:
 
 
 def control_effort(t, tau, window=None) -> float:
-    """∫ |tau|² dt [N²·m²·s] by the trapezoid rule."""
+    """∫ ‖tau‖² dt [N²·m²·s] by the trapezoid rule."""
     t = np.asarray(t, float)
     m = _window(t, window)
     if m.sum() < 2:
@@ -212,7 +212,7 @@ def control_effort(t, tau, window=None) -> float:
 
 
 def chattering_index(t, tau, window=None) -> float:
-    """Total variation of tau per second [N·m/s]: Σ |tau_{k+1} − tau_k| / (t_end − t_start).
+    """Total variation of tau per second [N·m/s]: Σ ‖tau_{k+1} − tau_k‖ / (t_end − t_start).
 
     On a decimated log this is a lower bound of the true total variation; the simulator also
     accumulates it at every step (``tau_total_variation``)."""
@@ -226,7 +226,7 @@ def chattering_index(t, tau, window=None) -> float:
 
 
 def estimation_error_rms(t, d, dhat, window=None) -> float:
-    """RMS of |dhat − d| [N·m] over the window (NaN where the controller has no estimate)."""
+    """RMS of ‖dhat − d‖ [N·m] over the window (NaN where the controller has no estimate)."""
     dhat = np.asarray(dhat, float)
     if np.all(np.isnan(dhat)):
         return float("nan")
@@ -234,8 +234,8 @@ def estimation_error_rms(t, d, dhat, window=None) -> float:
 
 
 def exponential_rate(t, x, window=None, floor=1e-9) -> float:
-    """Decay rate λ [1/s] of the least-squares fit log|x| ≈ c − λ t over the window, using only
-    samples with |x| > floor (round-off level); NaN with fewer than 3 such samples."""
+    """Decay rate λ [1/s] of the least-squares fit log ‖x‖ ≈ c − λ t over the window, using only
+    samples with ‖x‖ > floor (round-off level); NaN with fewer than 3 such samples."""
     t = np.asarray(t, float)
     x = np.asarray(x, float)
     v = np.abs(x) if x.ndim == 1 else np.linalg.norm(x, axis=1)
@@ -290,7 +290,7 @@ def summarize(result, disturbance_onset=None, settle_fraction=0.02) -> dict:
 
 def log_metrics(result, actuator=None) -> dict:
     """The ``LOG`` metrics of a run (the loop's own, every step, are in ``result.loop_metrics``): the
-    initial error, the chattering index and largest |dτ/dt| of the logged samples; around the
+    initial error, the chattering index and largest ‖dτ/dt‖ of the logged samples; around the
     disturbance onset the largest error before it, the RMS error after it and the disturbance
     estimate's error after it (and, settled, from ``ESTIMATE_DELAY`` after it); with ``actuator``,
     the rotor saturation fraction."""

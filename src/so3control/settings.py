@@ -4,7 +4,7 @@
 simulator's rules and returns a frozen ``Settings`` with the step counts the loop uses:
 
     dt [s] > 0, duration [s] > 0        n_steps = max(1, round(duration / dt))
-    method        "rk4" | "euler"
+    method        "rk4" | "euler" | "heun", or a user's "file.py:Class" (``integrators``)
     control       "continuous" | "sampled"; sampled needs control_rate [Hz] > 0, and the control
                   period 1/control_rate must be a whole number of dt (sample_every steps)
     log_interval  [s] > 0, a whole number of dt (log_every steps), at most the run (default: the
@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass
 
 from so3control.exceptions import InputError, positive
 
-METHODS = ("rk4", "euler")
+METHODS = ("rk4", "euler", "heun")  # the built-ins (``integrators``); or a user's 'file.py:Class'
 CONTROL_MODES = ("continuous", "sampled")
 
 DEFAULT_MAX_STEPS = 100_000_000  # about 4 min of the compiled RK4 loop on the paper scenario
@@ -95,7 +95,14 @@ class Settings:
             warn(f"`{n['duration']}` = {duration:g} s is not a whole number of steps of dt = {dt:g} s; "
                  f"the run lasts {round(steps)} steps = {round(steps) * dt:g} s")
         if not isinstance(method, str) or method not in METHODS:
-            raise InputError(f"`{n['method']}` must be one of {', '.join(METHODS)}, got {method!r}")
+            from so3control._component import is_user_type
+
+            if not is_user_type(method):
+                raise InputError(f"`{n['method']}` must be one of {', '.join(METHODS)} or your own 'file.py:Class' "
+                                 f"(a subclass of so3control.integrators.Integrator), got {method!r}")
+            from so3control.integrators import resolve
+
+            resolve(method, n["method"])  # loadable, a subclass, its tableau sound: refused here, before any work
         if not isinstance(control, str) or control not in CONTROL_MODES:
             raise InputError(f"`{n['control']}` must be one of {', '.join(CONTROL_MODES)}, got {control!r}")
         if control_rate is not None:

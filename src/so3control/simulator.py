@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 
-from so3control import _la, monitor
+from so3control import _la, integrators, monitor
 from so3control import disturbances as dist_mod
 from so3control import metrics as metrics_mod
 from so3control import references as ref_mod
@@ -54,7 +54,7 @@ COLUMNS = (
     "psi",  # Ψ (4) [-]
     "s_x", "s_y", "s_z", "x1_x", "x1_y", "x1_z",  # s (16), x1 (9) of the paper's law, on its body J/α (NaN: none)
 )  # fmt: skip
-METHODS = {"rk4": 0, "euler": 1}  # settings.METHODS, numbered for the loop
+METHODS = {"rkmk4_step": 0, "euler_step": 1}  # the loop's cfg.method (2: a tableau); the step is in the kernel
 # the metrics of the loop's accumulators, in their order, those derived from them at the end of a
 # run, and the Theorem 1 monitor's (NaN for a controller without it): ``metrics.REGISTRY``
 LOOP_METRICS = metrics_mod.names(metrics_mod.LOOP)
@@ -185,8 +185,9 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     ref_law = ref_mod.table_law if tabulated else type(reference).law
     rp = None if tabulated else reference.params()
     ap = actuator.params()
+    integrator = integrators.resolve(settings.method)
     k = kernel(type(controller).law, ref_law, laws, type(actuator).applied_law, type(actuator).rates_law,
-               (controller.params, rp, dp, ap), type(controller).monitor_law)
+               (controller.params, rp, dp, ap), type(controller).monitor_law, integrator)
 
     ref0 = reference.evaluate(0.0)
     if not tabulated:  # a compiled reference's R_d, checked where it starts (the table is checked as drawn)
@@ -210,8 +211,8 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     threshold = positive("settle_threshold_deg", settle_threshold_deg)
     onsets = [float(term.onset) for term in terms]
     onset = min(onsets) if onsets else math.inf
-    cfg = k.LoopConfig(method=METHODS[settings.method], sampled=int(sampled), sample_every=sample_every, T_ctrl=T_ctrl,
-                       nc=nc, na=na, torque_state=controller.torque_state_index, alpha=controller.alpha,
+    cfg = k.LoopConfig(method=METHODS.get(integrator.STEP, 2), sampled=int(sampled), sample_every=sample_every,
+                       T_ctrl=T_ctrl, nc=nc, na=na, torque_state=controller.torque_state_index, alpha=controller.alpha,
                        delay=sensors.delay_periods, log_every=log_every, onset=onset,
                        theta_threshold=math.radians(threshold), omega_limit=OMEGA_LIMIT)
     J_t, Jinv_t = _la.mat(J), _la.mat(np.linalg.inv(J))
