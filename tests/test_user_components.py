@@ -212,3 +212,96 @@ def test_a_users_sensor_model_from_a_file_is_the_builtin_bias_it_mirrors(parts, 
 
     t = pq.read_table(tmp_path / "sw" / "trials.parquet").to_pydict()
     assert all(0.01 <= v <= 0.03 for v in t["sensors.bias_x"]) and len(set(t["sensors.bias_x"])) == 3
+
+
+METRICS_FILE = '''
+import so3control
+from so3control.metrics import LoopMetric
+
+
+@so3control.jit
+def peak_applied_law(t, h, R, Omega, R_d, tau, tau_applied, d, m, p):
+    for i in range(3):
+        m[i] = max(m[i], abs(tau_applied[i]))
+
+
+class PeakApplied(LoopMetric):
+    """The largest |tau_applied_i| [N·m] per axis, every step."""
+    law = peak_applied_law
+
+    def names(self):
+        return ("peak_applied_x", "peak_applied_y", "peak_applied_z")
+
+    def units(self):
+        return ("N·m",) * 3
+
+
+class Clash(PeakApplied):
+    def names(self):
+        return ("effort", "b", "c")
+'''
+
+
+@pytest.fixture(scope="module")
+def metric_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("metric") / "my_metrics.py"
+    path.write_text(METRICS_FILE)
+    return str(path)
+
+
+def test_in_loop_metrics_of_a_file_and_built_in_equal_the_log_of_every_step(metric_file, quiet):
+    """`[[metric]]`: a user's LoopMetric from a file and the built-in time_above run every step in the
+    compiled loop; against a log of every step (its last row is the end state, never stepped from)
+    they are exact."""
+    s = paper(**{"simulation.duration": 2.0, "simulation.dt": 1e-3, "actuators.type": "saturation",
+                 "actuators.tau_max": 0.4},
+              metric=[{"type": f"{metric_file}:PeakApplied"}, {"type": "time_above", "threshold_deg": 7.3}])
+    assert s.metric_names == ("peak_applied_x", "peak_applied_y", "peak_applied_z", "time_above_7.3_deg")
+    r = s.run(log_interval=1e-3)
+    lm = r.loop_metrics
+    np.testing.assert_array_equal([lm["peak_applied_x"], lm["peak_applied_y"], lm["peak_applied_z"]],
+                                  np.abs(r.tau_applied[:-1]).max(axis=0))
+    assert lm["peak_applied_x"] <= 0.4 and max(lm["peak_applied_x"], lm["peak_applied_y"]) == 0.4  # it saturates
+    above = np.count_nonzero(r.error_angle_deg[:-1] > 7.3) * 1e-3
+    assert lm["time_above_7.3_deg"] == pytest.approx(above, abs=1.5e-3) and above > 0.1
+    assert sc.loads(s.to_toml()) == s
+    with pytest.raises(InputError, match="the metric name 'effort' is taken"):
+        paper(metric=[{"type": f"{metric_file}:Clash"}])
+    with pytest.raises(InputError, match="not a subclass of so3control.metrics.LoopMetric"):
+        paper(metric=[{"type": f"{metric_file}:peak_applied_law"}])
+    with pytest.raises(InputError, match=r"metric\[0\].threshold_deg` \[deg\] is required"):
+        paper(metric=[{"type": "time_above"}])
+
+
+def test_a_sweep_a_tuning_and_a_comparison_report_a_scenarios_own_metric(metric_file, tmp_path, quiet):
+    from so3control import compare, tune
+    from so3control import sweep as sw
+
+    base = {"controller.preset": "levant", "simulation.dt": 1e-3, "simulation.duration": 1.0,
+            "metric": [{"type": "time_above", "threshold_deg": 5.0}]}
+    spec = sw.from_dict({"scenario": "paper", "trials": 2, "scenario_overrides": base}, source="own")
+    with open(os.devnull, "w") as null:
+        sw.run(spec, tmp_path / "sw", workers=1, report=False, stream=null)
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(tmp_path / "sw" / "trials.parquet").to_pydict()
+    assert all(v > 0.2 for v in t["time_above_5_deg"])
+    scen = sc.load("paper").with_overrides(base)
+    (tmp_path / "own.toml").write_text(scen.to_toml())
+    tu = tune.from_dict({"scenario": str(tmp_path / "own.toml"), "samples": 1, "validation": {"samples": 0},
+                         "controller": {"type": "continuous_smc", "preset": "levant"},
+                         "gain": [{"name": "k1", "low": 0.5, "high": 4.0}],
+                         "objective": [{"metric": "time_above_5_deg", "statistic": "mean"}],
+                         "search": {"trials": 2, "batch": 2}}, source="own")
+    assert tu.objectives[0].metric == "time_above_5_deg"
+    with pytest.raises(InputError, match="is not a metric"):
+        tune.from_dict({"scenario": "paper", "controller": {"type": "continuous_smc"},
+                        "gain": [{"name": "k1", "low": 0.5, "high": 4.0}],
+                        "objective": [{"metric": "time_above_5_deg"}]}, source="no")
+    suite = compare.suite_from_dict({"name": "own", "controller": [{"type": "geometric_pd", "label": "pd"}],
+                                     "scenario": [{"name": str(tmp_path / "own.toml"), "label": "own"}]},
+                                    tmp_path, "own")
+    rows = compare.run_suite(suite, tmp_path / "cmp", progress=False, workers=1)
+    assert rows[0]["time_above_5_deg"] > 0.2
+    header = (tmp_path / "cmp" / "results.csv").read_text().splitlines()[0]
+    assert header.endswith(",time_above_5_deg")

@@ -77,7 +77,7 @@ def _integrator_lines(integrator) -> list[str]:
     return lines
 
 
-def _source(components: dict[str, tuple[str, str]], n_disturbances: int, integrator=None) -> str:
+def _source(components: dict[str, tuple[str, str]], n_disturbances: int, integrator=None, n_metrics: int = 0) -> str:
     if integrator is None:
         from so3control.integrators import RKMK4
 
@@ -92,7 +92,9 @@ def _source(components: dict[str, tuple[str, str]], n_disturbances: int, integra
     lines += ["", "", "@jit", "def disturbance(t, R, Omega, dp):", "    d = (0.0, 0.0, 0.0)"]
     for i in range(n_disturbances):
         lines.append(f"    d = _la.add(d, disturbance_law_{i}(t, R, Omega, dp[{i}]))")
-    lines += ["    return d"] + _integrator_lines(integrator) + ["", "", _END]
+    lines += ["    return d", "", "", "@jit", "def user_metrics(t, h, R, Omega, R_d, tau, tau_a, d, mm, mp):"]
+    lines += [f"    metric_law_{i}(t, h, R, Omega, R_d, tau, tau_a, d, mm[{i}], mp[{i}])" for i in range(n_metrics)]
+    lines += ["    return 0"] + _integrator_lines(integrator) + ["", "", _END]
     return head + "\n".join(lines) + "\n" + tail
 
 
@@ -109,7 +111,7 @@ def _classes(value) -> tuple[str, ...]:
 
 
 def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_law, params=(), monitor_law=None,
-           integrator=None):
+           integrator=None, metric_laws=()):
     """The module whose ``run_chunk`` runs the loop with these components (memoised, on disk).
 
     ``params``: the run's parameter values (the controller's ``Params`` ...). The named-tuple
@@ -117,7 +119,8 @@ def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_l
     the classes of every signature compiled into it, so a class that only one program can import
     (a test's, a script's) must not share a kernel with the others. ``monitor_law``: the
     controller's in-loop monitor (default ``monitor.no_monitor``); ``integrator``: an
-    ``integrators.Integrator`` (default RKMK4), its step compiled into the kernel."""
+    ``integrators.Integrator`` (default RKMK4), its step compiled into the kernel; ``metric_laws``:
+    the run's own in-loop metrics' laws (``metrics.LoopMetric``)."""
     if monitor_law is None:
         from so3control.monitor import no_monitor as monitor_law
     if integrator is None:
@@ -126,7 +129,7 @@ def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_l
         integrator = RKMK4()
     classes = _classes(tuple(params))
     key = (controller_law, reference_law, tuple(disturbance_laws), applied_law, rates_law, classes, monitor_law,
-           integrator.STEP, integrator.packed())
+           integrator.STEP, integrator.packed(), tuple(metric_laws))
     found = _KERNELS.get(key)
     if found is not None:
         return found
@@ -137,7 +140,9 @@ def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_l
                   "monitor_law": _qualified(monitor_law, "the controller's monitor_law")}
     for i, law in enumerate(disturbance_laws):
         components[f"disturbance_law_{i}"] = _qualified(law, "a disturbance's law")
-    text = (_source(components, len(disturbance_laws), integrator)
+    for i, law in enumerate(metric_laws):
+        components[f"metric_law_{i}"] = _qualified(law, "an in-loop metric's law")
+    text = (_source(components, len(disturbance_laws), integrator, len(metric_laws))
             + "".join(f"# parameters: {c}\n" for c in classes))
     modules = {m for m, _ in components.values()} | {_loop.__name__}
     digest = hashlib.sha256(text.encode() + source_digest(*modules).encode()).hexdigest()[:24]

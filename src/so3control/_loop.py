@@ -16,6 +16,9 @@ The bound names:
 - ``applied_law(tau_cmd, x, i, p)``, ``rates_law(tau_cmd, x, dx, i, p)`` (``actuators``);
 - ``monitor_law(t, h, R, Omega, ref, x, d, aux, mon, ms)``: the controller's in-loop check of its
   theory (``monitor``; ``monitor.no_monitor``, which compiles to nothing, for the others);
+- ``user_metrics(t, h, R, Omega, R_d, tau, tau_a, d, mm, mp)``: generated, every step, each of the
+  run's own in-loop metrics ``law(t, h, R, Omega, R_d, tau, tau_applied, d, m, p)`` on its memory
+  ``mm[i]`` (``metrics.LoopMetric``); nothing without one;
 - ``integrator_step(...)``: generated, one step of the run's integrator (``integrators``): this
   template's ``rkmk4_step`` or ``euler_step``, or ``tableau_step`` with the integrator's Butcher
   tableau as a constant. Only the one a kernel binds is compiled into it.
@@ -41,6 +44,7 @@ from so3control.so3 import exp_t
 
 # <components> (replaced in every generated kernel by the imports of the run's components)
 controller_law = reference_law = disturbance = applied_law = rates_law = monitor_law = integrator_step = None
+user_metrics = None
 # </components>
 
 MAX_STAGES = 7  # of an integrator's tableau (``integrators.MAX_STAGES``)
@@ -183,13 +187,14 @@ def tableau_step(t, h, R, Omega, x, a1, k1, xtmp, ks, W3, rp, cfg, cp, dp, ap, J
 
 @jit
 def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, noise, meas, log, log_i,
-              log_final, tau_hold, aux, metrics, prev, mon, ms):
+              log_final, tau_hold, aux, metrics, prev, mon, ms, mm, mp):
     """Advance y by n_steps steps of h, numbered from step0 (t = t0 at step0).
 
     Returns (status, t, rows logged so far): status 0 ok, 1 diverged (y keeps the last finite
     state). tau_hold, aux, meas and prev carry the sampled torque, (dtau, d̄) of the law, the
     delayed measurements and the metrics' memory from chunk to chunk; mon is the monitor's memory and
-    ms its settings (``monitor.MonitorSettings``)."""
+    ms its settings (``monitor.MonitorSettings``); mm, mp the memories and parameters of the run's own
+    in-loop metrics."""
     nc = cfg.nc
     nx = nc + cfg.na
     R = _la.mat_at(y, 0)
@@ -218,6 +223,7 @@ def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, n
             log_row(log, log_i, t, R, Omega, ref, x, cfg, tau, tau_a, d, aux)
             log_i += 1
         accumulate(metrics, prev, tau, aux, h, t, error_angle_t(R, ref[0]), cfg, Omega)
+        user_metrics(t, h, R, Omega, ref[0], tau, tau_a, d, mm, mp)
         if not cfg.sampled:
             monitor_law(t, h, R, Omega, ref, x, d, aux, mon, ms)
         elif step % cfg.sample_every == 0:

@@ -198,6 +198,7 @@ def measure(res, scen: sc.Scenario) -> dict:
     row.update({c: float(lm[c] if c in lm else log.get(c, math.nan)) for c in COLUMNS})
     if scen.disturbance_onset is None:
         row["peak_error_after_onset_deg"] = math.nan
+    row.update({m: float(lm.get(m, math.nan)) for m in scen.metric_names})  # the scenario's own ([[metric]])
     return row
 
 
@@ -327,12 +328,14 @@ def _write_logs(path: Path, by_scenario: dict) -> None:
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
     cols = ["controller", "scenario", "status"] + [m[0] for m in METRICS]
+    cols += list(dict.fromkeys(k for r in rows for k in r if k not in cols and k not in ("message",)
+                               and isinstance(r[k], float)))  # the scenarios' own metrics ([[metric]])
     text = io.StringIO(newline="")
     w = csv.writer(text)
     w.writerow(cols)
     for r in rows:
-        w.writerow([r[c] if not isinstance(r[c], float) else (repr(r[c]) if math.isfinite(r[c]) else "nan")
-                    for c in cols])
+        v = [r.get(c, math.nan) for c in cols]
+        w.writerow([x if not isinstance(x, float) else (repr(x) if math.isfinite(x) else "nan") for x in v])
     _files.atomic_write_bytes(path, text.getvalue().encode())
 
 

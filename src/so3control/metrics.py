@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from so3control import monitor
+from so3control._jit import jit
+from so3control.attitude_error import error_angle_t
 
 LOOP, RUN, PROOF, LOG, FLIGHT = "loop", "run", "proof", "log", "flight"
 ESTIMATE_DELAY = 2.0  # [s] after the onset before the estimate's settled error is scored (claim 4: onset + 2 s)
@@ -128,6 +130,79 @@ _METRICS = (
     _M("wall_time_s", "s", "wall time", "wall-clock time of the flight (RotorPy is pure Python)", FLIGHT),
 )
 REGISTRY: dict[str, Metric] = {m.name: m for m in _METRICS}
+
+
+class LoopMetric:
+    """An in-loop metric of your own (or a built-in one), accumulated at every integration step inside
+    the compiled loop, so sweeps and tunings, which keep no log, have it too.
+
+    A subclass gives a compiled ``law(t, h, R, Omega, R_d, tau, tau_applied, d, m, p)`` that updates
+    its memory ``m`` (a float array of ``size()`` entries, ``initial()`` at the start) from the step
+    [t, t + h]: R, R_d row-major 9-tuples (body to inertial), Omega [rad/s], tau (commanded) and
+    tau_applied [N·m], d [N·m] 3-tuples; ``params()`` gives ``p``; ``names()`` and ``units()`` the keys
+    its ``results(m, duration)`` adds to ``loop_metrics`` (by default m itself, entry by entry). In a
+    scenario file: ``[[metric]] type = "my_metrics.py:Class"`` (or a built-in ``TYPE``), its other
+    keys its constructor's arguments."""
+
+    TYPE = ""
+    law = None
+
+    def names(self) -> tuple[str, ...]:
+        raise NotImplementedError
+
+    def units(self) -> tuple[str, ...]:
+        return ("-",) * len(self.names())
+
+    def size(self) -> int:
+        return len(self.names())
+
+    def initial(self) -> np.ndarray:
+        return np.zeros(self.size())
+
+    def params(self):
+        return 0.0
+
+    def results(self, m: np.ndarray, duration: float) -> dict:
+        return {k: float(v) for k, v in zip(self.names(), m)}
+
+
+@jit
+def time_above_law(t, h, R, Omega, R_d, tau, tau_applied, d, m, p):
+    """TimeAbove's law: m[0] += h while the error angle is above p [rad]."""
+    if error_angle_t(R, R_d) > p:
+        m[0] += h
+
+
+class TimeAbove(LoopMetric):
+    """The time [s] the attitude error spends above ``threshold_deg``, summed over the run
+    (``[[metric]] type = "time_above", threshold_deg = 5.0``; key ``time_above_<threshold>_deg``)."""
+
+    TYPE = "time_above"
+    KEYS = frozenset({"type", "threshold_deg", "name"})
+    law = time_above_law
+
+    def __init__(self, threshold_deg: float, name: str | None = None):
+        from so3control.exceptions import positive
+
+        self.threshold_deg = positive("metric.threshold_deg", threshold_deg)
+        self.name = name or f"time_above_{self.threshold_deg:g}_deg"
+
+    @classmethod
+    def from_table(cls, sec: dict, where: str) -> TimeAbove:
+        if "threshold_deg" not in sec:
+            from so3control.exceptions import InputError
+
+            raise InputError(f"`{where}.threshold_deg` [deg] is required with type = 'time_above'")
+        return cls(sec["threshold_deg"], sec.get("name"))
+
+    def names(self):
+        return (self.name,)
+
+    def units(self):
+        return ("s",)
+
+    def params(self):
+        return math.radians(self.threshold_deg)
 
 
 def names(*where: str) -> tuple[str, ...]:

@@ -26,14 +26,18 @@ Sections and keys (SI units; angles in degrees only where the key says ``_deg``)
                   compiled and run in the loop at the control rate (needs control = "sampled"),
                   precision = "double" (default) | "float" (the C law's real type)
     [sensors]     gyro_noise_std [rad/s], gyro_bias [rad/s], gyro_bias_walk [rad/s/√s],
-                  attitude_noise_std_deg, delay_periods, seed (sampled control only)
+                  attitude_noise_std_deg, delay_periods, seed (sampled control only); or
+                  type = "file.py:Class", a sensor model of your own (``sensors.Sensors``)
     [actuators]   type = "ideal" | "saturation" (tau_max [N·m]) | "quad_x" (arm_length [m],
                   thrust_coefficient, drag_coefficient, thrust_min, thrust_max [N],
                   motor_time_constant [s], collective_thrust [N], rotor_inertia [kg·m²]: the
                   yaw reaction of the rotors' speed change, default 0)
     [proof]       tol_d [N·m], tol_s, tol_x1 [N·m·s], psi_floor: tolerances of the monitor of Theorem 1
                   (``monitor.Tolerances``; each by default a multiple of L·dt², ``monitor.default_tolerances``)
-    [simulation]  integrator = "rk4"|"euler", dt [s], duration [s], control = "continuous"|"sampled",
+    [[metric]]    in-loop metrics, every step: type = "time_above" (threshold_deg), or your own
+                  "file.py:Class" (``metrics.LoopMetric``); their results join the run's metrics
+    [simulation]  integrator = "rk4"|"euler"|"heun" or your own "file.py:Class" (``integrators``),
+                  dt [s], duration [s], control = "continuous"|"sampled",
                   control_rate_hz > 0 (sampled), log_interval [s] (default: the shortest whole
                   number of dt ≥ 1 ms); checked by ``settings.Settings.check``
 
@@ -84,7 +88,7 @@ from so3control.settings import Settings
 from so3control.simulator import run_budget, simulate
 
 TOP_KEYS = {"name", "description", "plant", "initial", "reference", "disturbance", "controller", "simulation",
-            "sensors", "actuators", "proof"}
+            "sensors", "actuators", "proof", "metric"}
 SECTION_KEYS = {
     "plant": {"J"},
     "initial": {"R", "quat_wxyz", "euler_zyx_deg", "Omega", "project"},
@@ -112,8 +116,9 @@ STRING_KEYS = {"name", "description", "type", "preset", "axis", "integrator", "c
 BOOL_KEYS = {"project"}
 WHOLE_KEYS = {"seed", "delay_periods"}
 TABLE_KEYS = {"plant", "initial", "reference", "controller", "simulation", "sensors", "actuators", "gains", "proof"}
-TABLE_ARRAY_KEYS = {"disturbance", "terms"}
-USER_SLOTS = {"disturbance", "reference", "actuators", "sensors"}  # tables whose type may be a user's 'module:Class'
+TABLE_ARRAY_KEYS = {"disturbance", "terms", "metric"}
+# tables whose type may be a user's 'module:Class'
+USER_SLOTS = {"disturbance", "reference", "actuators", "sensors", "metric"}
 
 
 @dataclass(frozen=True)
@@ -131,6 +136,7 @@ class _Parts:
     sensors: Sensors
     seed: int
     proof: Tolerances
+    metrics: tuple = ()
 
 
 class Scenario:
@@ -302,6 +308,16 @@ class Scenario:
         return self.settings.log_interval
 
     @property
+    def metrics(self) -> tuple:
+        """The run's own in-loop metrics (``[[metric]]``: ``metrics.LoopMetric``)."""
+        return self._parts.metrics
+
+    @property
+    def metric_names(self) -> tuple[str, ...]:
+        """The keys its own in-loop metrics add to ``loop_metrics``."""
+        return tuple(n for m in self._parts.metrics for n in m.names())
+
+    @property
     def disturbance_onset(self) -> float | None:
         """Earliest onset of the disturbance terms (None without disturbance)."""
         return min((t.onset for t in self.disturbance), default=None)
@@ -319,7 +335,8 @@ class Scenario:
             settings = Settings.check(**{**settings.as_dict(), **changed})
             run_budget(settings, self.sensors, self.disturbance, self.actuator)
         kw = dict(J=self._parts.J, R0=self._parts.R0, Omega0=self._parts.Omega0, settings=settings,
-                  actuator=self.actuator, sensors=self.sensors, seed=self.seed, proof=self.proof)
+                  actuator=self.actuator, sensors=self.sensors, seed=self.seed, proof=self.proof,
+                  metrics=self._parts.metrics)
         kw.update({k: v for k, v in overrides.items() if k not in changed})  # changed settings: in ``settings``
         return simulate(self.controller, self.reference, list(self.disturbance), **kw)
 
@@ -532,6 +549,7 @@ _DEPENDS = {
     "sensors": {"sensors", "simulation"},
     "budget": {"simulation", "sensors", "disturbance", "actuators"},
     "proof": {"proof"},
+    "metrics": {"metric"},
 }
 
 
@@ -597,8 +615,31 @@ def _build(raw: dict, old: _Parts | None = None, changed=None) -> _Parts:
         proof = Tolerances(**{k: float(finite_array(f"proof.{k}", v, ())) for k, v in _table(raw, "proof").items()})
     else:
         proof = old.proof
+    metrics = _metrics(raw.get("metric", [])) if todo("metrics") else old.metrics
     return _Parts(J=J, R0=R0, Omega0=Omega0, reference=reference, disturbance=disturbance, controller=controller,
-                  settings=settings, actuator=actuator, sensors=sensors, seed=seed, proof=proof)
+                  settings=settings, actuator=actuator, sensors=sensors, seed=seed, proof=proof, metrics=metrics)
+
+
+def _metrics(items) -> tuple:
+    """The ``[[metric]]`` tables: in-loop metrics (``metrics.LoopMetric``), built-in by ``type`` or a
+    user's 'file.py:Class', checked as a run checks them (names new and distinct)."""
+    from so3control.metrics import LoopMetric
+    from so3control.simulator import _check_metrics
+
+    if isinstance(items, dict):
+        items = [items]
+    out = []
+    for i, sec in enumerate(items):
+        where = f"metric[{i}]"
+        kind = sec.get("type")
+        if is_user_type(kind):
+            out.append(build_component(kind, sec, LoopMetric, where))
+        elif kind is None:
+            raise InputError(f"`{where}.type` is required: one of {', '.join(builtin_types(LoopMetric))} or your "
+                             "own 'file.py:Class' (a subclass of so3control.metrics.LoopMetric)")
+        else:
+            out.append(builtin_component(kind, sec, LoopMetric, where, ""))
+    return _check_metrics(out)
 
 
 def _users(table, section: str) -> bool:

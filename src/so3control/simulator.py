@@ -97,7 +97,7 @@ def run_budget(settings, sensors, disturbance, actuator=None) -> int:
 def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None, dt=1e-4,
              duration=20.0, method="rk4", control="continuous", control_rate=None,
              log_interval=None, actuator=None, sensors=None, seed=0, settle_threshold_deg=None,
-             chunk_steps=5000, proof=None, settings=None):
+             chunk_steps=5000, proof=None, settings=None, metrics=()):
     """Simulate the closed loop and return a ``SimulationResult``.
 
     controller: a ``Controller`` (its own J is its model; ``J`` here is the plant's) [kg·m²].
@@ -118,6 +118,8 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     proof: the tolerances of the monitor of Theorem 1 (``monitor.Tolerances``; default
     ``monitor.default_tolerances`` at the step, or at the control period when sampled), for a
     controller that has the monitor (``loop_metrics["proof_*"]``, NaN for the others).
+    metrics: in-loop metrics of your own (``metrics.LoopMetric``), accumulated every step; their
+    results join ``loop_metrics`` under their own names.
 
     A controller that integrates its own torque (the paper's) is told the torque the actuator
     actually applies, so its differentiator sees only the disturbance, not the actuator's
@@ -186,8 +188,12 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     rp = None if tabulated else reference.params()
     ap = actuator.params()
     integrator = integrators.resolve(settings.method)
+    metrics = _check_metrics(metrics)
+    mm = tuple(np.array(x.initial(), dtype=float).reshape(-1) for x in metrics)
+    mp = tuple(x.params() for x in metrics)
     k = kernel(type(controller).law, ref_law, laws, type(actuator).applied_law, type(actuator).rates_law,
-               (controller.params, rp, dp, ap), type(controller).monitor_law, integrator)
+               (controller.params, rp, dp, ap, mp), type(controller).monitor_law, integrator,
+               tuple(type(x).law for x in metrics))
 
     ref0 = reference.evaluate(0.0)
     if not tabulated:  # a compiled reference's R_d, checked where it starts (the table is checked as drawn)
@@ -197,8 +203,8 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     y = np.concatenate([R0.reshape(9), Omega0, c0, actuator.initial_state(np.zeros(3))])
     log = np.full((n_steps // log_every + 1, len(COLUMNS) + na), np.nan)
     tau_hold, aux = np.zeros(3), np.full(AUX_SIZE, np.nan)
-    metrics, prev = np.zeros(len(LOOP_METRICS)), np.zeros(7)
-    metrics[6] = -1.0  # no step after the onset yet
+    acc, prev = np.zeros(len(LOOP_METRICS)), np.zeros(7)
+    acc[6] = -1.0  # no step after the onset yet
     n_samples = n_steps // sample_every + 1
     noise = np.zeros((0, 6)) if sensors.ideal else np.asarray(sensors.noise_table(n_samples, T_ctrl, seed), float)
     if not sensors.ideal and (noise.shape != (n_samples, 6) or not np.all(np.isfinite(noise))):
@@ -238,7 +244,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
                 "disturbance(t, R, Omega)", user_d(t0, y[:9].reshape(3, 3).copy(), y[9:12].copy()), (3,)))
         status, t_end, log_i = k.run_chunk(y, t0, dt, n, step, cfg, controller.params, rp, dp, ap,
                                            J_t, Jinv_t, d_extra, noise, meas, log, log_i, step + n == n_steps,
-                                           tau_hold, aux, metrics, prev, mon, ms)
+                                           tau_hold, aux, acc, prev, mon, ms, mm, mp)
         if status != 0:
             break
         step += n
@@ -250,7 +256,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         info["control_period"] = T_ctrl
     if controller.MONITOR:  # the monitor's tolerances and the rate bound's gain, for the report and the figure
         info["monitor"] = {k_: v for k_, v in ms._asdict().items() if k_ not in ("alpha", "onset")}
-    m = metrics.tolist()
+    m = acc.tolist()
     loop = dict(zip(LOOP_METRICS, m))
     loop["max_error_deg"] = math.degrees(m[4])
     loop["peak_error_after_onset_deg"] = math.degrees(m[6]) if m[6] >= 0.0 else math.nan
@@ -260,11 +266,33 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     proof_results = controller.monitor_results(mon, onset, t_end, dt, diverged) if controller.MONITOR else {}
     loop.update({name: math.nan for name in PROOF_METRICS})
     loop.update({f"proof_{k_}": v for k_, v in proof_results.items()})
+    for x, mem in zip(metrics, mm):
+        loop.update(x.results(mem, t_end))
     columns = COLUMNS + tuple(f"rotor_{i + 1}" for i in range(na))
     return SimulationResult(columns, log[:log_i], DIVERGED if diverged else SUCCESS, message, loop, info,
                             final_R=y[:9].reshape(3, 3).copy(), final_Omega=y[9:12].copy(),
                             final_controller_state=y[12:12 + nc].copy(),
                             disturbance_onset=onset if math.isfinite(onset) else None)
+
+
+def _check_metrics(metrics) -> tuple:
+    """The run's own in-loop metrics, checked: ``metrics.LoopMetric`` instances whose names are new."""
+    items = tuple(metrics) if isinstance(metrics, (list, tuple)) else (metrics,)
+    seen = set(METRIC_NAMES) | set(metrics_mod.REGISTRY)
+    for x in items:
+        if not isinstance(x, metrics_mod.LoopMetric):
+            raise InputError(f"`metrics` must hold so3control.metrics.LoopMetric objects, got {type(x).__name__}")
+        names = tuple(x.names())
+        if not names or any(not isinstance(n, str) or not n for n in names):
+            raise InputError(f"{type(x).__name__}.names() must give its results' names (strings), got {names!r}")
+        clash = [n for n in names if n in seen]
+        if clash:
+            raise InputError(f"{type(x).__name__}: the metric name {clash[0]!r} is taken (a built-in metric or "
+                             "another of this run's); give it another name")
+        seen.update(names)
+        if len(np.asarray(x.initial(), float).reshape(-1)) != x.size():
+            raise InputError(f"{type(x).__name__}.initial() must give size() = {x.size()} numbers")
+    return items
 
 
 def _derived_metrics(m, y, reference, t_end, span, onset, threshold, h, diverged) -> dict:

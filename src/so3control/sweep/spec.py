@@ -249,10 +249,11 @@ def _values(where: str, values) -> list:
 
 
 def metric_names(sweep: Sweep | None = None) -> list[str]:
-    """Names of the simulator's per-run metrics, in its order: ``simulator.METRIC_NAMES``, the keys
-    of ``SimulationResult.loop_metrics`` (the same for every sweep; ``sweep`` is accepted for callers
-    that pass one)."""
-    return list(METRIC_NAMES)
+    """Names of the per-run metrics a sweep's table holds, in order: the simulator's
+    (``simulator.METRIC_NAMES``, the keys of ``SimulationResult.loop_metrics``), then the base
+    scenario's own in-loop metrics (``[[metric]]``)."""
+    own = list(sweep.base.metric_names) if sweep is not None else []
+    return list(METRIC_NAMES) + own
 
 
 # -- parsing and validation ---------------------------------------------------------------------

@@ -60,7 +60,7 @@ def run_sample(tune: Tune, digest: str, s: int, c: int, k: int, gains: dict) -> 
     except InputError as e:
         return {**row, "status": "invalid", "message": str(e)}
     lm = res.loop_metrics
-    for m in METRIC_NAMES:
+    for m in METRIC_NAMES + scen.metric_names:  # the package's and the scenario's own ([[metric]])
         row[m] = float(lm.get(m, math.nan))
     if tune.needs_log:
         row.update(log_metrics(res, scen))
@@ -128,20 +128,21 @@ def score(tune: Tune, runs: list[dict]) -> dict:
     n = len(runs)
     status = [r["status"] for r in runs]
     agg = {}
-    for m in ALL_METRICS:
-        vals = [r[m] for r in runs]
+    own = [k for k in runs[0] if k not in ALL_METRICS and k not in ("status", "message")]  # [[metric]]
+    for m in tuple(ALL_METRICS) + tuple(own):
+        vals = [r.get(m, math.nan) for r in runs]
         if m in LOG_METRICS and not tune.needs_log:
             continue
         for st in AGG_STATS:
             agg[f"{st}({m})"] = aggregate(vals, st)
     values = []
     for o in tune.objectives:
-        v = aggregate([r[o.metric] for r in runs], o.statistic)
+        v = aggregate([r.get(o.metric, math.nan) for r in runs], o.statistic)
         agg[o.label] = v
         values.append(v)
     violations = {}
     for c in tune.constraints:
-        v = aggregate([r[c.metric] for r in runs], c.statistic)
+        v = aggregate([r.get(c.metric, math.nan) for r in runs], c.statistic)
         agg[c.label] = v
         violations[c.label] = c.violation(v)
     out = {"values": values, "metrics": agg, "violations": violations, "n_runs": n,

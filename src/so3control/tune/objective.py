@@ -47,9 +47,12 @@ def check_statistic(where: str, name) -> str:
     return name
 
 
-def check_metric(where: str, name) -> str:
-    if not isinstance(name, str) or name not in ALL_METRICS:
-        raise InputError(f"`{where}` = {name!r} is not a metric" + suggest(name, ALL_METRICS))
+def check_metric(where: str, name, own=()) -> str:
+    """A metric's name: one of the package's (``ALL_METRICS``) or of the scenarios' own in-loop
+    metrics ``own`` (``[[metric]]``, present in every scenario of the tuning)."""
+    if not isinstance(name, str) or (name not in ALL_METRICS and name not in own):
+        raise InputError(f"`{where}` = {name!r} is not a metric" + suggest(name, tuple(ALL_METRICS) + tuple(own))
+                         + ("" if not own else f" (the scenarios' own: {', '.join(own)})"))
     return name
 
 
@@ -97,7 +100,7 @@ class Constraint:
         return max(0.0, value - self.upper, self.lower - value)
 
 
-def parse_objectives(raw) -> tuple[Objective, ...]:
+def parse_objectives(raw, own=()) -> tuple[Objective, ...]:
     if raw is None:
         raise InputError("the spec needs an [[objective]] (metric = ..., statistic = \"mean\")")
     if isinstance(raw, dict):
@@ -113,7 +116,7 @@ def parse_objectives(raw) -> tuple[Objective, ...]:
         d = o.get("direction", "minimize")
         if d not in DIRECTIONS:
             raise InputError(f"`{w}.direction` = {d!r}" + suggest(d, DIRECTIONS))
-        out.append(Objective(check_metric(f"{w}.metric", o["metric"]),
+        out.append(Objective(check_metric(f"{w}.metric", o["metric"], own),
                              check_statistic(f"{w}.statistic", o.get("statistic", "mean")), d))
     labels = [o.label for o in out]
     if len(set(labels)) != len(labels):
@@ -121,7 +124,7 @@ def parse_objectives(raw) -> tuple[Objective, ...]:
     return tuple(out)
 
 
-def parse_constraints(named: dict, general) -> tuple[bool, tuple[Constraint, ...]]:
+def parse_constraints(named: dict, general, own=()) -> tuple[bool, tuple[Constraint, ...]]:
     """(no_divergence, constraints) from ``[constraints]`` and ``[[constraint]]``."""
     check_keys("constraints.", named, CONSTRAINTS_KEYS)
     no_div = named.get("no_divergence", True)
@@ -153,7 +156,7 @@ def parse_constraints(named: dict, general) -> tuple[bool, tuple[Constraint, ...
         check_keys(f"{w}.", c, CONSTRAINT_KEYS)
         if "metric" not in c or ("max" in c) == ("min" in c):
             raise InputError(f"`{w}` needs `metric` and one of `max`, `min`")
-        metric = check_metric(f"{w}.metric", c["metric"])
+        metric = check_metric(f"{w}.metric", c["metric"], own)
         stat = check_statistic(f"{w}.statistic", c.get("statistic", "max"))
         v = c.get("max", c.get("min"))
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):

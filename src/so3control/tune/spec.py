@@ -305,8 +305,11 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None, c
         raise InputError(f"controller labels repeat: {labels}; give each [[controller]] a distinct `label`")
     _files.distinct_names(labels, "controller")  # each study's folder and figures are named by its label
 
-    objectives = parse_objectives(raw.get("objective"))
-    no_div, constraints = parse_constraints(raw.get("constraints", {}), raw.get("constraint"))
+    # the scenarios' own in-loop metrics ([[metric]]) that every case has: objectives may name them
+    own = set.intersection(*(set(case.sweep.base.metric_names) for st in studies for case in st.cases))
+    own = tuple(sorted(own))
+    objectives = parse_objectives(raw.get("objective"), own)
+    no_div, constraints = parse_constraints(raw.get("constraints", {}), raw.get("constraint"), own)
 
     search = raw.get("search", {})
     check_keys("search.", search, SEARCH_KEYS)
