@@ -18,20 +18,19 @@ The bound names:
   theory (``monitor``; ``monitor.no_monitor``, which compiles to nothing, for the others).
 
 State y = (R (9, row-major), Omega (3), controller state (nc), actuator state (na)). The loop's
-settings come in ``cfg`` (``LoopConfig``); the step methods, control modes, logging and in-loop
+settings come in ``cfg`` (``_loop_parts.LoopConfig``); the step methods, control modes, logging and in-loop
 metrics are described in ``simulator``.
 """
 
 from __future__ import annotations
 
 import math
-from collections import namedtuple
 
 import numpy as np
 
 from so3control import _la
 from so3control._jit import jit
-from so3control._loop_parts import accumulate, dexpinv_t, log_row, measure
+from so3control._loop_parts import LoopConfig, accumulate, dexpinv_t, log_row, measure  # noqa: F401 (LoopConfig: simulator reads it from the kernel)
 from so3control.attitude_error import error_angle_t
 from so3control.plant import dOmega_t
 from so3control.so3 import exp_t
@@ -39,22 +38,6 @@ from so3control.so3 import exp_t
 # <components> (replaced in every generated kernel by the imports of the run's components)
 controller_law = reference_law = disturbance = applied_law = rates_law = monitor_law = None
 # </components>
-
-LoopConfig = namedtuple("LoopConfig", (
-    "method",  # 0 RKMK4, 1 Euler
-    "sampled",  # 0 continuous-time controller, 1 sampled with zero-order hold
-    "sample_every",  # steps per control period
-    "T_ctrl",  # control period [s]
-    "nc",  # controller state size
-    "na",  # actuator state size
-    "torque_state",  # index of the controller's torque in its state, or -1
-    "alpha",  # the controller's normalisation (controllers.base.Controller)
-    "delay",  # sensor delay [control periods]
-    "log_every",  # steps per log row
-    "onset",  # disturbance onset [s] (inf without disturbance)
-    "theta_threshold",  # the settling threshold angle [rad]
-    "omega_limit",  # |Omega| [rad/s] beyond which the run has diverged
-))
 
 
 @jit

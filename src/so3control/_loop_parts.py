@@ -1,15 +1,35 @@
 """The parts of the closed loop that do not depend on its components, compiled once for every
 kernel (``_loop`` is the template the kernels copy; these it imports): the RKMK4 correction of
-the exponential map, the sensors' reading, a log row, the in-loop metrics."""
+the exponential map, the sensors' reading, a log row, the in-loop metrics, and the loop's settings."""
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 from so3control import _la
 from so3control._jit import jit
 from so3control.attitude_error import Psi_t, e_Omega_t, e_R_t
 from so3control.so3 import exp_t, quat_from_R_t
+
+# The loop's settings (``_loop``'s ``cfg``). Defined here, not in the template, so that every kernel
+# passes the same named-tuple type: a class per kernel made numba compile ``log_row`` and
+# ``accumulate`` again for each kernel (≈ 0.8 s of each kernel's cold compile).
+LoopConfig = namedtuple("LoopConfig", (
+    "method",  # 0 RKMK4, 1 Euler
+    "sampled",  # 0 continuous-time controller, 1 sampled with zero-order hold
+    "sample_every",  # steps per control period
+    "T_ctrl",  # control period [s]
+    "nc",  # controller state size
+    "na",  # actuator state size
+    "torque_state",  # index of the controller's torque in its state, or -1
+    "alpha",  # the controller's normalisation (controllers.base.Controller)
+    "delay",  # sensor delay [control periods]
+    "log_every",  # steps per log row
+    "onset",  # disturbance onset [s] (inf without disturbance)
+    "theta_threshold",  # the settling threshold angle [rad]
+    "omega_limit",  # |Omega| [rad/s] beyond which the run has diverged
+))
 
 
 @jit
