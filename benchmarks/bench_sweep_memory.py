@@ -47,7 +47,8 @@ def main() -> None:
     for r in (a, b):
         print(f"{r['trials']:7,d} trials: main {r['main'] / 1024:7.1f} MB peak, "
               f"largest worker {r['workers'] / 1024:7.1f} MB peak (success {100 * r['success']:.1f} %)")
-    print(f"ratio for {args.factor}x the trials: main {b['main'] / a['main']:.3f}, workers {b['workers'] / a['workers']:.3f}")
+    print(f"ratio for {args.factor}x the trials: main {b['main'] / a['main']:.3f}, "
+          f"workers {b['workers'] / a['workers']:.3f}")
 
 
 if __name__ == "__main__":

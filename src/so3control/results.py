@@ -140,7 +140,8 @@ class SimulationResult:
         """The log as a ``pyarrow.Table``, one float64 column per entry of ``columns``."""
         import pyarrow as pa
 
-        return pa.table({name: self.data[:, i] for i, name in enumerate(self.columns)})
+        cols = np.ascontiguousarray(self.data.T)  # one transposed copy: each column then passes without a copy
+        return pa.table({name: cols[i] for i, name in enumerate(self.columns)})
 
     def to_pandas(self):
         """The log as a ``pandas.DataFrame`` indexed by t [s] (needs pandas)."""
@@ -172,7 +173,8 @@ class SimulationResult:
         else:
             import pyarrow.csv as pacsv
 
-            atomic_write_to(path, lambda tmp: pacsv.write_csv(table, tmp))
+            text = _as_text(table)
+            atomic_write_to(path, lambda tmp: pacsv.write_csv(text, tmp, pacsv.WriteOptions(quoting_style="none")))
         return path
 
     def to_csv(self, path) -> Path:
@@ -240,3 +242,29 @@ def _jsonable(x):
     if isinstance(x, np.integer):
         return int(x)
     return x
+
+
+def _as_text(table):
+    """``table`` with every column cast to text as pyarrow's CSV writer casts it (the same shortest
+    round-trip digits, ``nan``), the columns split between threads: the cast is most of a CSV
+    log's writing (≈ 80 ms of 90 for 20,000 rows × 43 columns), pyarrow does it for one column at a
+    time on one core, and it runs without the GIL. Written with ``quoting_style="none"`` the file
+    is byte for byte what ``write_csv(table)`` writes (numbers need no quotes; the header is quoted
+    either way)."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    def cast(cols):
+        return [pc.cast(c, pa.string()) for c in cols]
+
+    n = table.num_columns
+    parts = min(n, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+    if parts <= 1 or table.num_rows < 1000:
+        return pa.table(cast(table.columns), names=table.column_names)
+    bounds = [n * k // parts for k in range(parts + 1)]
+    with ThreadPoolExecutor(parts) as ex:
+        pieces = ex.map(cast, [table.columns[a:b] for a, b in zip(bounds, bounds[1:])])
+        return pa.table([c for piece in pieces for c in piece], names=table.column_names)
