@@ -196,16 +196,6 @@ class _HealingCache(caching.FunctionCache):
             return None
 
 
-def jit_inline(func):
-    """``jit`` with numba's own inlining: ``func``'s code goes into each caller's before compilation
-    (for the loop's integrator step, too large for LLVM's inliner but called once a step from a loop
-    whose invariants it needs). Not cached on its own: it is compiled only inside its callers."""
-    compiled = numba.njit(error_model="numpy", inline="always")(func)
-    if not isinstance(compiled, CPUDispatcher):
-        compiled._so3control_jit = True
-    return compiled
-
-
 def jit(func):
     """Compile ``func`` in nopython mode, cached, with numpy's error model (no zero-division checks).
 

@@ -60,21 +60,12 @@ def _template() -> tuple[str, str]:
     return head, tail.split("\n", 1)[1]
 
 
-_STEP_ARGS = "t, h, R, Omega, x, a1, k1, k2, k3, k4, xtmp, ks, W3, rp, cfg, cp, dp, ap, J, Jinv, aux, th, d_extra"
-
-
 def _integrator_lines(integrator) -> list[str]:
-    """The generated ``integrator_step``: the template's step function the integrator names
-    (``STEP``), a tableau's numbers as a constant of the kernel."""
-    lines = ["", "", "@jit_inline", f"def integrator_step({_STEP_ARGS}):"]
-    if integrator.STEP == "tableau_step":
-        tb = ", ".join(repr(float(v)) for v in integrator.packed())
-        lines.insert(0, f"TABLEAU = ({tb})  # {type(integrator).__module__}.{type(integrator).__qualname__}")
-        lines.append("    return tableau_step(t, h, R, Omega, x, a1, k1, xtmp, ks, W3, rp, cfg, cp, dp, ap, J, Jinv, "
-                     "aux, th, d_extra, TABLEAU)")
-    else:
-        lines.append(f"    return {integrator.STEP}({_STEP_ARGS})")
-    return lines
+    """The kernel's integrator: ``INTEGRATOR`` (0 RKMK4, 1 Euler, 2 a tableau) and its ``TABLEAU``."""
+    kind = {"rkmk4_step": 0, "euler_step": 1}.get(integrator.STEP, 2)
+    tb = ", ".join(repr(float(v)) for v in integrator.packed())
+    return ["", f"INTEGRATOR = {kind}  # {type(integrator).__module__}.{type(integrator).__qualname__}",
+            f"TABLEAU = ({tb})"]
 
 
 def _source(components: dict[str, tuple[str, str]], n_disturbances: int, integrator=None, n_metrics: int = 0) -> str:

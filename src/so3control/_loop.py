@@ -19,9 +19,9 @@ The bound names:
 - ``user_metrics(t, h, R, Omega, R_d, tau, tau_a, d, mm, mp)``: generated, every step, each of the
   run's own in-loop metrics ``law(t, h, R, Omega, R_d, tau, tau_applied, d, m, p)`` on its memory
   ``mm[i]`` (``metrics.LoopMetric``); nothing without one;
-- ``integrator_step(...)``: generated, one step of the run's integrator (``integrators``): this
-  template's ``rkmk4_step`` or ``euler_step``, or ``tableau_step`` with the integrator's Butcher
-  tableau as a constant. Only the one a kernel binds is compiled into it.
+- ``INTEGRATOR``, ``TABLEAU``: the run's integrator (``integrators``), constants of the kernel: 0 the
+  RKMK4 step and 1 the Euler step written out in ``run_chunk``, 2 ``tableau_step`` of the Butcher
+  tableau TABLEAU. The branch is on a constant, so only the kernel's own step is compiled in.
 
 State y = (R (9, row-major), Omega (3), controller state (nc), actuator state (na)). The loop's
 settings come in ``cfg`` (``_loop_parts.LoopConfig``); the step methods, control modes, logging and
@@ -35,15 +35,15 @@ import math
 import numpy as np
 
 from so3control import _la
-from so3control._jit import jit, jit_inline
+from so3control._jit import jit
 from so3control._loop_parts import LoopConfig, accumulate, dexpinv_t, log_row, measure  # noqa: F401 (LoopConfig: simulator reads it from the kernel)
 from so3control.attitude_error import error_angle_t
 from so3control.plant import dOmega_t
 from so3control.so3 import exp_t
 
 # <components> (replaced in every generated kernel by the imports of the run's components)
-controller_law = reference_law = disturbance = applied_law = rates_law = monitor_law = integrator_step = None
-user_metrics = None
+controller_law = reference_law = disturbance = applied_law = rates_law = monitor_law = user_metrics = None
+INTEGRATOR, TABLEAU = 0, (0.0,) * 64
 # </components>
 
 MAX_STAGES = 7  # of an integrator's tableau (``integrators.MAX_STAGES``)
@@ -79,53 +79,7 @@ def stage(t, R, Omega, x, ref, cfg, cp, dp, ap, J, Jinv, dx, aux, tau_hold, d_ex
     return tau, tau_a, d, dOmega_t(Omega, tau_a, d, J, Jinv)
 
 
-@jit_inline
-def rkmk4_step(t, h, R, Omega, x, a1, k1, k2, k3, k4, xtmp, ks, W3, rp, cfg, cp, dp, ap, J, Jinv, aux, th, d_extra):
-    """One step of RKMK4 (classical RK4 in the Lie algebra, R ← R exp(θ̂)) from the first stage's
-    slopes a1 (dOmega/dt) and k1 (dx/dt): returns (R, Omega), advances x."""
-    nx = len(x)
-    ref2 = reference_law(t + 0.5 * h, rp)
-    th2 = _la.scale(0.5 * h, Omega)
-    R2 = _la.matmul(R, exp_t(th2))
-    W2 = _la.axpy(0.5 * h, a1, Omega)
-    for i in range(nx):
-        xtmp[i] = x[i] + 0.5 * h * k1[i]
-    a2 = stage(t + 0.5 * h, R2, W2, xtmp, ref2, cfg, cp, dp, ap, J, Jinv, k2, aux, th, d_extra)[3]
-    K2 = dexpinv_t(th2, W2)
-    th3 = _la.scale(0.5 * h, K2)
-    R3 = _la.matmul(R, exp_t(th3))
-    W3_ = _la.axpy(0.5 * h, a2, Omega)
-    for i in range(nx):
-        xtmp[i] = x[i] + 0.5 * h * k2[i]
-    a3 = stage(t + 0.5 * h, R3, W3_, xtmp, ref2, cfg, cp, dp, ap, J, Jinv, k3, aux, th, d_extra)[3]
-    K3 = dexpinv_t(th3, W3_)
-    th4 = _la.scale(h, K3)
-    R4 = _la.matmul(R, exp_t(th4))
-    W4 = _la.axpy(h, a3, Omega)
-    for i in range(nx):
-        xtmp[i] = x[i] + h * k3[i]
-    ref4 = reference_law(t + h, rp)
-    a4 = stage(t + h, R4, W4, xtmp, ref4, cfg, cp, dp, ap, J, Jinv, k4, aux, th, d_extra)[3]
-    K4 = dexpinv_t(th4, W4)
-    theta = _la.scale(h / 6.0, _la.add(_la.add(Omega, K4), _la.scale(2.0, _la.add(K2, K3))))
-    R = _la.matmul(R, exp_t(theta))
-    Omega = _la.add(Omega, _la.scale(h / 6.0, _la.add(_la.add(a1, a4), _la.scale(2.0, _la.add(a2, a3)))))
-    for i in range(nx):
-        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    return R, Omega
-
-
-@jit_inline
-def euler_step(t, h, R, Omega, x, a1, k1, k2, k3, k4, xtmp, ks, W3, rp, cfg, cp, dp, ap, J, Jinv, aux, th, d_extra):
-    """One step of explicit Euler, R by the exponential map: returns (R, Omega), advances x."""
-    R = _la.matmul(R, exp_t(_la.scale(h, Omega)))
-    Omega = _la.axpy(h, a1, Omega)
-    for i in range(len(x)):
-        x[i] += h * k1[i]
-    return R, Omega
-
-
-@jit_inline
+@jit
 def tableau_step(t, h, R, Omega, x, a1, k1, xtmp, ks, W3, rp, cfg, cp, dp, ap, J, Jinv, aux, th, d_extra, tb):
     """One step of the explicit Runge-Kutta-Munthe-Kaas method of Butcher tableau ``tb``
     (``integrators.Integrator.packed``: s, A (MAX_STAGES², row-major), b, c): stage i at
@@ -214,8 +168,43 @@ def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, n
             # held torque meets, d at mid-period (the Euler-stepped differentiator's d̄ estimates it)
             d_mid = _la.add(disturbance(t + 0.5 * cfg.T_ctrl, R, Omega, dp), d_extra)
             monitor_law(t, cfg.T_ctrl, R, Omega, ref, x, d_mid, aux, mon, ms)
-        R, Omega = integrator_step(t, h, R, Omega, x, a1, k1, k2, k3, k4, xtmp, ks, W3, rp, cfg, cp, dp, ap, J, Jinv,
-                                   aux, th, d_extra)
+        if INTEGRATOR == 0:  # RKMK4 (the kernel's constant: the other branches are never compiled)
+            ref2 = reference_law(t + 0.5 * h, rp)
+            th2 = _la.scale(0.5 * h, Omega)
+            R2 = _la.matmul(R, exp_t(th2))
+            W2 = _la.axpy(0.5 * h, a1, Omega)
+            for i in range(nx):
+                xtmp[i] = x[i] + 0.5 * h * k1[i]
+            a2 = stage(t + 0.5 * h, R2, W2, xtmp, ref2, cfg, cp, dp, ap, J, Jinv, k2, aux, th, d_extra)[3]
+            K2 = dexpinv_t(th2, W2)
+            th3 = _la.scale(0.5 * h, K2)
+            R3 = _la.matmul(R, exp_t(th3))
+            W3_ = _la.axpy(0.5 * h, a2, Omega)
+            for i in range(nx):
+                xtmp[i] = x[i] + 0.5 * h * k2[i]
+            a3 = stage(t + 0.5 * h, R3, W3_, xtmp, ref2, cfg, cp, dp, ap, J, Jinv, k3, aux, th, d_extra)[3]
+            K3 = dexpinv_t(th3, W3_)
+            th4 = _la.scale(h, K3)
+            R4 = _la.matmul(R, exp_t(th4))
+            W4 = _la.axpy(h, a3, Omega)
+            for i in range(nx):
+                xtmp[i] = x[i] + h * k3[i]
+            ref4 = reference_law(t + h, rp)
+            a4 = stage(t + h, R4, W4, xtmp, ref4, cfg, cp, dp, ap, J, Jinv, k4, aux, th, d_extra)[3]
+            K4 = dexpinv_t(th4, W4)
+            theta = _la.scale(h / 6.0, _la.add(_la.add(Omega, K4), _la.scale(2.0, _la.add(K2, K3))))
+            R = _la.matmul(R, exp_t(theta))
+            Omega = _la.add(Omega, _la.scale(h / 6.0, _la.add(_la.add(a1, a4), _la.scale(2.0, _la.add(a2, a3)))))
+            for i in range(nx):
+                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        elif INTEGRATOR == 1:  # explicit Euler, R by the exponential map
+            R = _la.matmul(R, exp_t(_la.scale(h, Omega)))
+            Omega = _la.axpy(h, a1, Omega)
+            for i in range(nx):
+                x[i] += h * k1[i]
+        else:  # an explicit RKMK tableau (``integrators``), its numbers the kernel's constant TABLEAU
+            R, Omega = tableau_step(t, h, R, Omega, x, a1, k1, xtmp, ks, W3, rp, cfg, cp, dp, ap, J, Jinv, aux, th,
+                                    d_extra, TABLEAU)
         bad = not (abs(Omega[0]) + abs(Omega[1]) + abs(Omega[2]) < cfg.omega_limit)
         for i in range(nx):
             if not math.isfinite(x[i]):
