@@ -3,10 +3,11 @@
     python benchmarks/bench_run.py [--format csv|parquet]
 
 Times ``so3control run paper --no-plots --dt 1e-4`` (levant preset; the scenario's 1e-3 s log,
-written) at T = 20 s and at T = 2 s, each a fresh process with the compiled kernel on disk, and
-divides the 180,000 steps between them by the difference of the wall times: what a user waits per
-step, start-up cancelled, log writing included. Against ``csmc single 20 1e-4``. Target
-(issue 9): ≥ 0.6.
+written) at T = 100 s and at T = 2 s, each a fresh process with the compiled kernel on disk, best of
+five, and divides the 980,000 steps between them by the difference of the wall times: what a user
+waits per step, start-up cancelled, log writing included. Against ``csmc single 20 1e-4``. Target
+(issue 14): ≥ 0.8. (The difference is about a second: the 0.3 s of a 20 s run against 2 s, the
+earlier design, moved by ±0.2 with the start-up's own jitter, a ratio anywhere in 0.5-1.1.)
 """
 
 from __future__ import annotations
@@ -21,8 +22,10 @@ from pathlib import Path
 
 import _climit
 
+LONG, SHORT = 100.0, 2.0  # [s] of simulated time
 
-def wall(duration: float, fmt: str, repeat: int = 3) -> float:
+
+def wall(duration: float, fmt: str, repeat: int = 5) -> float:
     best = float("inf")
     with tempfile.TemporaryDirectory() as d:
         scen = Path(d) / "paper_levant.toml"
@@ -44,13 +47,14 @@ def main() -> None:
     args = ap.parse_args()
     wall(0.01, args.format, 1)  # the kernel on disk
     c_rate = _climit.single(20.0, 1e-4)
-    long, short = wall(20.0, args.format), wall(2.0, args.format)
-    rate = 180_000 / (long - short)
+    long, short = wall(LONG, args.format), wall(SHORT, args.format)
+    steps = round((LONG - SHORT) / 1e-4)
+    rate = steps / (long - short)
     print(f"so3control run paper (levant) --dt 1e-4 --no-plots --format {args.format}: "
-          f"T = 20 s in {long:.2f} s, T = 2 s in {short:.2f} s")
-    print(f"so3control run: {rate:12,.0f} steps/s (180,000 steps / difference)")
+          f"T = {LONG:g} s in {long:.2f} s, T = {SHORT:g} s in {short:.2f} s")
+    print(f"so3control run: {rate:12,.0f} steps/s ({steps:,} steps / difference)")
     print(f"C (csmc.c):     {c_rate:12,.0f} steps/s")
-    print(f"ratio:          {rate / c_rate:12.2f}  (target >= 0.6)")
+    print(f"ratio:          {rate / c_rate:12.2f}  (target >= 0.8)")
 
 
 if __name__ == "__main__":
