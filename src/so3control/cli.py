@@ -277,11 +277,13 @@ def cmd_fly(args) -> int:
     if args.compare:
         print(f"flying {fl.name} on the {fl.vehicle}: se3 and {len(fl.controllers)} attitude law(s), "
               f"{fl.duration:g} s ...")
-        rows = flight.compare(fl, out, plots=not args.no_plots,
-                              progress=lambda label, r: print(f"  {label:24s} {r.status}: position RMS "
-                                                              f"{r.metrics['position_rms_mm']:.3g} mm, attitude RMS "
-                                                              f"{r.metrics['attitude_rms_deg']:.3g}°"))
-        print(f"wrote {out}/results.csv, {out}/report.md and figures")
+        def said(label, r):
+            why = "" if r.success else f" ({r.message})"
+            print(f"  {label:24s} {r.status}{why}: position RMS {r.metrics['position_rms_mm']:.3g} mm, "
+                  f"attitude RMS {r.metrics['attitude_rms_deg']:.3g}°")
+
+        rows = flight.compare(fl, out, plots=not args.no_plots, progress=said)
+        print(f"wrote {out}/results.csv, {out}/report.md" + ("" if args.no_plots else ", report.html and figures"))
         return 0 if all(r["status"] == "ok" for r in rows) else EXIT_DIVERGED
     output = Output(out, "fly")  # checked before the flight
     res = flight.fly(fl, args.controller)
@@ -292,7 +294,7 @@ def cmd_fly(args) -> int:
           f"attitude RMS {m['attitude_rms_deg']:.3g}° after {fl.startup:g} s")
     print(f"wrote {out}/: {', '.join(written)}")
     if not res.success:
-        print(f"{PROG}: flight {res.status}; the log up to there is in {out}/", file=sys.stderr)
+        print(f"{PROG}: flight {res.status} ({res.message}); the log up to there is in {out}/", file=sys.stderr)
         return EXIT_DIVERGED
     return 0
 
