@@ -190,7 +190,13 @@ def page_compare(d: Path, **page_options) -> Page:
     rows = _csv_rows(d / "results.csv")
     cols = [m[0] for m in METRICS]
     units = {m[0]: m[1] for m in METRICS}
-    page = Page(f"Comparison: {d.name}", **page_options)
+    name = d.name
+    md = d / "report.md"
+    if md.is_file():  # the suite's own name, as the markdown report states it ("# Comparison suite `standard`")
+        first = md.read_text(encoding="utf-8", errors="replace").split("\n", 1)[0]
+        if first.startswith("# Comparison suite `") and first.endswith("`"):
+            name = first[len("# Comparison suite `"):-1]
+    page = Page(f"Comparison: {name}", **page_options)
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     controllers = list(dict.fromkeys(r["controller"] for r in rows))
     logs = _compare_logs(d / "runs.parquet")
