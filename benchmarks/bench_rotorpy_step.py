@@ -4,9 +4,11 @@
 
 Calls ``SE3Control.update`` and ``so3control.rotorpy.SO3AttitudeControl.update`` (the paper's law,
 levant preset, flatness rates, aerodynamics off) on the Crazyflie along RotorPy's circle, at 500 Hz,
-with the trajectory's own cost measured apart and taken off both. The adapter calls SE3Control's
-update itself (its position loop and R_d), so its own cost is the difference. Target (issue 14):
-the adapter's own cost within 10 % of SE3Control's step.
+with the trajectory's own cost measured apart and taken off both. The adapter runs SE3Control's
+position loop itself (the same equations, compiled: ``rotorpy.position_loop_t``) and then its
+attitude law in place of SE3's, so what a user pays for swapping SE3Control for the adapter is the
+adapter's step against SE3Control's. Target (issue 14): the adapter's cost beyond SE3Control's step
+within 10 % of that step, i.e. the ratio of the two steps ≤ 1.10.
 """
 
 from __future__ import annotations
@@ -50,11 +52,10 @@ def main() -> None:
     t_traj = per_call(traj.update, args.steps)
     t_se3 = per_call(lambda t: se3.update(t, state, traj.update(t)), args.steps) - t_traj
     t_ours = per_call(lambda t: ours.update(t, state, traj.update(t)), args.steps) - t_traj
-    own = t_ours - t_se3
     print(f"SE3Control.update:           {1e6 * t_se3:8.1f} µs per step")
-    print(f"SO3AttitudeControl.update:   {1e6 * t_ours:8.1f} µs per step (SE3's update inside it)")
-    print(f"the adapter's own cost:      {1e6 * own:8.1f} µs per step")
-    print(f"ratio own / SE3Control step: {own / t_se3:8.2f}   (target <= 0.10)")
+    print(f"SO3AttitudeControl.update:   {1e6 * t_ours:8.1f} µs per step (SE3's position loop and the law)")
+    print(f"beyond SE3Control's step:    {1e6 * (t_ours - t_se3):8.1f} µs per step")
+    print(f"ratio adapter / SE3Control:  {t_ours / t_se3:8.2f}   (target <= 1.10)")
 
 
 if __name__ == "__main__":

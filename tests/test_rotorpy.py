@@ -222,3 +222,32 @@ def test_the_rotor_level_indi_gets_the_vehicles_mixer():
     assert g.collective_thrust == pytest.approx(qp["mass"] * 9.81, rel=1e-12)
     assert g.thrust_max == pytest.approx(qp["k_eta"] * qp["rotor_speed_max"] ** 2, rel=1e-12)
     assert SO3AttitudeControl(qp, "indi_rotor", gains={"arm_length": 0.3}).attitude.gains.arm_length == 0.3
+
+
+def test_the_adapters_position_loop_is_se3controls():
+    """The adapter's compiled position loop gives what RotorPy's own SE3Control.update gives (thrust,
+    R_d, and the commands of RotorPy's other control abstractions) at random states, to round-off;
+    a gain changed on the object reaches it."""
+    from rotorpy.controllers.quadrotor_control import SE3Control
+    from rotorpy.vehicles.crazyflie_params import quad_params
+    from scipy.spatial.transform import Rotation
+
+    from so3control.rotorpy import SO3AttitudeControl, _R_xyzw
+
+    rng = np.random.default_rng(7)
+    se3, ours = SE3Control(quad_params), SO3AttitudeControl(quad_params, "geometric_pd", aero=False)
+    se3.kp_pos = ours.kp_pos = np.array([5.0, 6.0, 14.0])
+    for _ in range(100):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        state = {"x": rng.normal(size=3), "v": rng.normal(size=3), "q": q, "w": rng.normal(size=3)}
+        flat = {"x": rng.normal(size=3), "x_dot": rng.normal(size=3), "x_ddot": rng.normal(size=3),
+                "yaw": rng.uniform(-3.0, 3.0), "yaw_dot": rng.normal()}
+        a = se3.update(0.0, state, flat)
+        b, R_d = ours.position_loop(state, flat, _R_xyzw(q), state["w"])
+        R_a = Rotation.from_quat(a["cmd_q"]).as_matrix()
+        assert b["cmd_thrust"] == pytest.approx(a["cmd_thrust"], rel=1e-12, abs=1e-12)
+        np.testing.assert_allclose(R_d, R_a, atol=1e-12)
+        np.testing.assert_allclose(Rotation.from_quat(b["cmd_q"]).as_matrix(), R_a, atol=1e-12)
+        for k in ("cmd_w", "cmd_v", "cmd_acc"):
+            np.testing.assert_allclose(b[k], a[k], rtol=1e-12, atol=1e-10)

@@ -10,8 +10,10 @@
     Environment(vehicle, ctrl, trajectory, sim_rate=500).run(t_final=10, terminate=False)
 
 ``SO3AttitudeControl`` subclasses RotorPy's ``SE3Control`` (Lee, Leok, McClamroch 2010) and keeps
-its position loop and collective thrust: ``SE3Control.update`` is called as it is, and only its
-moment is replaced by the so3control law's torque tracking SE3's desired attitude R_d. What the
+its position loop and collective thrust: the equations of ``SE3Control.update``, compiled
+(``position_loop_t``; equal to RotorPy's own to round-off, tested), with SE3's gains read from the
+object; only its moment is replaced by the so3control law's torque tracking SE3's desired attitude
+R_d. The adapter's whole step costs less than SE3Control's (``benchmarks/bench_rotorpy_step.py``). What the
 adapter adds, each a trap a user meets when writing this glue:
 
 1. **The rates of the moving R_d.** R_d moves (a circle tilts it continuously, the position loop
@@ -220,6 +222,30 @@ def _R_xyzw(q) -> np.ndarray:
 
 
 @jit
+def position_loop_t(x, v, x_ref, v_ref, a_ref, yaw, yaw_dot, R, w, mass, g, kp_pos, kd_pos, kp_att, kd_att, kp_vel):
+    """SE3Control's position loop and commands (RotorPy's ``SE3Control.update``, the same equations:
+    Lee, Leok and McClamroch's geometric tracking control), compiled: F_des = m(−k_p e_x − k_d e_v +
+    ẍ_ref + g e₃), the thrust u₁ = F_des·b₃, R_des from b₃ = F_des/‖F_des‖ and the yaw, and the
+    commands of RotorPy's other control abstractions (body rates, velocity, acceleration). Returns
+    (u₁ [N], R_des (row-major 9-tuple, body to world), cmd_w [rad/s], cmd_v [m/s], cmd_acc [m/s²])."""
+    e_x, e_v = _la.sub(x, x_ref), _la.sub(v, v_ref)
+    F = _la.scale(mass, _la.add(_la.sub(_la.sub(a_ref, _diag_times(kp_pos, e_x)), _diag_times(kd_pos, e_v)),
+                                (0.0, 0.0, g)))
+    u1 = _la.dot(F, (R[2], R[5], R[8]))
+    b3 = _la.scale(1.0 / _la.norm(F), F)
+    b2 = _la.cross(b3, (math.cos(yaw), math.sin(yaw), 0.0))
+    b2 = _la.scale(1.0 / _la.norm(b2), b2)
+    b1 = _la.cross(b2, b3)
+    R_des = (b1[0], b2[0], b3[0], b1[1], b2[1], b3[1], b1[2], b2[2], b3[2])
+    S = _la.mscale(0.5, _la.msub(_la.matTmul(R_des, R), _la.matTmul(R, R_des)))
+    att_err = (-S[5], S[2], -S[1])
+    w_err = (w[0], w[1], w[2] - yaw_dot)
+    cmd_w = _la.sub(_la.scale(-kp_att, att_err), _la.scale(kd_att, w_err))
+    cmd_v = _la.add(_la.scale(-1.0, _diag_times(kp_vel, e_x)), v_ref)
+    return u1, R_des, cmd_w, cmd_v, _la.scale(1.0 / mass, F)
+
+
+@jit
 def _diag_times(k, v):
     """diag(k) v for a gain k (3,) of SE3Control (kp_pos, kd_pos: per axis)."""
     return (k[0] * v[0], k[1] * v[1], k[2] * v[2])
@@ -353,6 +379,20 @@ class SO3AttitudeControl(SE3Control):
         """The law's disturbance estimate d̄ [N·m] (3,), body frame (NaN without one)."""
         return self.attitude.dhat
 
+    def position_loop(self, state, flat_output, R, Omega) -> tuple[dict, np.ndarray]:
+        """SE3Control's position loop and its commands (``position_loop_t``, compiled; its gains
+        ``kp_pos``, ``kd_pos``, ``kp_att``, ``kd_att``, ``kp_vel`` read from this object each step),
+        as the dict ``SE3Control.update`` returns without its moment, and R_des (3, 3). ``cmd_q`` is
+        R_des's quaternion in RotorPy's order [x, y, z, w]."""
+        f, vec = flat_output, _t3
+        u1, R_des, cmd_w, cmd_v, cmd_acc = position_loop_t(
+            vec(state["x"]), vec(state["v"]), vec(f["x"]), vec(f["x_dot"]), vec(f["x_ddot"]), float(f["yaw"]),
+            float(f.get("yaw_dot", 0.0)), _la.mat(R), vec(Omega), float(self.mass), float(self.g),
+            vec(self.kp_pos), vec(self.kd_pos), float(self.kp_att), float(self.kd_att), vec(self.kp_vel))
+        R_d = np.array(R_des).reshape(3, 3)
+        return {"cmd_thrust": u1, "cmd_q": so3.quat_xyzw_from_R(R_d), "cmd_w": np.array(cmd_w),
+                "cmd_v": np.array(cmd_v), "cmd_acc": np.array(cmd_acc)}, R_d
+
     def applied_torque(self, rotor_speeds) -> np.ndarray:
         """The torque [N·m] (3,) the rotors deliver at ``rotor_speeds`` [rad/s] (see the module)."""
         return applied_torque(rotor_speeds, self.f_to_TM, self.k_eta)
@@ -401,10 +441,9 @@ class SO3AttitudeControl(SE3Control):
     def update(self, t, state, flat_output):
         if self._t_last is not None and t < self._t_last:
             self.reset()  # a new flight with the same controller object
-        se3 = super().update(t, state, flat_output)  # SE3's position loop, thrust and R_d
         R = _R_xyzw(state["q"])  # RotorPy's q is [x, y, z, w]
-        R_d = _R_xyzw(se3["cmd_q"])  # SE3's R_d, [x, y, z, w] (scipy's as_quat)
         Omega = np.asarray(state["w"], dtype=float)
+        se3, R_d = self.position_loop(state, flat_output, R, Omega)  # SE3's position loop, thrust and R_d
         W, dW, ddW = self._reference_rates(t, state, flat_output, R_d)
         ref = dict(R_d=R_d, Omega_d=W, dOmega_d=dW, ddOmega_d=ddW)
         if self._t_last is None:
