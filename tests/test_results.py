@@ -129,3 +129,32 @@ def test_an_oversized_run_is_refused_before_any_work():
         simulate(GeometricPD(J), ConstantAttitude(np.eye(3)), J=J, dt=1e-4, duration=1e9)
     with pytest.raises(InputError, match="GB"):
         simulate(GeometricPD(J), ConstantAttitude(np.eye(3)), J=J, dt=1e-3, duration=5e4, log_interval=1e-3)
+
+
+@pytest.mark.parametrize("fmt", ["csv", "parquet"])
+def test_the_log_written_beside_the_run_is_the_log_of_the_run(fmt, tmp_path, monkeypatch, quiet):
+    """`simulate(..., log_sink=LogWriter(path))` hands the rows over chunk by chunk while the loop
+    (which releases the GIL) goes on: the run is bit for bit the run in one chunk, the CSV byte for
+    byte what write_log writes, the Parquet file the same table; an aborted one leaves no file."""
+    from so3control import scenario as sc
+    from so3control import simulator
+    from so3control.results import LogWriter
+
+    scen = sc.load("sampled").with_overrides({"simulation.duration": 0.5})
+    whole = scen.run()
+    monkeypatch.setattr(simulator, "LOG_CHUNK_STEPS", 700)  # many chunks, rows cut mid-way
+    path = tmp_path / f"log.{fmt}"
+    sink = LogWriter(path, fmt)
+    chunked = scen.run(log_sink=sink)
+    sink.close()
+    np.testing.assert_array_equal(chunked.data, whole.data)
+    assert chunked.loop_metrics == pytest.approx(whole.loop_metrics, nan_ok=True, rel=0, abs=0)
+    if fmt == "csv":
+        whole.write_log(tmp_path / "ref.csv", "csv")
+        assert path.read_bytes() == (tmp_path / "ref.csv").read_bytes()
+    else:
+        assert pq.read_table(path).equals(whole.to_arrow())
+    failed = LogWriter(tmp_path / "gone.csv")
+    failed(COLUMNS, whole.data[:3, : len(COLUMNS)])
+    failed.abort()
+    assert not list(tmp_path.glob("*gone*"))

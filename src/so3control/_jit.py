@@ -196,6 +196,17 @@ class _HealingCache(caching.FunctionCache):
             return None
 
 
+def jit_nogil(func):
+    """``jit`` that releases the GIL while it runs (the loop's entry, ``_loop.run_chunk``): a thread
+    beside it (the log written as the run goes, ``results.LogWriter``) runs on another core."""
+    compiled = numba.njit(cache=True, error_model="numpy", nogil=True)(func)
+    if not isinstance(compiled, CPUDispatcher):
+        compiled._so3control_jit = True
+    else:
+        compiled._cache = _HealingCache(compiled.py_func)
+    return compiled
+
+
 def jit(func):
     """Compile ``func`` in nopython mode, cached, with numpy's error model (no zero-division checks).
 

@@ -35,7 +35,7 @@ import math
 import numpy as np
 
 from so3control import _la
-from so3control._jit import jit
+from so3control._jit import jit, jit_nogil
 from so3control._loop_parts import LoopConfig, accumulate, dexpinv_t, log_row, measure  # noqa: F401 (LoopConfig: simulator reads it from the kernel)
 from so3control.attitude_error import error_angle_t
 from so3control.plant import dOmega_t
@@ -122,7 +122,7 @@ def tableau_step(t, h, R, Omega, x, a1, k1, xtmp, ks, W3, rp, cfg, cp, dp, ap, J
     return _la.matmul(R, exp_t(theta)), _la.add(Omega, dW)
 
 
-@jit
+@jit_nogil
 def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, noise, meas, log, log_i,
               log_final, tau_hold, aux, metrics, prev, mon, ms, mm, mp):
     """Advance y by n_steps steps of h, numbered from step0 (t = t0 at step0).
@@ -148,7 +148,7 @@ def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, n
     t = t0
     for k in range(n_steps):
         step = step0 + k
-        t = t0 + k * h
+        t = (step0 + k) * h  # from the step number: the same t whatever the chunks
         ref = reference_law(t, rp)
         if cfg.sampled and step % cfg.sample_every == 0:
             R_m, W_m = measure(R, Omega, step // cfg.sample_every, noise, cfg.delay, meas)
@@ -217,7 +217,7 @@ def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, n
         _la.store(y, 9, Omega)
         for i in range(nx):
             y[12 + i] = x[i]
-    t_end = t0 + n_steps * h
+    t_end = (step0 + n_steps) * h
     if log_final and (step0 + n_steps) % cfg.log_every == 0:
         ref = reference_law(t_end, rp)
         if cfg.sampled and (step0 + n_steps) % cfg.sample_every == 0:

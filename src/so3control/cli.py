@@ -113,9 +113,16 @@ def cmd_run(args) -> int:
     print(f"running {scen.name}: {scen.controller.name} ({scen.controller.preset}), "
           f"{scen.duration:g} s at dt = {scen.dt:g} s ...")
     output = Output(out, "run")  # checked before the run
-    res = scen.run()
     log = f"timeseries.{args.format}"
-    res.write_log(output.path(log), args.format)
+    from so3control.results import LogWriter
+
+    sink = LogWriter(output.path(log), args.format)  # the log written beside the loop, as it runs
+    try:
+        res = scen.run(log_sink=sink)
+    except BaseException:
+        sink.abort()
+        raise
+    sink.close()
     res.write_metrics(output.path("metrics.json"))
     written = [log, "metrics.json"]
     if not args.no_plots:

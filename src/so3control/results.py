@@ -12,6 +12,7 @@ Status: one vocabulary across the package, ``STATUSES``: "ok" (the run completed
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -225,6 +226,91 @@ class SimulationResult:
         return path
 
 
+class LogWriter:
+    """A run's log written as the run goes (``simulate(..., log_sink=LogWriter(path))``): every
+    batch of rows is cast to text (CSV) or encoded (Parquet) and appended in a thread of its own,
+    on another core while the compiled loop, which releases the GIL, computes the next. ``close()``
+    waits for the last batch and renames the file into place (a failed or interrupted run leaves no
+    file: ``abort()``). The CSV is byte for byte what ``SimulationResult.write_log`` writes; the
+    Parquet file reads back the same table (in a row group per batch)."""
+
+    def __init__(self, path, format: str | None = None):
+        import queue
+        import threading
+
+        self.path = Path(path)
+        self.format = format or ("parquet" if self.path.suffix == ".parquet" else "csv")
+        if self.format not in LOG_FORMATS:
+            from so3control.exceptions import InputError
+
+            raise InputError(f"log format {self.format!r} is not one of {', '.join(LOG_FORMATS)}")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        self._queue: queue.Queue = queue.Queue()
+        self._error: BaseException | None = None
+        self._writer = None
+        self._thread = threading.Thread(target=self._work, name="so3control-log", daemon=True)
+        self._thread.start()
+
+    def __call__(self, columns, rows) -> None:
+        if self._error is not None:
+            raise self._error
+        self._queue.put((tuple(columns), np.array(rows, dtype=float)))  # a copy: the loop goes on
+
+    def _work(self) -> None:
+        import pyarrow as pa
+
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self._error is not None:
+                continue
+            columns, rows = item
+            try:
+                table = pa.table({c: rows[:, i] for i, c in enumerate(columns)})
+                if self.format == "parquet":
+                    import pyarrow.parquet as pq
+
+                    if self._writer is None:
+                        self._writer = pq.ParquetWriter(self._tmp, table.schema)
+                    self._writer.write_table(table)
+                else:
+                    import pyarrow.csv as pacsv
+
+                    text = _as_text(table, parts=1)  # one core: the loop has the other
+                    if self._writer is None:
+                        self._writer = pacsv.CSVWriter(self._tmp, text.schema,
+                                                       write_options=pacsv.WriteOptions(quoting_style="none"))
+                    self._writer.write_table(text)
+            except BaseException as e:  # kept, raised by close() in the caller's thread
+                self._error = e
+
+    def _finish(self) -> None:
+        self._queue.put(None)
+        self._thread.join()
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    def close(self) -> Path:
+        """Wait for the last batch and move the file into place; the path."""
+        self._finish()
+        if self._error is not None:
+            self.abort()
+            raise self._error
+        if not self._tmp.exists():
+            raise RuntimeError("LogWriter.close(): no rows were written")
+        os.replace(self._tmp, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        """Stop and remove the partial file."""
+        if self._thread.is_alive():
+            self._finish()
+        self._tmp.unlink(missing_ok=True)
+
+
 def _rotations(q: np.ndarray) -> np.ndarray:
     w, x, y, z = q.T
     return np.stack([
@@ -234,14 +320,13 @@ def _rotations(q: np.ndarray) -> np.ndarray:
     ], -2)
 
 
-def _as_text(table):
+def _as_text(table, parts: int | None = None):
     """``table`` with every column cast to text as pyarrow's CSV writer casts it (the same shortest
     round-trip digits, ``nan``), the columns split between threads: the cast is most of a CSV
     log's writing (≈ 80 ms of 90 for 20,000 rows × 43 columns), pyarrow does it for one column at a
     time on one core, and it runs without the GIL. Written with ``quoting_style="none"`` the file
     is byte for byte what ``write_csv(table)`` writes (numbers need no quotes; the header is quoted
     either way)."""
-    import os
     from concurrent.futures import ThreadPoolExecutor
 
     import pyarrow as pa
@@ -251,7 +336,8 @@ def _as_text(table):
         return [pc.cast(c, pa.string()) for c in cols]
 
     n = table.num_columns
-    parts = min(n, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+    if parts is None:
+        parts = min(n, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     if parts <= 1 or table.num_rows < 1000:
         return pa.table(cast(table.columns), names=table.column_names)
     bounds = [n * k // parts for k in range(parts + 1)]

@@ -62,6 +62,7 @@ DERIVED_METRICS = metrics_mod.names(metrics_mod.RUN)
 PROOF_METRICS = metrics_mod.names(metrics_mod.PROOF)
 assert PROOF_METRICS == monitor.METRIC_NAMES, "the registry lists the monitor's results in its order"
 METRIC_NAMES = LOOP_METRICS + DERIVED_METRICS + PROOF_METRICS  # the keys of SimulationResult.loop_metrics, in order
+LOG_CHUNK_STEPS = 100_000  # steps between the rows handed to a log_sink (the run goes on meanwhile)
 OMEGA_LIMIT = 1e4  # |Omega| [rad/s] beyond which a run is declared diverged
 
 
@@ -97,7 +98,7 @@ def run_budget(settings, sensors, disturbance, actuator=None) -> int:
 def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None, dt=1e-4,
              duration=20.0, method="rk4", control="continuous", control_rate=None,
              log_interval=None, actuator=None, sensors=None, seed=0, settle_threshold_deg=None,
-             chunk_steps=5000, proof=None, settings=None, metrics=()):
+             chunk_steps=5000, proof=None, settings=None, metrics=(), log_sink=None):
     """Simulate the closed loop and return a ``SimulationResult``.
 
     controller: a ``Controller`` (its own J is its model; ``J`` here is the plant's) [kg·m²].
@@ -120,6 +121,9 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     controller that has the monitor (``loop_metrics["proof_*"]``, NaN for the others).
     metrics: in-loop metrics of your own (``metrics.LoopMetric``), accumulated every step; their
     results join ``loop_metrics`` under their own names.
+    log_sink: ``log_sink(columns, rows)`` is called with the log's new rows after every chunk of
+    ``LOG_CHUNK_STEPS`` steps, while the run goes on (e.g. ``results.LogWriter``: the log written
+    beside the loop, which releases the GIL); the result holds the whole log either way.
 
     A controller that integrates its own torque (the paper's) is told the torque the actuator
     actually applies, so its differentiator sees only the disturbance, not the actuator's
@@ -233,7 +237,10 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         chunk = max(1, int(chunk_steps))
     else:
         chunk = n_steps
-    status, t_end, log_i, step = 0, 0.0, 0, 0
+    if log_sink is not None:
+        chunk = min(chunk, LOG_CHUNK_STEPS)
+    columns = COLUMNS + tuple(f"rotor_{i + 1}" for i in range(na))
+    status, t_end, log_i, step, sent = 0, 0.0, 0, 0, 0
     while step < n_steps:
         n = min(chunk, n_steps - step)
         t0 = step * dt
@@ -245,6 +252,9 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         status, t_end, log_i = k.run_chunk(y, t0, dt, n, step, cfg, controller.params, rp, dp, ap,
                                            J_t, Jinv_t, d_extra, noise, meas, log, log_i, step + n == n_steps,
                                            tau_hold, aux, acc, prev, mon, ms, mm, mp)
+        if log_sink is not None and log_i > sent:
+            log_sink(columns, log[sent:log_i])
+            sent = log_i
         if status != 0:
             break
         step += n
@@ -268,7 +278,6 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     loop.update({f"proof_{k_}": v for k_, v in proof_results.items()})
     for x, mem in zip(metrics, mm):
         loop.update(x.results(mem, t_end))
-    columns = COLUMNS + tuple(f"rotor_{i + 1}" for i in range(na))
     return SimulationResult(columns, log[:log_i], DIVERGED if diverged else SUCCESS, message, loop, info,
                             final_R=y[:9].reshape(3, 3).copy(), final_Omega=y[9:12].copy(),
                             final_controller_state=y[12:12 + nc].copy(),
