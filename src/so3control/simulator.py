@@ -252,8 +252,9 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         status, t_end, log_i = k.run_chunk(y, t0, dt, n, step, cfg, controller.params, rp, dp, ap,
                                            J_t, Jinv_t, d_extra, noise, meas, log, log_i, step + n == n_steps,
                                            tau_hold, aux, acc, prev, mon, ms, mm, mp)
-        if log_sink is not None and log_i > sent:
-            log_sink(columns, log[sent:log_i])
+        last = status != 0 or step + n == n_steps
+        if log_sink is not None and log_i > sent and (last or (log_i - sent) * log_every >= LOG_CHUNK_STEPS):
+            log_sink(columns, log[sent:log_i])  # in batches of LOG_CHUNK_STEPS steps, whatever the chunks
             sent = log_i
         if status != 0:
             break
