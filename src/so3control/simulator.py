@@ -106,7 +106,8 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     disturbance: built-in terms or compiled ``Disturbance`` terms (one, a Sum, a list) and/or one
     Python callable d(t, R, Omega) -> (3,) [N·m] (slow path: sampled once per step).
     R0 (3, 3), Omega0 (3,) [rad/s]: initial state (identity, zero by default).
-    dt [s], duration [s]: fixed step and length (rounded to whole steps); method: rk4 | euler.
+    dt [s], duration [s]: fixed step and length (rounded to whole steps); method: the integrator,
+    rk4 | euler | heun or a user's 'file.py:Class' (``integrators``).
     control: continuous | sampled, with control_rate [Hz] for sampled (1/rate a whole number of dt).
     log_interval [s]: a whole number of steps (default the shortest ≥ 1 ms, at most the run).
     settings: a ``settings.Settings`` already checked (a scenario's), in place of dt, duration,
