@@ -235,3 +235,17 @@ def test_a_lost_flight_is_diverged_with_a_message():
     res = F.fly(fl)
     assert res.status == "diverged" and not res.success
     assert "attitude error above 90°" in res.message or "RotorPy stopped" in res.message or "non-finite" in res.message
+
+
+def test_a_flight_comparison_returns_its_rows_and_shows_its_page(tmp_path):
+    """`flight.compare` returns what `compare.run_suite` returns: the rows, the folder, and in a
+    notebook the figures of its report page."""
+    from so3control.compare import Comparison
+
+    fl = F.from_dict({"trajectory": {"type": "hover"}, "controller": LEVANT,
+                      "simulation": {"duration": 0.3, "startup": 0.1}})
+    rows = F.compare(fl, tmp_path / "cmp")
+    assert isinstance(rows, Comparison) and rows.out == tmp_path / "cmp"
+    assert [r["controller"] for r in rows] == ["se3", "levant"]
+    page = rows._repr_html_()
+    assert "plotly" in page.lower() and "levant" in page

@@ -120,8 +120,10 @@ def write(res: FlightResult, out, plots: bool = True) -> list[str]:
     return written
 
 
-def compare(flight: Flight, out, plots: bool = True, progress=None) -> list[dict]:
-    """Fly SE3 and every listed controller; write ``results.csv``, ``report.md`` and figures."""
+def compare(flight: Flight, out, plots: bool = True, progress=None):
+    """Fly SE3 and every listed controller; write ``results.csv``, ``report.md`` and figures. Returns
+    the rows as ``compare.Comparison`` (a list of dicts with ``out``; in a notebook, the report's
+    figures), as ``compare.run_suite`` does."""
     output = _files.Output(out, "fly --compare")
     out = output.out
     labels = [SE3_LABEL] + [c.label for c in flight.controllers]
@@ -150,7 +152,9 @@ def compare(flight: Flight, out, plots: bool = True, progress=None) -> list[dict
 
         output.add([html.build(output.out)])
     output.done()
-    return rows
+    from so3control.compare import Comparison
+
+    return Comparison(rows, output.out)
 
 
 def error_components(res: FlightResult, startup: float):
