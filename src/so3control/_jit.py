@@ -31,7 +31,8 @@ import types
 from pathlib import Path
 
 import numba
-from numba.core import caching
+from numba.core import caching, errors
+from numba.core import types as nbtypes
 from numba.core.registry import CPUDispatcher
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -196,15 +197,53 @@ class _HealingCache(caching.FunctionCache):
             return None
 
 
+def _compile(func, **options):
+    """numba.njit(cache=True, error_model="numpy", **options) with the package's cache and call typing."""
+    compiled = numba.njit(cache=True, error_model="numpy", **options)(func)
+    if not isinstance(compiled, CPUDispatcher):  # NUMBA_DISABLE_JIT=1
+        compiled._so3control_jit = True
+        return compiled
+    compiled._cache = _HealingCache(compiled.py_func)
+    compiled.get_call_template = _plain_int_calls(compiled)
+    return compiled
+
+
+def _plain_int_calls(dispatcher):
+    """The dispatcher's ``get_call_template`` typing whole-number constants as int64.
+
+    A compiled caller passes a constant (``_la.store(out, 5, v)``, ``mat_at(p, 1)``) as a literal
+    type, and numba compiles, caches and loads the callee once per distinct value: 11 versions of
+    ``_la.store`` in one loop, 4 of a rotor's command, 3 of an Euler angle's derivatives. Typed as
+    int64 they share one version; LLVM still sees the constant once the callee is inlined, so the
+    machine code is the same, and the compile is shorter. A callee that needs the literal (a
+    heterogeneous tuple indexed by the argument) is typed with it, as before."""
+    base = dispatcher.get_call_template
+
+    def get_call_template(args, kws):
+        plain = tuple(nbtypes.int64 if isinstance(a, nbtypes.IntegerLiteral) else a for a in args)
+        if plain != tuple(args):
+            try:
+                return base(plain, kws)
+            except errors.TypingError:
+                pass
+        return base(args, kws)
+
+    return get_call_template
+
+
+def jit_inline(func):
+    """``jit`` that numba inlines into every compiled caller before typing it (``inline="always"``):
+    the loop's ``stage``. Inlined by LLVM instead (it is too large for LLVM's threshold), it stayed a
+    call whose entry and exit count references on the three arrays it takes; inlined here, with the
+    loop's arrays borrowed (``_loop_parts.borrowed``), the loop is ≈ 13 % faster (bench_core, numba
+    0.68)."""
+    return _compile(func, inline="always")
+
+
 def jit_nogil(func):
     """``jit`` that releases the GIL while it runs (the loop's entry, ``_loop.run_chunk``): a thread
     beside it (the log written as the run goes, ``results.LogWriter``) runs on another core."""
-    compiled = numba.njit(cache=True, error_model="numpy", nogil=True)(func)
-    if not isinstance(compiled, CPUDispatcher):
-        compiled._so3control_jit = True
-    else:
-        compiled._cache = _HealingCache(compiled.py_func)
-    return compiled
+    return _compile(func, nogil=True)
 
 
 def jit(func):
@@ -212,9 +251,4 @@ def jit(func):
 
     Under ``NUMBA_DISABLE_JIT=1`` the function is returned uncompiled, marked so that the
     dependency digests still see it."""
-    compiled = numba.njit(cache=True, error_model="numpy")(func)
-    if not isinstance(compiled, CPUDispatcher):
-        compiled._so3control_jit = True
-    else:
-        compiled._cache = _HealingCache(compiled.py_func)
-    return compiled
+    return _compile(func)

@@ -32,11 +32,9 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from so3control import _la
-from so3control._jit import jit, jit_nogil
-from so3control._loop_parts import LoopConfig, accumulate, dexpinv_t, log_row, measure  # noqa: F401 (LoopConfig: simulator reads it from the kernel)
+from so3control._jit import jit, jit_inline, jit_nogil
+from so3control._loop_parts import LoopConfig, accumulate, borrowed, dexpinv_t, log_row, measure  # noqa: F401 (LoopConfig: simulator reads it from the kernel)
 from so3control.attitude_error import error_angle_t
 from so3control.plant import dOmega_t
 from so3control.so3 import exp_t
@@ -47,6 +45,7 @@ INTEGRATOR, TABLEAU = 0, (0.0,) * 64
 # </components>
 
 MAX_STAGES = 7  # of an integrator's tableau (``integrators.MAX_STAGES``)
+WORK_ROWS = 6 + MAX_STAGES  # of run_chunk's ``work``: x, xtmp, the four RK4 slopes, a tableau's stage slopes
 
 
 @jit
@@ -62,18 +61,28 @@ def control(t, R, Omega, ref, x, cfg, cp, ap, dc, aux):
     return _la.scale(a, tau)
 
 
-@jit
-def stage(t, R, Omega, x, ref, cfg, cp, dp, ap, J, Jinv, dx, aux, tau_hold, d_extra):
+@jit_inline
+def stage(t, R, Omega, x, ref, cfg, cp, dp, ap, J, Jinv, dx, aux, tau_hold, d_extra, R_c, W_c, ctrl_now, advance):
     """Closed-loop right-hand side at one stage: dx/dt of x = (controller state, actuator state)
-    into dx (zero for the controller's part when it is sampled). Returns (tau_cmd, tau_applied, d,
-    dOmega/dt)."""
+    into dx. Returns (tau_cmd, tau_applied, d, dOmega/dt).
+
+    ctrl_now: the controller is evaluated here, on the attitude and rate it reads (R_c, W_c): at
+    every stage in continuous time (R_c, W_c = R, Omega); when sampled, at the first stage of a
+    control sample (the measurement), its state then advanced by one control period (if
+    ``advance``), and the torque returned is the one held until the next sample. Otherwise the
+    torque is tau_hold. Sampled, the controller's part of dx is zero. One function for both, so that
+    the law is compiled into the loop at one place per call of stage."""
     d = _la.add(disturbance(t, R, Omega, dp), d_extra)
-    if cfg.sampled:
+    if ctrl_now:
+        tau = control(t, R_c, W_c, ref, x, cfg, cp, ap, dx, aux)
+    else:
         tau = tau_hold
+    if cfg.sampled:
+        if ctrl_now and advance:
+            for i in range(cfg.nc):
+                x[i] += cfg.T_ctrl * dx[i]
         for i in range(cfg.nc):
             dx[i] = 0.0
-    else:
-        tau = control(t, R, Omega, ref, x, cfg, cp, ap, dx, aux)
     tau_a = applied_law(tau, x, cfg.nc, ap)
     rates_law(tau, x, dx, cfg.nc, ap)
     return tau, tau_a, d, dOmega_t(Omega, tau_a, d, J, Jinv)
@@ -105,8 +114,9 @@ def tableau_step(t, h, R, Omega, x, a1, k1, xtmp, ks, W3, rp, cfg, cp, dp, ap, J
                 for i in range(nx):
                     xtmp[i] += a * ks[j, i]
         ts = t + tb[nb + MAX_STAGES + st] * h
-        a_s = stage(ts, _la.matmul(R, exp_t(theta)), W, xtmp, reference_law(ts, rp), cfg, cp, dp, ap, J, Jinv,
-                    ks[st], aux, th, d_extra)[3]
+        R_s = _la.matmul(R, exp_t(theta))
+        a_s = stage(ts, R_s, W, xtmp, reference_law(ts, rp), cfg, cp, dp, ap, J, Jinv, ks[st], aux, th, d_extra,
+                    R_s, W, not cfg.sampled, False)[3]
         K = dexpinv_t(theta, W)
         for i in range(3):
             W3[st, i] = K[i]
@@ -124,74 +134,91 @@ def tableau_step(t, h, R, Omega, x, a1, k1, xtmp, ks, W3, rp, cfg, cp, dp, ap, J
 
 @jit_nogil
 def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, noise, meas, log, log_i,
-              log_final, tau_hold, aux, metrics, prev, mon, ms, mm, mp):
+              log_final, tau_hold, aux, metrics, prev, mon, ms, mm, mp, work, wstages):
     """Advance y by n_steps steps of h, numbered from step0 (t = t0 at step0).
 
     Returns (status, t, rows logged so far): status 0 ok, 1 diverged (y keeps the last finite
     state). tau_hold, aux, meas and prev carry the sampled torque, (dtau, d̄) of the law, the
     delayed measurements and the metrics' memory from chunk to chunk; mon is the monitor's memory and
     ms its settings (``monitor.MonitorSettings``); mm, mp the memories and parameters of the run's own
-    in-loop metrics."""
+    in-loop metrics. work (WORK_ROWS × nx) and wstages (2 MAX_STAGES × 3) are scratch, held by the
+    caller: every array here is ``borrowed`` (no reference counts in the loop), so none is allocated
+    here."""
     nc = cfg.nc
     nx = nc + cfg.na
+    y, noise, meas, log, tau_hold, aux = borrowed(y), borrowed(noise), borrowed(meas), borrowed(log), \
+        borrowed(tau_hold), borrowed(aux)
+    metrics, prev, mon, work, W3 = borrowed(metrics), borrowed(prev), borrowed(mon), borrowed(work), \
+        borrowed(wstages)  # W3: a tableau's stages' dexpinv-corrected rates and dOmega/dt
+    x, xtmp, k1, k2, k3, k4 = work[0], work[1], work[2], work[3], work[4], work[5]
+    ks = work[6:]  # a tableau's stage slopes (tableau_step only)
     R = _la.mat_at(y, 0)
     Omega = _la.vec_at(y, 9)
-    x = y[12 : 12 + nx].copy()
-    xtmp = np.empty(nx)
-    k1 = np.zeros(nx)
-    k2 = np.zeros(nx)
-    k3 = np.zeros(nx)
-    k4 = np.zeros(nx)
-    ks = np.zeros((MAX_STAGES, nx))  # a tableau's stage slopes (tableau_step only)
-    W3 = np.zeros((2 * MAX_STAGES, 3))  # its stages' dexpinv-corrected rates and dOmega/dt
+    for r in range(WORK_ROWS):  # zero as a fresh chunk's slopes always were: the same numbers whatever the chunks
+        for i in range(nx):
+            work[r, i] = 0.0
+    for r in range(2 * MAX_STAGES):
+        for i in range(3):
+            W3[r, i] = 0.0
+    for i in range(nx):
+        x[i] = y[12 + i]
     th = (tau_hold[0], tau_hold[1], tau_hold[2])
     t = t0
-    for k in range(n_steps):
+    # one iteration more than steps when the chunk's end is a log row (the run's last): it is logged,
+    # not stepped, by the same code, so the law is compiled in no more often for it
+    n_rows = 1 if log_final and (step0 + n_steps) % cfg.log_every == 0 else 0
+    for k in range(n_steps + n_rows):
         step = step0 + k
         t = (step0 + k) * h  # from the step number: the same t whatever the chunks
         ref = reference_law(t, rp)
-        if cfg.sampled and step % cfg.sample_every == 0:
-            R_m, W_m = measure(R, Omega, step // cfg.sample_every, noise, cfg.delay, meas)
-            th = control(t, R_m, W_m, ref, x, cfg, cp, ap, k1, aux)
-            for i in range(nc):
-                x[i] += cfg.T_ctrl * k1[i]
-        tau, tau_a, d, a1 = stage(t, R, Omega, x, ref, cfg, cp, dp, ap, J, Jinv, k1, aux, th, d_extra)
+        sample = cfg.sampled != 0 and step % cfg.sample_every == 0
+        R_c, W_c = R, Omega
+        if sample:
+            R_c, W_c = measure(R, Omega, step // cfg.sample_every, noise, cfg.delay, meas)
+        final = k == n_steps
+        tau, tau_a, d, a1 = stage(t, R, Omega, x, ref, cfg, cp, dp, ap, J, Jinv, k1, aux, th, d_extra, R_c, W_c,
+                                  sample or not cfg.sampled, not final)
+        if sample:
+            th = tau
         if step % cfg.log_every == 0:
             log_row(log, log_i, t, R, Omega, ref, x, cfg, tau, tau_a, d, aux)
             log_i += 1
+        if final:
+            break
         accumulate(metrics, prev, tau, aux, h, t, error_angle_t(R, ref[0]), cfg, Omega)
         user_metrics(t, h, R, Omega, ref[0], tau, tau_a, d, mm, mp)
-        if not cfg.sampled:
-            monitor_law(t, h, R, Omega, ref, x, d, aux, mon, ms)
-        elif step % cfg.sample_every == 0:
-            # sampled: at the samples, where the law's values are fresh, against the disturbance the
-            # held torque meets, d at mid-period (the Euler-stepped differentiator's d̄ estimates it)
-            d_mid = _la.add(disturbance(t + 0.5 * cfg.T_ctrl, R, Omega, dp), d_extra)
-            monitor_law(t, cfg.T_ctrl, R, Omega, ref, x, d_mid, aux, mon, ms)
+        if sample or not cfg.sampled:
+            h_m, d_m = h, d
+            if cfg.sampled:
+                # at the samples, where the law's values are fresh, against the disturbance the held
+                # torque meets, d at mid-period (the Euler-stepped differentiator's d̄ estimates it)
+                h_m, d_m = cfg.T_ctrl, _la.add(disturbance(t + 0.5 * cfg.T_ctrl, R, Omega, dp), d_extra)
+            monitor_law(t, h_m, R, Omega, ref, x, d_m, aux, mon, ms)
         if INTEGRATOR == 0:  # RKMK4 (the kernel's constant: the other branches are never compiled)
-            ref2 = reference_law(t + 0.5 * h, rp)
-            th2 = _la.scale(0.5 * h, Omega)
-            R2 = _la.matmul(R, exp_t(th2))
-            W2 = _la.axpy(0.5 * h, a1, Omega)
-            for i in range(nx):
-                xtmp[i] = x[i] + 0.5 * h * k1[i]
-            a2 = stage(t + 0.5 * h, R2, W2, xtmp, ref2, cfg, cp, dp, ap, J, Jinv, k2, aux, th, d_extra)[3]
-            K2 = dexpinv_t(th2, W2)
-            th3 = _la.scale(0.5 * h, K2)
-            R3 = _la.matmul(R, exp_t(th3))
-            W3_ = _la.axpy(0.5 * h, a2, Omega)
-            for i in range(nx):
-                xtmp[i] = x[i] + 0.5 * h * k2[i]
-            a3 = stage(t + 0.5 * h, R3, W3_, xtmp, ref2, cfg, cp, dp, ap, J, Jinv, k3, aux, th, d_extra)[3]
-            K3 = dexpinv_t(th3, W3_)
-            th4 = _la.scale(h, K3)
-            R4 = _la.matmul(R, exp_t(th4))
-            W4 = _la.axpy(h, a3, Omega)
-            for i in range(nx):
-                xtmp[i] = x[i] + h * k3[i]
-            ref4 = reference_law(t + h, rp)
-            a4 = stage(t + h, R4, W4, xtmp, ref4, cfg, cp, dp, ap, J, Jinv, k4, aux, th, d_extra)[3]
-            K4 = dexpinv_t(th4, W4)
+            # stages 2-4 in a loop: one call of stage, so the controller's law is compiled in once here,
+            # not three times (the kernel's compile time); the arithmetic is that of the unrolled method
+            K, a_s, kp = Omega, a1, k1
+            K2 = K3 = K4 = a2 = a3 = a4 = Omega
+            ref_s = ref
+            for st in range(1, 4):
+                c = h if st == 3 else 0.5 * h
+                th_s = _la.scale(c, K)
+                R_s = _la.matmul(R, exp_t(th_s))
+                W_s = _la.axpy(c, a_s, Omega)
+                for i in range(nx):
+                    xtmp[i] = x[i] + c * kp[i]
+                if st != 2:  # t + h/2 for stages 2 and 3, t + h for stage 4
+                    ref_s = reference_law(t + c, rp)
+                kp = work[2 + st]
+                a_s = stage(t + c, R_s, W_s, xtmp, ref_s, cfg, cp, dp, ap, J, Jinv, kp, aux, th, d_extra, R_s, W_s,
+                            not cfg.sampled, False)[3]
+                K = dexpinv_t(th_s, W_s)
+                if st == 1:
+                    K2, a2 = K, a_s
+                elif st == 2:
+                    K3, a3 = K, a_s
+                else:
+                    K4, a4 = K, a_s
             theta = _la.scale(h / 6.0, _la.add(_la.add(Omega, K4), _la.scale(2.0, _la.add(K2, K3))))
             R = _la.matmul(R, exp_t(theta))
             Omega = _la.add(Omega, _la.scale(h / 6.0, _la.add(_la.add(a1, a4), _la.scale(2.0, _la.add(a2, a3)))))
@@ -218,14 +245,6 @@ def run_chunk(y, t0, h, n_steps, step0, cfg, cp, rp, dp, ap, J, Jinv, d_extra, n
         for i in range(nx):
             y[12 + i] = x[i]
     t_end = (step0 + n_steps) * h
-    if log_final and (step0 + n_steps) % cfg.log_every == 0:
-        ref = reference_law(t_end, rp)
-        if cfg.sampled and (step0 + n_steps) % cfg.sample_every == 0:
-            R_m, W_m = measure(R, Omega, (step0 + n_steps) // cfg.sample_every, noise, cfg.delay, meas)
-            th = control(t_end, R_m, W_m, ref, x, cfg, cp, ap, k2, aux)
-        tau, tau_a, d, _ = stage(t_end, R, Omega, x, ref, cfg, cp, dp, ap, J, Jinv, k1, aux, th, d_extra)
-        log_row(log, log_i, t_end, R, Omega, ref, x, cfg, tau, tau_a, d, aux)
-        log_i += 1
     for i in range(3):
         tau_hold[i] = th[i]
     return 0, t_end, log_i

@@ -1,11 +1,16 @@
 """The parts of the closed loop that do not depend on its components, compiled once for every
 kernel (``_loop`` is the template the kernels copy; these it imports): the RKMK4 correction of
-the exponential map, the sensors' reading, a log row, the in-loop metrics, and the loop's settings."""
+the exponential map, the sensors' reading, a log row, the in-loop metrics, the loop's settings,
+and ``borrowed``, the arrays the loop uses without counting references."""
 
 from __future__ import annotations
 
 import math
 from collections import namedtuple
+
+import numba
+from numba.core import types
+from numba.extending import intrinsic
 
 from so3control import _la
 from so3control._jit import jit
@@ -16,7 +21,6 @@ from so3control.so3 import exp_t, quat_from_R_t
 # passes the same named-tuple type: a class per kernel made numba compile ``log_row`` and
 # ``accumulate`` again for each kernel (≈ 0.8 s of each kernel's cold compile).
 LoopConfig = namedtuple("LoopConfig", (
-    "method",  # 0 RKMK4, 1 Euler
     "sampled",  # 0 continuous-time controller, 1 sampled with zero-order hold
     "sample_every",  # steps per control period
     "T_ctrl",  # control period [s]
@@ -30,6 +34,37 @@ LoopConfig = namedtuple("LoopConfig", (
     "theta_threshold",  # the settling threshold angle [rad]
     "omega_limit",  # |Omega| [rad/s] beyond which the run has diverged
 ))
+
+
+if numba.config.DISABLE_JIT:
+    def borrowed(arr):
+        """The array itself (uncompiled, there are no reference counts to save)."""
+        return arr
+else:
+    @intrinsic
+    def borrowed(typingctx, arr):
+        """A view of ``arr`` (the same data, shape and strides) without its memory-info pointer, so
+        that compiled code counts no references to it: for arrays that the caller of the loop holds
+        for the whole call (``run_chunk``'s arguments), and views of them.
+
+        Why: numba counts a reference to an array at the entry of every compiled function that
+        receives it and releases it at the exit, an atomic increment and decrement each, and its
+        pruning pass leaves these in place where the function branches (``stage``, the monitor,
+        a controller's law). With every array of the loop borrowed the counts compile to a test of a
+        null pointer. The view must not outlive ``arr`` (nothing keeps ``arr`` alive for it)."""
+        if not isinstance(arr, types.Array):
+            return None
+
+        def codegen(context, builder, sig, args):
+            src = context.make_array(sig.args[0])(context, builder, value=args[0])
+            view = context.make_array(sig.return_type)(context, builder)
+            for field in ("nitems", "itemsize", "data", "shape", "strides"):
+                setattr(view, field, getattr(src, field))
+            view.meminfo = context.get_constant_null(types.MemInfoPointer(types.voidptr))
+            view.parent = context.get_constant_null(types.pyobject)
+            return view._getvalue()
+
+        return arr(arr), codegen
 
 
 @jit

@@ -54,7 +54,6 @@ COLUMNS = (
     "psi",  # Ψ (4) [-]
     "s_x", "s_y", "s_z", "x1_x", "x1_y", "x1_z",  # s (16), x1 (9) of the paper's law, on its body J/α (NaN: none)
 )  # fmt: skip
-METHODS = {"rkmk4_step": 0, "euler_step": 1}  # the loop's cfg.method (2: a tableau); the step is in the kernel
 # the metrics of the loop's accumulators, in their order, those derived from them at the end of a
 # run, and the Theorem 1 monitor's (NaN for a controller without it): ``metrics.REGISTRY``
 LOOP_METRICS = metrics_mod.names(metrics_mod.LOOP)
@@ -222,7 +221,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     threshold = positive("settle_threshold_deg", settle_threshold_deg)
     onsets = [float(term.onset) for term in terms]
     onset = min(onsets) if onsets else math.inf
-    cfg = k.LoopConfig(method=METHODS.get(integrator.STEP, 2), sampled=int(sampled), sample_every=sample_every,
+    cfg = k.LoopConfig(sampled=int(sampled), sample_every=sample_every,
                        T_ctrl=T_ctrl, nc=nc, na=na, torque_state=controller.torque_state_index, alpha=controller.alpha,
                        delay=sensors.delay_periods, log_every=log_every, onset=onset,
                        theta_threshold=math.radians(threshold), omega_limit=OMEGA_LIMIT)
@@ -240,6 +239,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         chunk = n_steps
     if log_sink is not None:
         chunk = min(chunk, LOG_CHUNK_STEPS)
+    work, wstages = np.zeros((k.WORK_ROWS, nc + na)), np.zeros((2 * k.MAX_STAGES, 3))  # the loop's scratch
     columns = COLUMNS + tuple(f"rotor_{i + 1}" for i in range(na))
     status, t_end, log_i, step, sent = 0, 0.0, 0, 0, 0
     while step < n_steps:
@@ -252,7 +252,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
                 "disturbance(t, R, Omega)", user_d(t0, y[:9].reshape(3, 3).copy(), y[9:12].copy()), (3,)))
         status, t_end, log_i = k.run_chunk(y, t0, dt, n, step, cfg, controller.params, rp, dp, ap,
                                            J_t, Jinv_t, d_extra, noise, meas, log, log_i, step + n == n_steps,
-                                           tau_hold, aux, acc, prev, mon, ms, mm, mp)
+                                           tau_hold, aux, acc, prev, mon, ms, mm, mp, work, wstages)
         last = status != 0 or step + n == n_steps
         if log_sink is not None and log_i > sent and (last or (log_i - sent) * log_every >= LOG_CHUNK_STEPS):
             log_sink(columns, log[sent:log_i])  # in batches of LOG_CHUNK_STEPS steps, whatever the chunks
