@@ -27,7 +27,7 @@ TIMED = """
 import json, time, warnings
 warnings.simplefilter("ignore")
 t0 = time.perf_counter()
-from so3control import scenario as sc
+from so3control.loop import scenario as sc
 s = sc.load("paper").with_overrides({overrides!r})
 t1 = time.perf_counter()
 r = s.run(duration={duration})

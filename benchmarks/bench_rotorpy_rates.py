@@ -5,10 +5,10 @@
 Flies built-in flights (default the circle: radius 1 m, 0.2 Hz, 500 Hz control, without
 aerodynamics, and the same circle with the aerodynamics on in gusty wind) with the levant preset
 on the Crazyflie and the hummingbird, once per source of
-Ω_d, dΩ_d, d²Ω_d (``so3control.rotorpy``: ``flatness``, ``difference`` with several low-pass time
+Ω_d, dΩ_d, d²Ω_d (``so3control.apps.rotorpy``: ``flatness``, ``difference`` with several low-pass time
 constants, ``zero``), and prints the attitude error against SE3's R_d (RMS and peak after the
 start-up) and the position error RMS. SE3Control itself is the baseline row. The numbers in the
-docstring of ``so3control.rotorpy`` come from this script.
+docstring of ``so3control.apps.rotorpy`` come from this script.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ def main() -> None:
     ap.add_argument("--flights", default="circle,circle_wind")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
-    from so3control import flight as F
+    from so3control.apps import flight as F
 
     print(f"{'flight':12s} {'vehicle':12s} {'rates':22s} {'status':8s} {'att RMS [deg]':>14s} {'att peak [deg]':>15s} "
           f"{'pos RMS [mm]':>13s}")

@@ -2,7 +2,7 @@
 
     python benchmarks/bench_rotorpy_step.py [--steps 3000]
 
-Calls ``SE3Control.update`` and ``so3control.rotorpy.SO3AttitudeControl.update`` (the paper's law,
+Calls ``SE3Control.update`` and ``so3control.apps.rotorpy.SO3AttitudeControl.update`` (the paper's law,
 levant preset, flatness rates, aerodynamics off) on the Crazyflie along RotorPy's circle, at 500 Hz,
 with the trajectory's own cost measured apart and taken off both. The adapter runs SE3Control's
 position loop itself (the same equations, compiled: ``rotorpy.position_loop_t``) and then its
@@ -39,7 +39,7 @@ def main() -> None:
     from rotorpy.trajectories.circular_traj import ThreeDCircularTraj
     from rotorpy.vehicles.crazyflie_params import quad_params
 
-    from so3control.rotorpy import SO3AttitudeControl
+    from so3control.apps.rotorpy import SO3AttitudeControl
 
     traj = ThreeDCircularTraj(radius=np.array([1.0, 1.0, 0.0]), freq=np.array([0.2, 0.2, 0.0]))
     hover = np.sqrt(quad_params["mass"] * 9.81 / 4 / quad_params["k_eta"])

@@ -27,7 +27,7 @@ import _climit
 
 
 def timed_run(sweep, workers: int) -> dict:
-    from so3control import sweep as sw
+    from so3control.apps import sweep as sw
 
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
@@ -43,7 +43,7 @@ def main() -> None:
     ap.add_argument("--full", action="store_true", help="the full 10,000 trials (several minutes)")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
-    from so3control import sweep as sw
+    from so3control.apps import sweep as sw
 
     base = sw.load("paper_large_angles")
     sweep = base if args.full else base.replace(trials=args.trials)

@@ -19,7 +19,7 @@ import sys
 CHILD = """
 import json, os, resource, sys, tempfile, warnings
 warnings.simplefilter("ignore")
-from so3control import sweep as sw
+from so3control.apps import sweep as sw
 base = sw.load("paper_large_angles")
 scenario = base.normalized()["scenario"]  # the scenario inline, overrides applied
 scenario["simulation"]["duration"] = 1.0

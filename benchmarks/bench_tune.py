@@ -102,8 +102,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=None, help="worker processes (default all cores)")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
-    from so3control import sweep as sw
-    from so3control import tune
+    from so3control.apps import sweep as sw
+    from so3control.apps import tune
 
     workers = args.workers or sw.cpu_count()
     study = tune.loads(STUDY.format(samples=args.samples, candidates=args.candidates))

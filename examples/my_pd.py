@@ -11,8 +11,9 @@ R maps body to inertial, Omega is the body rate [rad/s], the torque is in N·m, 
 
 import dataclasses
 
-from so3control import jit, la
-from so3control.controllers import Controller, Gains
+from so3control import jit
+from so3control.components.controllers import Controller, Gains
+from so3control.geometry import la
 
 
 @jit
@@ -48,7 +49,7 @@ if __name__ == "__main__":
     import time
     import warnings
 
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     warnings.simplefilter("ignore")
     base = sc.load("paper")

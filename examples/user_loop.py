@@ -9,7 +9,7 @@ there): the controller returns the torque [N·m, body frame] to hold for one per
 import numpy as np
 
 import so3control as s3
-from so3control import so3
+from so3control.geometry import so3
 
 J = np.diag([0.1, 0.1, 0.15])  # kg·m²
 T = 1.0 / 500.0  # control period [s]

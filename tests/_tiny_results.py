@@ -123,9 +123,9 @@ def make(root: Path, kinds=("run", "reproduce", "compare", "sweep", "tune", "fly
 def _reproduce_like(d: Path) -> None:
     """A folder shaped as `so3control reproduce` writes it (paper/ and levant/ runs, claims.json,
     its manifest), from 11-s runs: the whole reproduction takes minutes (test_cli runs it)."""
-    from so3control import html
-    from so3control import scenario as sc
     from so3control._files import Output
+    from so3control.apps import html
+    from so3control.loop import scenario as sc
 
     output = Output(d, "reproduce")
     claims = {}

@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from so3control import CONTROLLERS, Constant, ConstantAttitude, InputError, Sinusoid, make_controller, simulate, so3
-from so3control.controllers import px4_cascade
+from so3control import CONTROLLERS, Constant, ConstantAttitude, InputError, Sinusoid, make_controller, simulate
+from so3control.components.controllers import px4_cascade
+from so3control.geometry import so3
 from tests.conftest import J_PAPER, RD_PRINTED
 
 BASELINES = [("continuous_smc", "levant"), ("geometric_pd", None), ("geometric_pid", None),

@@ -145,7 +145,7 @@ def test_the_sweep_scatter_changes_axes_and_hovers_the_rerun_command(results, br
 
     import pyarrow.parquet as pq
 
-    from so3control.sweep import rerun_command
+    from so3control.apps.sweep import rerun_command
 
     d = results["sweep"]
     table = pq.read_table(d / "trials.parquet").to_pydict()
@@ -195,8 +195,8 @@ def test_notebook_outputs_share_one_plotly_js_offline(results, browser, tmp_path
     """Three results shown in one notebook page: the first output carries plotly.js, the others
     use it; every figure draws, nothing is fetched, the tables sort once per click, and an output
     without plotly.js in the page says so instead of failing."""
-    from so3control import html
-    from so3control.compare import Comparison
+    from so3control.apps import html
+    from so3control.apps.compare import Comparison
 
     html.notebook_reset()
     res = html.read_run(results["run"])

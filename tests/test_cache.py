@@ -1,6 +1,6 @@
 """numba's on-disk cache: a second process reuses the compiled loop, an edit of the equations in
-a component's module (controllers/continuous_smc.py) is never served stale, and an edit of a module
-the run does not use (controllers/geometric_pd.py) recompiles nothing."""
+a component's module (components/controllers/continuous_smc.py) is never served stale, and an edit
+of a module the run does not use (components/controllers/geometric_pd.py) recompiles nothing."""
 
 import json
 import os
@@ -14,7 +14,7 @@ import so3control
 SCRIPT = """
 import json, sys, time, warnings
 warnings.simplefilter("ignore")
-from so3control import scenario as sc
+from so3control.loop import scenario as sc
 s = sc.load("paper").with_overrides({"controller.preset": "levant"})
 t0 = time.perf_counter()
 r = s.run(dt=1e-3, duration=1.0, log_interval=1.0)
@@ -46,12 +46,12 @@ def test_second_process_hits_the_cache_and_edits_invalidate_it(tmp_path):
     assert second["tau"] == first["tau"]
     assert second["first"] < 3.0  # loaded, not compiled (a cold compile takes several seconds)
     # an edit of a controller this run does not use: its kernel is loaded as it was
-    g = src / "so3control" / "controllers" / "geometric_pd.py"
+    g = src / "so3control" / "components" / "controllers" / "geometric_pd.py"
     g.write_text(g.read_text() + "\n# an edit\n")
     unrelated = run(src, cache)
     assert unrelated["hits"] >= 1 and unrelated["misses"] == 0
     # edit an equation in the controller's module (not the loop's): halve the torque it returns
-    f = src / "so3control" / "controllers" / "continuous_smc.py"
+    f = src / "so3control" / "components" / "controllers" / "continuous_smc.py"
     text = f.read_text()
     assert text.count("    return tau\n") == 1
     f.write_text(text.replace("    return tau\n", "    return _la.scale(0.5, tau)\n"))
@@ -62,7 +62,7 @@ def test_second_process_hits_the_cache_and_edits_invalidate_it(tmp_path):
 
 HEAL = """
 import json, sys, warnings
-from so3control import scenario as sc
+from so3control.loop import scenario as sc
 with warnings.catch_warnings(record=True) as w:
     warnings.simplefilter("always")
     s = sc.load("paper").with_overrides({"controller.type": "geometric_pd", "controller.preset": None,
@@ -115,7 +115,7 @@ def test_a_user_file_whose_name_is_not_an_identifier_gives_a_valid_kernel(tmp_pa
 
     import numpy as np
 
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     example = Path(__file__).resolve().parents[1] / "examples" / "my_pd.py"
     for stem in ("my-pd", "class"):

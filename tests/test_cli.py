@@ -11,9 +11,9 @@ import tomllib
 import numpy as np
 import pytest
 
-from so3control import scenario as sc
-from so3control import simulator
 from so3control.cli import main
+from so3control.loop import scenario as sc
+from so3control.loop import simulator
 
 COLUMNS = list(simulator.COLUMNS)
 DTAU = [COLUMNS.index(f"dtau_{a}") for a in "xyz"]

@@ -4,8 +4,8 @@ import csv
 
 import pytest
 
+from so3control.apps.compare import METRICS, builtin_suites, load_suite
 from so3control.cli import main
-from so3control.compare import METRICS, builtin_suites, load_suite
 
 SMALL = """
 name = "small"
@@ -120,8 +120,8 @@ def test_the_report_names_the_gains_each_row_uses(tmp_path):
     are marked; the scenario's own controller, which the rows replace, is named as such."""
     import tomllib
 
-    from so3control import scenario as sc
-    from so3control.compare import ControllerSpec, _own_controller, gains_used, suite_from_dict
+    from so3control.apps.compare import ControllerSpec, _own_controller, gains_used, suite_from_dict
+    from so3control.loop import scenario as sc
 
     suite = suite_from_dict(tomllib.loads(SMALL), tmp_path, "small")
     used = {c.label: gains_used(c) for c in suite.controllers}

@@ -8,12 +8,12 @@ import sys
 
 import numpy as np
 
-from so3control.simulator import COLUMNS
+from so3control.loop.simulator import COLUMNS
 
 SCRIPT = """
 import json, warnings, numpy as np
 warnings.simplefilter("ignore")
-from so3control import scenario as sc
+from so3control.loop import scenario as sc
 s = sc.load("paper").with_overrides({"controller.preset": "levant"})
 r = s.run(dt=1e-3, duration=0.5, log_interval=1e-2)
 print(json.dumps(r.data.tolist()))

@@ -19,14 +19,14 @@ from so3control import (
     SineTerm,
     Sinusoid,
     jit,
-    la,
     make_controller,
     simulate,
 )
-from so3control import scenario as sc
-from so3control.controllers import CONTROLLERS, Gains, controller_class
+from so3control.components.controllers import CONTROLLERS, Gains, controller_class
 from so3control.exceptions import InputError
-from so3control.so3 import R_from_euler_zyx, exp
+from so3control.geometry import la
+from so3control.geometry.so3 import R_from_euler_zyx, exp
+from so3control.loop import scenario as sc
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 J = np.diag([0.1, 0.1, 0.15])
@@ -186,7 +186,7 @@ def test_a_law_that_is_not_importable_is_refused_with_one_line():
 
 
 def test_adding_a_builtin_controller_is_one_file():
-    import so3control.controllers as pkg
+    import so3control.components.controllers as pkg
 
     modules = {Path(sys.modules[c.__module__].__file__).name for c in CONTROLLERS.values()}
     files = {p.name for p in Path(pkg.__file__).parent.glob("*.py")} - {"__init__.py", "base.py"}
@@ -265,8 +265,8 @@ def test_unknown_gain_keywords_list_the_valid_gains():
 
 
 def test_a_users_controller_runs_in_a_sweep_and_a_comparison(tmp_path, quiet):
-    from so3control import sweep as sw
-    from so3control.compare import load_suite, run_suite
+    from so3control.apps import sweep as sw
+    from so3control.apps.compare import load_suite, run_suite
 
     path = f"{EXAMPLES / 'my_pd.py'}:MyPD"
     spec = sw.loads(f"""

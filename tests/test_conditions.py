@@ -4,11 +4,12 @@ more disturbances (ramp, impulse, gusts) and model mismatch."""
 import numpy as np
 import pytest
 
-from so3control import ConstantAttitude, ContinuousSMC, GeometricPD, InputError, simulate, so3
-from so3control import disturbances as D
-from so3control import scenario as sc
-from so3control.actuators import QuadXMixer, TorqueSaturation
-from so3control.sensors import Sensors
+from so3control import ConstantAttitude, ContinuousSMC, GeometricPD, InputError, simulate
+from so3control.components import disturbances as D
+from so3control.components.actuators import QuadXMixer, TorqueSaturation
+from so3control.components.sensors import Sensors
+from so3control.geometry import so3
+from so3control.loop import scenario as sc
 from tests.conftest import J_PAPER
 
 

@@ -4,9 +4,9 @@ controller for simulate, for the user's own loop and for the RotorPy adapter."""
 import numpy as np
 import pytest
 
-from so3control import scenario as sc
-from so3control.controllers import controller_from_file, controller_table
+from so3control.components.controllers import controller_from_file, controller_table
 from so3control.exceptions import InputError
+from so3control.loop import scenario as sc
 
 J_CF = np.diag([1.43e-5, 1.43e-5, 2.89e-5])
 TWO = """
@@ -52,7 +52,7 @@ def test_the_rotorpy_adapter_flies_the_files_controller(tmp_path):
     pytest.importorskip("rotorpy")
     from rotorpy.vehicles.crazyflie_params import quad_params
 
-    from so3control.rotorpy import SO3AttitudeControl
+    from so3control.apps.rotorpy import SO3AttitudeControl
 
     path = tmp_path / "best.toml"
     path.write_text(TWO)

@@ -7,10 +7,10 @@ references module gives in closed form; each closed form is checked against cent
 import numpy as np
 import pytest
 
-from so3control import _la
-from so3control.attitude_error import Psi_t, de_R_t, e_Omega_t, e_R_t
-from so3control.controllers.continuous_smc import G_H_t, f_s_t, x1_t
-from so3control.references import EulerZYXProfile, SineTerm
+from so3control.components.controllers.continuous_smc import G_H_t, f_s_t, x1_t
+from so3control.components.references import EulerZYXProfile, SineTerm
+from so3control.geometry import _la
+from so3control.geometry.attitude_error import Psi_t, de_R_t, e_Omega_t, e_R_t
 
 H = 1e-5  # central differences: truncation ~ H² · (third derivative)
 

@@ -1,4 +1,4 @@
-"""The C99 export (``so3control.export``): every law translated from its Python, compiled warning-free
+"""The C99 export (``so3control.apps.export``): every law translated from its Python, compiled warning-free
 by gcc and clang, and equal to the Python law.
 
 Parity: for every exported law, the double build and the Python law agree on the torque, the state
@@ -23,11 +23,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from so3control.controllers import CONTROLLERS
-from so3control.controllers.base import AUX_SIZE, J_REF
-from so3control.export import build
-from so3control.export import c as ec
-from so3control.export.translate import TranslationError
+from so3control.apps.export import build
+from so3control.apps.export import c as ec
+from so3control.apps.export.translate import TranslationError
+from so3control.components.controllers import CONTROLLERS
+from so3control.components.controllers.base import AUX_SIZE, J_REF
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "examples"))
@@ -343,7 +343,7 @@ def test_untranslatable_construct_is_named(tmp_path):
     src.write_text('''
 import dataclasses
 from so3control import jit
-from so3control.controllers import Controller, Gains
+from so3control.components.controllers import Controller, Gains
 
 
 @jit
@@ -365,7 +365,7 @@ class Bad(Controller):
     GainsType = BadGains
     PRESETS = {"default": {}}
 ''')
-    from so3control.controllers import controller_class
+    from so3control.components.controllers import controller_class
 
     cls = controller_class(f"{src}:Bad")
     message = r"bad_law\.py:10 in `bad_law`: the statement `while x < p\.k:` is not translatable"
@@ -376,7 +376,7 @@ class Bad(Controller):
 def test_unknown_params_field_is_named():
     import collections
 
-    from so3control.controllers.geometric_pd import GeometricPD
+    from so3control.components.controllers.geometric_pd import GeometricPD
 
     ctrl = GeometricPD(J_REF)
     P = collections.namedtuple("Params", ["J", "Jinv", "k_Omega"])  # no k_R: the law's p.k_R cannot resolve
@@ -389,7 +389,7 @@ def test_unknown_params_field_is_named():
 
 
 def _sampled(controller="continuous_smc", preset=None, duration=12.0, **ctrl):
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     over = {"controller.type": controller, "controller.preset": preset, "simulation.duration": duration}
     over.update({f"controller.{k}": v for k, v in ctrl.items()})
@@ -434,9 +434,9 @@ def test_sil_float_is_single_precision_and_holds_the_attitude():
 
 
 def test_sil_bad_input_names_the_field():
+    from so3control.apps.export.sil import c_controller
     from so3control.exceptions import InputError
-    from so3control.export.sil import c_controller
-    from so3control.simulator import simulate
+    from so3control.loop.simulator import simulate
 
     with pytest.raises(InputError, match=r"`controller.implementation = 'c'`.*simulation.control = 'sampled'"):
         with warnings.catch_warnings():
@@ -459,8 +459,8 @@ def test_reproduce_single_precision_section():
     """`so3control reproduce`'s "In single precision at 500 Hz": the C law in double gives the Python
     law's claims digit for digit; in float claims 2-4 hold for `levant` as in double, claim 1 holds
     with its fit stopped at float's round-off floor, and d̄'s floor at 0.5 ms is float's, above double's."""
-    from so3control import reproduce as rp
-    from so3control import scenario as sc
+    from so3control.apps import reproduce as rp
+    from so3control.loop import scenario as sc
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -485,7 +485,7 @@ HAVE_ARM = shutil.which("arm-none-eabi-gcc") is not None
 
 
 def _cf_scenario():
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -494,7 +494,7 @@ def _cf_scenario():
 
 @pytest.fixture(scope="module")
 def cf_app(tmp_path_factory):
-    from so3control.export import export
+    from so3control.apps.export import export
 
     out = tmp_path_factory.mktemp("cf_app")
     export(_cf_scenario(), out, target="crazyflie", precision="float")
@@ -512,7 +512,7 @@ def _cf(app, case, ticks):
 
 def _py_torque(R, Omega, R_d, steps):
     """The Python law's torque after ``steps`` updates at 500 Hz, the body held at (R, Omega)."""
-    from so3control.controllers import ContinuousSMC
+    from so3control.components.controllers import ContinuousSMC
 
     ctrl = ContinuousSMC(J_CF, "levant")
     ctrl.reset(0.0, R, Omega, R_d=R_d)
@@ -591,7 +591,7 @@ def test_crazyflie_law_runs_at_500_hz_in_the_1khz_tick(cf_app):
 
 @pytest.mark.skipif(not HAVE_ARM, reason="arm-none-eabi-gcc not installed")
 def test_crazyflie_builds_for_cortex_m4f_without_double(cf_app):
-    from so3control.export.crazyflie import arm_report
+    from so3control.apps.export.crazyflie import arm_report
 
     r = subprocess.run(["make", "-s", "-f", "Makefile.host", "arm"], cwd=cf_app, capture_output=True, text=True)
     assert r.returncode == 0 and not r.stderr.strip(), r.stderr
@@ -611,7 +611,7 @@ def test_crazyflie_law_on_an_emulated_cortex_m4(cf_app):
     """The float law on a bare-metal Cortex-M4F (qemu mps2-an386, semihosting) gives the host's torque
     bit for bit on a 1000-step case; instructions per step from SysTick under -icount shift=0
     (calibrated against a loop of known length), as a share of the 2 ms period at 168 MHz."""
-    from so3control.export.crazyflie import N_BENCH_STEPS, QEMU_MACHINE
+    from so3control.apps.export.crazyflie import N_BENCH_STEPS, QEMU_MACHINE
 
     for target in ("bench-host", "bench-qemu"):
         r = subprocess.run(["make", "-s", "-f", "Makefile.host", target], cwd=cf_app, capture_output=True, text=True)
@@ -644,7 +644,7 @@ def test_crazyflie_glue_compiles_against_the_firmware_headers(cf_app):
     src = Path(os.environ["CRAZYFLIE_BASE"]) / "src"
     dirs = sorted({str(p) for p in src.rglob("*") if p.is_dir() and p.name in ("interface", "lighthouse", "config",
                                                                             "controller")})
-    from so3control.export.crazyflie import ARM_FLAGS
+    from so3control.apps.export.crazyflie import ARM_FLAGS
 
     cmd = ["arm-none-eabi-gcc", *ARM_FLAGS.split(), "-std=gnu11", "-Wall", "-Wextra", "-Werror", "-Wdouble-promotion",
            "-Isrc", *(f"-I{d}" for d in dirs), "-c", "src/so3_cf_controller.c", "-o", "glue_fw.o"]
@@ -659,8 +659,9 @@ def test_c_names_and_numbers_of_a_users_law(tmp_path):
     src.write_text('''
 import dataclasses
 import math
-from so3control import jit, la
-from so3control.controllers import Controller, Gains
+from so3control import jit
+from so3control.components.controllers import Controller, Gains
+from so3control.geometry import la
 
 
 @jit
@@ -684,7 +685,7 @@ class Names(Controller):
     GainsType = NamesGains
     PRESETS = {"default": {}}
 ''')
-    from so3control.controllers import controller_class
+    from so3control.components.controllers import controller_class
 
     cls = controller_class(f"{src}:Names")
     ctrl = cls(J_REF)

@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("rotorpy")
 
-from so3control import flight as F  # noqa: E402
+from so3control.apps import flight as F  # noqa: E402
 from so3control.cli import main  # noqa: E402
 from so3control.exceptions import InputError  # noqa: E402
 
@@ -206,7 +206,7 @@ def test_a_flight_result_has_the_shape_of_a_run_result():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from so3control.results import STATUSES
+    from so3control.loop.results import STATUSES
 
     mine = plt.figure()
     fl = F.from_dict({"trajectory": {"type": "hover"}, "controller": LEVANT,
@@ -240,7 +240,7 @@ def test_a_lost_flight_is_diverged_with_a_message():
 def test_a_flight_comparison_returns_its_rows_and_shows_its_page(tmp_path):
     """`flight.compare` returns what `compare.run_suite` returns: the rows, the folder, and in a
     notebook the figures of its report page."""
-    from so3control.compare import Comparison
+    from so3control.apps.compare import Comparison
 
     fl = F.from_dict({"trajectory": {"type": "hover"}, "controller": LEVANT,
                       "simulation": {"duration": 0.3, "startup": 0.1}})

@@ -40,12 +40,13 @@ import pytest
 from hypothesis import HealthCheck, event, given, note, settings
 from hypothesis import strategies as st
 
-from so3control import _files, _paramfile, compare, flight
-from so3control import scenario as sc
+from so3control import _files
+from so3control.apps import _paramfile, compare, flight
+from so3control.apps.sweep import spec as sweep_spec
+from so3control.apps.tune import spec as tune_spec
+from so3control.apps.tune import tuned
 from so3control.exceptions import InputError, InputWarning
-from so3control.sweep import spec as sweep_spec
-from so3control.tune import spec as tune_spec
-from so3control.tune import tuned
+from so3control.loop import scenario as sc
 
 LONG = os.environ.get("SO3CONTROL_FUZZ", "") == "long"
 EXAMPLES = int(os.environ.get("SO3CONTROL_FUZZ_EXAMPLES", 100_000 if LONG else 0)) or None
@@ -115,8 +116,8 @@ WORDS = [
     "dhat_error_ratio", "mean", "max", "min", "cvar", "reference", "identity", "rk4", "euler", "sampled",
     "continuous", "flatness", "zero", "difference", "forward", "inertia", "crazyflie", "hummingbird", "k_o",
     "k_a", "k_R", "a", "b", "L", "standard", "paper_large_angles", "nan", "inf", "-1", "1e-3", "true",
-    "os:system", "numpy:ndarray", "so3control.flight:Trajectory", "rotorpy.trajectories.hover_traj:HoverTraj",
-    "rotorpy.trajectories.hover_traj:Nope", "so3control.controllers.base:Controller", "x.py:C", "../x:C",
+    "os:system", "numpy:ndarray", "so3control.apps.flight:Trajectory", "rotorpy.trajectories.hover_traj:HoverTraj",
+    "rotorpy.trajectories.hover_traj:Nope", "so3control.components.controllers.base:Controller", "x.py:C", "../x:C",
     "a.toml", "../a.toml", "/dev/null", "/dev/zero", ".", "..", "/", "quad.py", "quad.toml", "é", "\x00",
     "x" * 300, "x" * 300 + ".toml", "a/" * 3000 + "b.py",
 ]

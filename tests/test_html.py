@@ -13,10 +13,10 @@ import pytest
 
 pytest.importorskip("plotly")
 
-from so3control import html  # noqa: E402
+from so3control.apps import html  # noqa: E402
 from so3control.cli import main  # noqa: E402
 from so3control.exceptions import InputError  # noqa: E402
-from so3control.results import SimulationResult  # noqa: E402
+from so3control.loop.results import SimulationResult  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -92,8 +92,8 @@ def tiny(tmp_path_factory):
 
 
 def test_compare_sweep_and_flight_results_show_their_report_pages_figures(tiny, tmp_path):
-    from so3control import compare, sweep
-    from so3control.flight import FlightResult
+    from so3control.apps import compare, sweep
+    from so3control.apps.flight import FlightResult
 
     html.notebook_reset()
     shown = []
@@ -119,7 +119,7 @@ def test_compare_sweep_and_flight_results_show_their_report_pages_figures(tiny, 
 
 
 def test_a_comparison_returns_rows_that_show_themselves(tmp_path):
-    from so3control import compare
+    from so3control.apps import compare
 
     suite = compare.suite_from_dict({
         "name": "two", "controller": [{"type": "geometric_pd"}],
@@ -131,8 +131,8 @@ def test_a_comparison_returns_rows_that_show_themselves(tmp_path):
 
 
 def test_the_sweep_page_carries_each_number_once_not_a_hover_text_per_trial(tiny):
-    from so3control.sweep import rerun_command
-    from so3control.sweep.report import N_WORST
+    from so3control.apps.sweep import rerun_command
+    from so3control.apps.sweep.report import N_WORST
 
     text = (tiny["sweep"] / "report.html").read_text()
     manifest = json.loads((tiny["sweep"] / "sweep.json").read_text())
@@ -146,7 +146,7 @@ def test_the_sweep_page_carries_each_number_once_not_a_hover_text_per_trial(tiny
 
 
 def test_packed_columns_round_trip():
-    from so3control.html.page import packed_column
+    from so3control.apps.html.page import packed_column
 
     def unpack(p, n):
         import base64

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from so3control import ConstantAttitude, EulerZYXProfile, GeometricPD, SineTerm, Sinusoid, simulate, so3
-from so3control.simulator import COLUMNS
+from so3control import ConstantAttitude, EulerZYXProfile, GeometricPD, SineTerm, Sinusoid, simulate
+from so3control.geometry import so3
+from so3control.loop.simulator import COLUMNS
 
 J = np.array([[0.1, 0.01, 0.0], [0.01, 0.12, 0.005], [0.0, 0.005, 0.15]])  # not diagonal on purpose
 REF = EulerZYXProfile([0.3, 0.1, -0.2], [0.5, 0.0, 0.2],
@@ -71,7 +72,7 @@ def test_torque_free_euler_drifts_at_first_order():
 
 
 USER_INTEGRATORS = '''
-from so3control.integrators import Integrator
+from so3control.components.integrators import Integrator
 
 
 class Kutta3(Integrator):
@@ -137,15 +138,15 @@ def test_the_rk4_tableau_run_from_its_numbers_is_the_handwritten_rk4(user_integr
     ("Nowhere", "has no 'Nowhere'"),
 ])
 def test_a_bad_tableau_is_refused_before_any_work(cls, message, user_integrators, quiet):
-    from so3control import scenario as sc
     from so3control.exceptions import InputError
+    from so3control.loop import scenario as sc
 
     with pytest.raises(InputError, match=message):
         sc.load("paper").with_overrides({"simulation.integrator": f"{user_integrators}:{cls}"})
 
 
 def test_a_scenario_names_its_own_integrator_and_round_trips(user_integrators, quiet):
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     s = sc.load("paper").with_overrides({"simulation.integrator": f"{user_integrators}:Kutta3",
                                           "simulation.duration": 1.0, "simulation.dt": 1e-3})

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from so3control import metrics as M
+from so3control.loop import metrics as M
 
 t = np.linspace(0.0, 10.0, 10001)
 
@@ -64,8 +64,8 @@ def test_exponential_rate():
 
 def _result(t, angle_deg):
     """A SimulationResult whose log has the error angle ``angle_deg`` (zero torque, no estimate)."""
-    from so3control.results import SimulationResult
-    from so3control.simulator import COLUMNS
+    from so3control.loop.results import SimulationResult
+    from so3control.loop.simulator import COLUMNS
 
     data = np.zeros((len(t), len(COLUMNS)))
     data[:, 0] = t
@@ -102,7 +102,7 @@ def test_summarize_with_a_disturbance_from_the_start_settles_over_the_whole_run(
 
 
 def test_summary_of_a_run_shorter_than_the_onset(quiet):
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     s = sc.load("paper").with_overrides({"controller.preset": "levant", "simulation.duration": 0.3,
                                          "simulation.dt": 1e-3})
@@ -112,17 +112,18 @@ def test_summary_of_a_run_shorter_than_the_onset(quiet):
 
 def test_one_registry_names_every_metric_every_command_reports():
     """Each metric is defined once (``metrics.REGISTRY``) and every command's columns come from it."""
-    from so3control import compare, simulator
-    from so3control.html import report as html_report
-    from so3control.sweep import report as sweep_report
-    from so3control.tune import objective
+    from so3control.apps import compare
+    from so3control.apps.html import report as html_report
+    from so3control.apps.sweep import report as sweep_report
+    from so3control.apps.tune import objective
+    from so3control.loop import simulator
 
     assert len({m.name for m in M._METRICS}) == len(M._METRICS)
     assert simulator.METRIC_NAMES == M.names(M.LOOP, M.RUN, M.PROOF)
     used = ([c for c, _, _ in compare.METRICS] + [c for c, _, _ in sweep_report.METRICS] + list(objective.ALL_METRICS)
             + [c for c, _ in html_report.RUN_METRICS if c != "status"])
     try:
-        from so3control import flight
+        from so3control.apps import flight
 
         used += [c for c, _, _ in flight.METRICS] + ["disturbance_rms"]
     except ImportError:
@@ -135,9 +136,9 @@ def test_the_run_metrics_derived_in_the_loop_equal_the_logs_own_at_every_step():
     """chattering_index and max_dtau_dt come from the loop's accumulators; computed again here from a
     log of every step, they agree; and a discontinuous law's max |Δτ|/Δt grows as 1/dt."""
     from so3control import simulate
-    from so3control.controllers import make_controller
-    from so3control.disturbances import Constant
-    from so3control.references import ConstantAttitude
+    from so3control.components.controllers import make_controller
+    from so3control.components.disturbances import Constant
+    from so3control.components.references import ConstantAttitude
 
     J = np.diag([0.1, 0.1, 0.15])
     R0 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])

@@ -7,9 +7,9 @@ never a digit."""
 import numpy as np
 import pytest
 
-from so3control import metrics as M
-from so3control import scenario as sc
-from so3control.reproduce import CRITERIA, ONSET, PRESETS, evaluate_claims
+from so3control.apps.reproduce import CRITERIA, ONSET, PRESETS, evaluate_claims
+from so3control.loop import metrics as M
+from so3control.loop import scenario as sc
 
 C = CRITERIA
 HOLDS = {"paper": {1: True, 2: False, 3: True, 4: False}, "levant": {1: True, 2: True, 3: True, 4: True}}
@@ -82,7 +82,8 @@ def test_printed_differentiator_is_rate_limited_as_the_errata_say(runs):
 
 def test_raw_printed_matrix_converges_to_its_nearest_rotation(quiet):
     """Errata (35): a controller fed the raw (non-rotation) matrix converges to its polar factor."""
-    from so3control import ContinuousSMC, simulate, so3
+    from so3control import ContinuousSMC, simulate
+    from so3control.geometry import so3
     from tests.conftest import J_PAPER, RD_PRINTED
 
     class Raw:

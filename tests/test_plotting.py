@@ -6,8 +6,8 @@ import sys
 import numpy as np
 import pytest
 
-from so3control.results import SimulationResult
-from so3control.simulator import COLUMNS
+from so3control.loop.results import SimulationResult
+from so3control.loop.simulator import COLUMNS
 
 
 @pytest.fixture
@@ -25,8 +25,8 @@ def result():
 
 
 def test_importing_plotting_keeps_the_users_backend():
-    code = ("import matplotlib; matplotlib.use('pdf'); import so3control.plotting, so3control.compare, "
-            "so3control.reproduce; print(matplotlib.get_backend())")
+    code = ("import matplotlib; matplotlib.use('pdf'); import so3control.apps.plotting, so3control.apps.compare, "
+            "so3control.apps.reproduce; print(matplotlib.get_backend())")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() == "pdf"
@@ -35,7 +35,7 @@ def test_importing_plotting_keeps_the_users_backend():
 def test_plot_functions_draw_into_given_axes_and_return_them(result):
     from matplotlib.figure import Figure
 
-    from so3control import plotting
+    from so3control.apps import plotting
 
     fig = Figure()
     axes = fig.subplots(2, 2).ravel()
@@ -52,7 +52,7 @@ def test_paper_figures_skip_what_the_controller_does_not_have(result, tmp_path):
     import matplotlib
 
     matplotlib.use("Agg")
-    from so3control.plotting import paper_figures
+    from so3control.apps.plotting import paper_figures
 
     names = [p.name for p in paper_figures(result, tmp_path)]
     assert names == ["fig1_e_R.png", "fig2_tau.png", "error_angle.png"]
@@ -65,7 +65,7 @@ def test_fig4_draws_each_axis_in_its_own_panel(result, tmp_path):
     import matplotlib
 
     matplotlib.use("Agg")
-    from so3control import plotting
+    from so3control.apps import plotting
 
     cols = list(COLUMNS)
     data = result.data.copy()
@@ -88,7 +88,7 @@ def test_fig4_draws_each_axis_in_its_own_panel(result, tmp_path):
 def test_overlay_legends_stand_beside_the_axes(result):
     from matplotlib.figure import Figure
 
-    from so3control import plotting
+    from so3control.apps import plotting
 
     ax = Figure(figsize=(9, 3.8)).subplots()
     plotting.plot_overlay({f"c{k}": result for k in range(12)}, quantity="tau", ax=ax, log=False)

@@ -6,8 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from so3control import Constant, ConstantAttitude, make_controller, simulate, so3
-from so3control.controllers import ablation_estimator_pd, ablation_sliding_only, continuous_smc
+from so3control import Constant, ConstantAttitude, make_controller, simulate
+from so3control.components.controllers import ablation_estimator_pd, ablation_sliding_only, continuous_smc
+from so3control.geometry import so3
 from tests.conftest import J_PAPER
 
 # -- INDI ---------------------------------------------------------------------------------------
@@ -79,7 +80,7 @@ def test_indi_with_a_wrong_actuator_model_no_longer_has_that_delay():
 def test_indi_fed_the_applied_torque_does_not_wind_up_behind_a_saturation():
     """The firmware's model knows no saturation: behind ±0.1 N·m its u_f winds up and the body tumbles;
     fed the torque the actuators deliver (k_fb = 1) the increment starts from what is applied."""
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     scen = sc.load("saturation_mismatch").with_overrides({"simulation.dt": 1e-3, "simulation.duration": 12.0})
     runs = {}
@@ -117,7 +118,7 @@ def test_eso_fed_the_applied_torque_holds_where_fed_its_command_it_tumbles(scena
     """Fed its own command, the observer reads the actuators' shortfall (a ±0.1 N·m clip; rotor limits
     and 30 ms motor lag) as disturbance and the cancellation winds up; fed the torque the actuators
     deliver (preset lee2010_gao_applied) it holds the attitude (measured: 0.073° and 0.145° final)."""
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     with pytest.warns(Warning):  # (35): its nearest rotation
         base = sc.load(scenario)
@@ -275,7 +276,7 @@ def test_indi_rotor_with_a_wrong_motor_model_no_longer_has_that_delay():
 
 def rotor_law_inputs(rng, ctrl):
     """Random filtered rotor speeds near hover, their rate, model rotors and a torque increment."""
-    from so3control.controllers import indi_rotor
+    from so3control.components.controllers import indi_rotor
 
     W0 = np.array(indi_rotor.rotor_speeds_t(ctrl.params, (0.0, 0.0, 0.0)))
     return (tuple(W0 * rng.uniform(0.7, 1.3, 4)), tuple(rng.normal(0, 200, 4)), tuple(W0 * rng.uniform(0.7, 1.3, 4)),
@@ -288,7 +289,7 @@ def test_indi_rotor_increment_solves_the_linearised_rotor_equations(I_r):
     with G1 the finite-difference Jacobian of the torque of four rotors k_f ω² through the mixer and
     G2 = e_z I_r sᵀ (s: the yaw row's signs), solved here by numpy; the torque change is G1 Δ."""
     from so3control import QuadXMixer
-    from so3control.controllers import indi_rotor
+    from so3control.components.controllers import indi_rotor
 
     ctrl = make_controller("indi_rotor", J_PAPER, rotor_inertia=I_r)
     mix = QuadXMixer()
@@ -315,7 +316,7 @@ def test_indi_rotor_increment_solves_the_linearised_rotor_equations(I_r):
 
 def test_indi_rotor_without_rotor_inertia_is_the_increment_on_the_rotors_torque():
     """With I_r = 0 the G2 term changes nothing: tau = τ(W_f) + J (alpha_ref − a_f), every state."""
-    from so3control.controllers import indi, indi_rotor
+    from so3control.components.controllers import indi, indi_rotor
 
     ctrl = make_controller("indi_rotor", J_PAPER)
     p = ctrl.params

@@ -1,4 +1,5 @@
-"""Theorem 1's proof checked in the loop (``so3control.monitor``) and across runs (``so3control.proof``).
+"""Theorem 1's proof checked in the loop (``so3control.components.monitor``) and across runs
+(``so3control.apps.proof``).
 
 The paper's scenario (EQUATIONS.md): with Levant's differentiator gains the three steps hold before
 and after the disturbance onset, with the printed gains step 1 fails once d = 0.1 sin(πt) starts.
@@ -12,10 +13,11 @@ import warnings
 import numpy as np
 import pytest
 
-from so3control import monitor, proof
-from so3control import scenario as sc
+from so3control.apps import proof
+from so3control.components import monitor
 from so3control.exceptions import InputError
-from so3control.simulator import METRIC_NAMES
+from so3control.loop import scenario as sc
+from so3control.loop.simulator import METRIC_NAMES
 
 DT = 1e-4
 
@@ -221,7 +223,7 @@ def test_sweep_report_counts_the_steps():
     and whose Ψ stays under the bound (34)."""
     import pyarrow as pa
 
-    from so3control.sweep.report import _theorem_section, angle_bins, theorem_counts
+    from so3control.apps.sweep.report import _theorem_section, angle_bins, theorem_counts
 
     n = 6
     nan = math.nan

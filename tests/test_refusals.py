@@ -9,13 +9,14 @@ import warnings
 import numpy as np
 import pytest
 
-from so3control import scenario as sc
-from so3control import simulate, so3
-from so3control.controllers import Controller, Gains, make_controller
-from so3control.disturbances import Gust
+from so3control import simulate
+from so3control.components.controllers import Controller, Gains, make_controller
+from so3control.components.disturbances import Gust
+from so3control.components.references import ConstantAttitude
 from so3control.exceptions import InputError, spd_matrix
-from so3control.references import ConstantAttitude
-from so3control.settings import Settings
+from so3control.geometry import so3
+from so3control.loop import scenario as sc
+from so3control.loop.settings import Settings
 
 J = np.diag([0.1, 0.1, 0.15])
 
@@ -104,7 +105,7 @@ def test_exp_keeps_a_steady_spin_orthogonal_to_round_off():
     4e-17 a step (4.2e-12 after 1e5 steps measured), with either form of B = (1 − cos θ)/θ²."""
     import numba
 
-    from so3control import _la
+    from so3control.geometry import _la
 
     @numba.njit
     def spin(w, n):

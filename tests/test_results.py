@@ -20,10 +20,10 @@ from so3control import (
     make_controller,
     simulate,
 )
-from so3control.metrics import log_metrics
-from so3control.results import STATUSES
-from so3control.simulator import COLUMNS, LOOP_METRICS, METRIC_NAMES
-from so3control.so3 import R_from_quat_wxyz, exp, rotation_angle
+from so3control.geometry.so3 import R_from_quat_wxyz, exp, rotation_angle
+from so3control.loop.metrics import log_metrics
+from so3control.loop.results import STATUSES
+from so3control.loop.simulator import COLUMNS, LOOP_METRICS, METRIC_NAMES
 
 J = np.diag([0.1, 0.1, 0.15])
 R0 = exp([0.6, -0.2, 0.4])
@@ -136,9 +136,9 @@ def test_the_log_written_beside_the_run_is_the_log_of_the_run(fmt, tmp_path, mon
     """`simulate(..., log_sink=LogWriter(path))` hands the rows over chunk by chunk while the loop
     (which releases the GIL) goes on: the run is bit for bit the run in one chunk, the CSV byte for
     byte what write_log writes, the Parquet file the same table; an aborted one leaves no file."""
-    from so3control import scenario as sc
-    from so3control import simulator
-    from so3control.results import LogWriter
+    from so3control.loop import scenario as sc
+    from so3control.loop import simulator
+    from so3control.loop.results import LogWriter
 
     scen = sc.load("sampled").with_overrides({"simulation.duration": 0.5})
     whole = scen.run()

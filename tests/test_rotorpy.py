@@ -1,4 +1,4 @@
-"""The RotorPy adapter (``so3control.rotorpy``): the traps a user meets gluing an attitude law on.
+"""The RotorPy adapter (``so3control.apps.rotorpy``): the traps a user meets gluing an attitude law on.
 
 Trap 1: a moving R_d needs its rates. Trap 3: a law that integrates its torque must be told the
 torque the lagging rotors actually apply. Trap 4: RotorPy's quaternions are [x, y, z, w].
@@ -16,10 +16,10 @@ pytest.importorskip("rotorpy")
 from rotorpy.vehicles.multirotor import Multirotor  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
-from so3control import flight as F  # noqa: E402
-from so3control import so3  # noqa: E402
+from so3control.apps import flight as F  # noqa: E402
+from so3control.apps.rotorpy import SO3AttitudeControl, applied_torque, attitude_from_force  # noqa: E402
 from so3control.exceptions import InputError  # noqa: E402
-from so3control.rotorpy import SO3AttitudeControl, applied_torque, attitude_from_force  # noqa: E402
+from so3control.geometry import so3  # noqa: E402
 
 VEHICLES = ("crazyflie", "hummingbird")
 
@@ -232,7 +232,7 @@ def test_the_adapters_position_loop_is_se3controls():
     from rotorpy.vehicles.crazyflie_params import quad_params
     from scipy.spatial.transform import Rotation
 
-    from so3control.rotorpy import SO3AttitudeControl, _R_xyzw
+    from so3control.apps.rotorpy import SO3AttitudeControl, _R_xyzw
 
     rng = np.random.default_rng(7)
     se3, ours = SE3Control(quad_params), SO3AttitudeControl(quad_params, "geometric_pd", aero=False)

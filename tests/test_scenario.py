@@ -7,9 +7,9 @@ import tomllib
 import numpy as np
 import pytest
 
-from so3control import scenario as sc
 from so3control.exceptions import InputError
-from so3control.scenario import Scenario
+from so3control.loop import scenario as sc
+from so3control.loop.scenario import Scenario
 
 PY = {
     "plant": {"J": np.array([0.1, 0.1, 0.15])},  # numpy arrays and tuples, as a Python user writes them

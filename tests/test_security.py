@@ -1,7 +1,7 @@
 """Nothing a file can say runs code or writes outside `--out`.
 
 A flight's trajectory may name only a RotorPy trajectory class or a subclass of
-`so3control.flight.Trajectory`; a vehicle parameter file is read as data, never run; labels become
+`so3control.apps.flight.Trajectory`; a vehicle parameter file is read as data, never run; labels become
 file names inside the output folder; `/` and "" are refused as `--out` by every command.
 """
 
@@ -21,7 +21,7 @@ LEVANT = [{"type": "continuous_smc", "preset": "levant", "label": "levant"}]
 @pytest.fixture
 def flight():
     pytest.importorskip("rotorpy")
-    from so3control import flight as F
+    from so3control.apps import flight as F
 
     return F
 
@@ -50,7 +50,7 @@ def test_a_flight_file_naming_os_system_runs_nothing_from_the_cli(flight, tmp_pa
 
 def test_a_user_trajectory_subclass_is_allowed(flight, tmp_path):
     (tmp_path / "my_traj.py").write_text(
-        "import numpy as np\nfrom so3control.flight import Trajectory\n"
+        "import numpy as np\nfrom so3control.apps.flight import Trajectory\n"
         "class Still(Trajectory):\n"
         "    def __init__(self, z=0.0):\n        self.z = z\n"
         "    def update(self, t):\n"
@@ -63,14 +63,14 @@ def test_a_user_trajectory_subclass_is_allowed(flight, tmp_path):
     res = flight.fly(fl)
     assert res.success
     np.testing.assert_allclose(res.vec("x_ref")[-1], [0.0, 0.0, 0.1])
-    with pytest.raises(InputError, match="not a subclass of so3control.flight.Trajectory"):
+    with pytest.raises(InputError, match="not a subclass of so3control.apps.flight.Trajectory"):
         flight.from_dict({"trajectory": {"type": f"{tmp_path / 'my_traj.py'}:NotOne"}, "controller": LEVANT})
 
 
 def test_a_python_parameter_file_is_read_as_data_not_run(flight, tmp_path):
     from rotorpy.vehicles import crazyflie_params, hummingbird_params
 
-    from so3control._paramfile import read_quad_params
+    from so3control.apps._paramfile import read_quad_params
 
     for mod in (crazyflie_params, hummingbird_params):  # RotorPy's own files read, equal to importing them
         qp = read_quad_params(Path(mod.__file__))

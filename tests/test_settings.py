@@ -3,7 +3,7 @@
 import pytest
 
 from so3control.exceptions import InputError
-from so3control.settings import DEFAULT_MAX_STEPS, Settings, check_budget
+from so3control.loop.settings import DEFAULT_MAX_STEPS, Settings, check_budget
 
 
 def test_valid_settings_give_the_step_counts():

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from so3control import so3
+from so3control.geometry import so3
 
 finite = st.floats(-10, 10, allow_nan=False, allow_infinity=False)
 vec3 = st.tuples(finite, finite, finite).map(np.array)
@@ -118,8 +118,8 @@ def test_is_rotation_rejects_reflections_and_nonfinite():
 def test_error_angle_is_accurate_near_zero_and_pi(theta):
     """The loop's error angle (atan2 of sin and cos) against the quaternion's, to a relative 1e-9
     even where 1 − cos θ has no digits left (θ = 1e-12 rad)."""
-    from so3control import _la
-    from so3control.attitude_error import error_angle_t
+    from so3control.geometry import _la
+    from so3control.geometry.attitude_error import error_angle_t
 
     axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
     R_d = so3.exp([0.2, 0.1, -0.3])

@@ -12,12 +12,13 @@ from pathlib import Path
 
 import pytest
 
-from so3control import _files, compare, flight
+from so3control import _files
+from so3control.apps import compare, flight
+from so3control.apps.sweep import spec as sweep_spec
+from so3control.apps.tune import spec as tune_spec
+from so3control.apps.tune import tuned
 from so3control.cli import main
 from so3control.exceptions import InputError
-from so3control.sweep import spec as sweep_spec
-from so3control.tune import spec as tune_spec
-from so3control.tune import tuned
 
 pytestmark = pytest.mark.filterwarnings("ignore::so3control.exceptions.InputWarning")
 
@@ -175,7 +176,7 @@ def test_vehicle_parameter_file_that_is_not_text(tmp_path):
 
 
 def test_python_parameter_file_cannot_grow_a_huge_number(tmp_path):
-    from so3control import _paramfile
+    from so3control.apps import _paramfile
 
     p = tmp_path / "q.py"
     p.write_text("a = 10 ** 64\nb = a ** 64\nc = b ** 64\nd = c ** 64\nquad_params = {}\n")
@@ -420,13 +421,13 @@ def test_a_name_the_system_refuses_is_an_input_error(tmp_path, name):
 
 
 @pytest.mark.parametrize("kind, where", [
-    ("so3control.controllers.base:Controller", "controller"),
-    ("so3control.flight:Trajectory", "trajectory"),
+    ("so3control.components.controllers.base:Controller", "controller"),
+    ("so3control.apps.flight:Trajectory", "trajectory"),
 ])
 def test_the_base_class_itself_is_not_a_component(kind, where):
-    """Found by the fuzzer: a suite controller `type = "so3control.controllers.base:Controller"` passed
+    """Found by the fuzzer: a suite controller `type = "so3control.components.controllers.base:Controller"` passed
     the subclass check and then failed with AttributeError (no GainsType)."""
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     if where == "controller":
         with pytest.raises(InputError, match="base class itself"):

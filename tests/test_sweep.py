@@ -18,8 +18,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-import so3control.sweep
-from so3control import sweep as sw
+import so3control.apps.sweep
+from so3control.apps import sweep as sw
 from so3control.cli import main
 from so3control.exceptions import InputError, InputWarning
 
@@ -340,7 +340,7 @@ def test_dask_local_cluster_gives_the_local_table(reference, tmp_path, quiet):
 
 
 def test_scenario_path_relative_to_spec_and_invalid_draws_are_rows(tmp_path, quiet):
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     (tmp_path / "specs").mkdir()
     (tmp_path / "specs" / "mine.toml").write_text(sc.builtin_text("paper"))
@@ -364,22 +364,22 @@ def test_scenario_path_relative_to_spec_and_invalid_draws_are_rows(tmp_path, qui
 
 
 def test_sweep_modules_import_each_other_without_a_cycle():
-    """Every import between the modules of so3control.sweep (lazy ones inside functions too) points
+    """Every import between the modules of so3control.apps.sweep (lazy ones inside functions too) points
     one way: the package's modules form a chain of layers, not a cycle."""
-    folder = os.path.dirname(so3control.sweep.__file__)
+    folder = os.path.dirname(so3control.apps.sweep.__file__)
     modules = {f[:-3] for f in os.listdir(folder) if f.endswith(".py") and f != "__init__.py"}
-    assert {"spec", "sampling", "storage", "runner", "report"} <= modules  # executors: so3control.executors
+    assert {"spec", "sampling", "storage", "runner", "report"} <= modules  # executors: so3control.apps.executors
     graph = {}
     for m in modules:
         tree = ast.parse(open(os.path.join(folder, f"{m}.py")).read())
         deps = set()
         for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom) and node.module == "so3control.sweep":
+            if isinstance(node, ast.ImportFrom) and node.module == "so3control.apps.sweep":
                 deps |= {a.name for a in node.names} & modules
-            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("so3control.sweep."):
-                deps.add(node.module.split(".")[2])
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("so3control.apps.sweep."):
+                deps.add(node.module.split(".")[3])
             elif isinstance(node, ast.Import):
-                deps |= {a.name.split(".")[2] for a in node.names if a.name.startswith("so3control.sweep.")}
+                deps |= {a.name.split(".")[3] for a in node.names if a.name.startswith("so3control.apps.sweep.")}
         graph[m] = deps - {m}
     done, path = set(), []
 
@@ -407,8 +407,8 @@ def test_metric_names_are_the_simulators_without_running_it():
     code = textwrap.dedent("""
         import warnings
         warnings.simplefilter("ignore")
-        from so3control import scenario as sc, simulator
-        from so3control import sweep as sw
+        from so3control.loop import scenario as sc, simulator
+        from so3control.apps import sweep as sw
         def no_run(*args, **kwargs):
             raise AssertionError("metric_names ran a simulation")
         sc.Scenario.run = no_run
@@ -503,7 +503,7 @@ def test_trial_alone_uses_its_own_disturbance_onset(tmp_path, quiet):
                                              (0, 20, 0.0, 0.1611), (1, 29, 0.0061, 0.1718)])
 def test_wilson_interval_matches_newcombe_1998(k, n, low, high):
     """Newcombe, Statistics in Medicine 17 (1998) 857-872, Table I, method 3 (Wilson score)."""
-    from so3control.sweep.report import wilson_interval
+    from so3control.apps.sweep.report import wilson_interval
 
     lo, hi = wilson_interval(k, n)
     assert (round(lo, 4), round(hi, 4)) == (low, high)

@@ -14,10 +14,10 @@ import warnings
 import pyarrow.parquet as pq
 import pytest
 
-from so3control import sweep as sw
+from so3control.apps import sweep as sw
+from so3control.apps.executors import ClusterError
 from so3control.cli import main
 from so3control.exceptions import InputError, InputWarning
-from so3control.executors import ClusterError
 
 from .test_sweep import SMALL, assert_tables_equal, write_spec
 

@@ -16,7 +16,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from so3control import tune
+from so3control.apps import tune
 from so3control.cli import main
 from so3control.exceptions import InputError
 
@@ -98,7 +98,7 @@ def test_small_study_improves_on_its_start(tmp_path):
     assert v["tuned"]["objective"][0] < v["start"]["objective"][0]  # on fresh samples too
     assert entry["best"]["gains"]["k_R"] > 8.81
     # best.toml is a scenario that runs as it is, with the tuned gains
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     best = sc.load(tmp_path / "out" / "best.toml")
     assert best.controller.gains.k_R == pytest.approx(entry["best"]["gains"]["k_R"])
@@ -223,7 +223,7 @@ def test_the_space_proposes_only_what_the_theory_allows():
 def test_compare_tuned_uses_the_tuned_gains(tmp_path):
     spec = tune.load(write_spec(tmp_path, trials=4))
     s = tune.run(spec, tmp_path / "out", workers=1, progress=False, plots=False)
-    from so3control.compare import load_suite
+    from so3control.apps.compare import load_suite
 
     suite, labels = tune.apply_tuned(load_suite("standard"), tmp_path / "out")
     assert labels == ["geometric PD"]
@@ -309,8 +309,8 @@ def test_without_optuna_tune_is_one_line_and_writes_nothing(tmp_path):
 def test_a_constraint_broken_on_validation_is_named_with_its_value(tmp_path):
     """The chosen point met the spec's constraints on the search's samples; scored on fresh samples
     it may not, and then the summary and report say which and by how much."""
-    from so3control.tune.evaluate import ALL_METRICS, score
-    from so3control.tune.outputs import broken_constraints
+    from so3control.apps.tune.evaluate import ALL_METRICS, score
+    from so3control.apps.tune.outputs import broken_constraints
 
     spec = tune.load(write_spec(tmp_path))
     run = dict.fromkeys(ALL_METRICS, 1.0)

@@ -8,16 +8,16 @@ import textwrap
 import numpy as np
 import pytest
 
-from so3control import scenario as sc
 from so3control.exceptions import InputError
+from so3control.loop import scenario as sc
 
 PARTS = '''
 import math
 import numpy as np
 import so3control
-from so3control.actuators import Actuator
-from so3control.disturbances import Disturbance
-from so3control.references import Reference
+from so3control.components.actuators import Actuator
+from so3control.components.disturbances import Disturbance
+from so3control.components.references import Reference
 
 
 @so3control.jit
@@ -83,7 +83,7 @@ class NotOne:
         pass
 
 
-from so3control.sensors import Sensors
+from so3control.components.sensors import Sensors
 
 
 class BiasedGyro(Sensors):
@@ -144,10 +144,10 @@ def test_a_users_actuator_and_reference_from_a_file(parts, quiet):
 @pytest.mark.parametrize("table, message", [
     ({"type": "{p}:Wobble", "amplitude": 0.1, "frequncy_hz": 0.5}, "did you mean 'frequency_hz'"),
     ({"type": "{p}:Wobble", "amplitude": 0.1}, "needs `frequency_hz`"),
-    ({"type": "{p}:NotOne"}, "not a subclass of so3control.disturbances.Disturbance"),
+    ({"type": "{p}:NotOne"}, "not a subclass of so3control.components.disturbances.Disturbance"),
     ({"type": "os:system", "command": "true"}, "not a subclass"),
-    ({"type": "{p}:Spin", "rate": 1.0}, "not a subclass of so3control.disturbances.Disturbance"),
-    ({"type": "{p}:BiasedGyro", "bias_x": 0.1}, "not a subclass of so3control.disturbances.Disturbance"),
+    ({"type": "{p}:Spin", "rate": 1.0}, "not a subclass of so3control.components.disturbances.Disturbance"),
+    ({"type": "{p}:BiasedGyro", "bias_x": 0.1}, "not a subclass of so3control.components.disturbances.Disturbance"),
 ])
 def test_bad_user_components_are_one_line_naming_the_field(parts, table, message, quiet):
     table = {k: v.format(p=parts) if isinstance(v, str) else v for k, v in table.items()}
@@ -157,7 +157,7 @@ def test_bad_user_components_are_one_line_naming_the_field(parts, table, message
 
 
 def test_a_sweep_draws_a_users_disturbance_key(parts, tmp_path, quiet):
-    from so3control import sweep as sw
+    from so3control.apps import sweep as sw
 
     spec = sw.loads(textwrap.dedent(f"""
         scenario = "paper"
@@ -200,7 +200,7 @@ def test_a_users_sensor_model_from_a_file_is_the_builtin_bias_it_mirrors(parts, 
         paper(**SAMPLED, sensors={"type": f"{parts}:BadTable", "bias_x": 0.02}).run(duration=0.1)
     with pytest.raises(InputError, match="need `simulation.control = 'sampled'`"):
         paper(sensors={"type": f"{parts}:BiasedGyro", "bias_x": 0.02})
-    from so3control import sweep as sw
+    from so3control.apps import sweep as sw
 
     spec = sw.from_dict({"scenario": "paper", "trials": 3, "scenario_overrides": {
         "controller.preset": "levant", **SAMPLED, "simulation.duration": 1.0,
@@ -216,7 +216,7 @@ def test_a_users_sensor_model_from_a_file_is_the_builtin_bias_it_mirrors(parts, 
 
 METRICS_FILE = '''
 import so3control
-from so3control.metrics import LoopMetric
+from so3control.loop.metrics import LoopMetric
 
 
 @so3control.jit
@@ -267,15 +267,15 @@ def test_in_loop_metrics_of_a_file_and_built_in_equal_the_log_of_every_step(metr
     assert sc.loads(s.to_toml()) == s
     with pytest.raises(InputError, match="the metric name 'effort' is taken"):
         paper(metric=[{"type": f"{metric_file}:Clash"}])
-    with pytest.raises(InputError, match="not a subclass of so3control.metrics.LoopMetric"):
+    with pytest.raises(InputError, match="not a subclass of so3control.loop.metrics.LoopMetric"):
         paper(metric=[{"type": f"{metric_file}:peak_applied_law"}])
     with pytest.raises(InputError, match=r"metric\[0\].threshold_deg` \[deg\] is required"):
         paper(metric=[{"type": "time_above"}])
 
 
 def test_a_sweep_a_tuning_and_a_comparison_report_a_scenarios_own_metric(metric_file, tmp_path, quiet):
-    from so3control import compare, tune
-    from so3control import sweep as sw
+    from so3control.apps import compare, tune
+    from so3control.apps import sweep as sw
 
     base = {"controller.preset": "levant", "simulation.dt": 1e-3, "simulation.duration": 1.0,
             "metric": [{"type": "time_above", "threshold_deg": 5.0}]}

@@ -12,8 +12,8 @@ from so3control import (
     Sinusoid,
     make_controller,
     simulate,
-    so3,
 )
+from so3control.geometry import so3
 from tests.conftest import J_PAPER
 
 REF = EulerZYXProfile([0.2, 0.1, 0.0], [0.3, 0.0, 0.0], (SineTerm("roll", 0.4, 0.5),))

@@ -12,8 +12,8 @@ import warnings
 
 import matplotlib.pyplot as plt
 
-from so3control import plotting
-from so3control import scenario as sc
+from so3control.apps import plotting
+from so3control.loop import scenario as sc
 
 warnings.simplefilter("ignore")  # the printed preset's k_c ≤ 1 and (35)'s projection are the point
 runs = {}

@@ -2,7 +2,7 @@
 Compare controllers
 ===================
 
-Three controllers on the paper's scenario, measured the same way (``so3control.compare``): the
+Three controllers on the paper's scenario, measured the same way (``so3control.apps.compare``): the
 same table and figures as ``so3control compare SUITE --out DIR``, here 11 s at dt = 2e-3 s.
 """
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import matplotlib.image as mpimg
 import matplotlib.pyplot as plt
 
-from so3control import compare
+from so3control.apps import compare
 
 warnings.simplefilter("ignore")
 suite = compare.suite_from_dict({

@@ -15,7 +15,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import pyarrow.parquet as pq
 
-from so3control import sweep
+from so3control.apps import sweep
 
 warnings.simplefilter("ignore")
 spec = sweep.loads("""

@@ -11,8 +11,8 @@ import tempfile
 import warnings
 from pathlib import Path
 
-from so3control import tune
 from so3control._files import builtin_text
+from so3control.apps import tune
 
 warnings.simplefilter("ignore")
 text = builtin_text("so3control.tunes", "crazyflie_attitude", "tuning spec")

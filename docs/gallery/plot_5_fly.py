@@ -11,7 +11,7 @@ import warnings
 import matplotlib.pyplot as plt
 import numpy as np
 
-from so3control import flight
+from so3control.apps import flight
 
 warnings.simplefilter("ignore")
 fl = flight.load("circle").with_changes(duration=3.0)

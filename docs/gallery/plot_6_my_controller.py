@@ -12,8 +12,8 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from so3control import plotting
-from so3control import scenario as sc
+from so3control.apps import plotting
+from so3control.loop import scenario as sc
 
 warnings.simplefilter("ignore")
 try:

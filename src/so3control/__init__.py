@@ -6,8 +6,8 @@ fixed-step simulator.
 """
 
 from so3control._jit import jit
-from so3control.actuators import Actuator, QuadXMixer, TorqueSaturation
-from so3control.controllers import (
+from so3control.components.actuators import Actuator, QuadXMixer, TorqueSaturation
+from so3control.components.controllers import (
                                     CONTROLLERS,
                                     ContinuousSMC,
                                     Controller,
@@ -20,13 +20,13 @@ from so3control.controllers import (
                                     SuperTwisting,
                                     make_controller,
 )
-from so3control.disturbances import Constant, Disturbance, Gust, Impulse, Ramp, Sinusoid
+from so3control.components.disturbances import Constant, Disturbance, Gust, Impulse, Ramp, Sinusoid
+from so3control.components.plant import RigidBody
+from so3control.components.references import ConstantAttitude, EulerZYXProfile, Reference, SineTerm
+from so3control.components.sensors import Sensors
 from so3control.exceptions import InputError, InputWarning
-from so3control.plant import RigidBody
-from so3control.references import ConstantAttitude, EulerZYXProfile, Reference, SineTerm
-from so3control.results import SimulationResult
-from so3control.sensors import Sensors
-from so3control.simulator import simulate
+from so3control.loop.results import SimulationResult
+from so3control.loop.simulator import simulate
 
 __version__ = "0.1.0"
 

@@ -10,9 +10,13 @@ Numba's own cache checks only the source file of the function it loads, so a ker
 module would survive an edit of an equation it calls in another. ``source_digest`` follows a
 module's globals to every module whose compiled functions it can reach (the imports of compiled
 modules, transitively) and hashes their sources; the package's cache locator stamps each cached
-function with the digest of its own module. An edit of ``controllers/continuous_smc.py`` therefore
-recompiles what reaches it (that controller and the kernels that use it), not the other
+function with the digest of its own module. An edit of ``components/controllers/continuous_smc.py``
+therefore recompiles what reaches it (that controller and the kernels that use it), not the other
 controllers, and an edit of the CLI recompiles nothing.
+
+This module stays at the top of the package, below every layer: ``geometry`` compiles with it first,
+then ``components``, the loop's kernels and a user's laws. Its cache locator covers every module
+under the package's folder, whatever the layer.
 
 Inlining: the closed loop is written as many small functions on tuples (one per equation). LLVM's
 default inlining threshold leaves the larger ones (e.g. G and H of (12)) as calls, which costs a

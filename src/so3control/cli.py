@@ -40,7 +40,7 @@ def _warning_line(message, category, filename, lineno, file=None, line=None):
 
 
 def cmd_scenarios(args) -> int:
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     width = max(map(len, sc.builtin_names())) + 2
     for name in sc.builtin_names():
@@ -53,10 +53,10 @@ def cmd_scenarios(args) -> int:
 
 
 def cmd_show(args) -> int:
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     if args.name not in sc.builtin_names():
-        from so3control import flight
+        from so3control.apps import flight
 
         if args.name in flight.builtin_names():
             sys.stdout.write(flight.builtin_text(args.name))
@@ -99,7 +99,7 @@ def writable_out(path, flag: str = "--out") -> Path:
 
 
 def cmd_run(args) -> int:
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     out = writable_out(args.out)
     scen = sc.load(args.scenario)
@@ -114,7 +114,7 @@ def cmd_run(args) -> int:
           f"{scen.duration:g} s at dt = {scen.dt:g} s ...")
     output = Output(out, "run")  # checked before the run
     log = f"timeseries.{args.format}"
-    from so3control.results import LogWriter
+    from so3control.loop.results import LogWriter
 
     sink = LogWriter(output.path(log), args.format)  # the log written beside the loop, as it runs
     try:
@@ -126,7 +126,7 @@ def cmd_run(args) -> int:
     res.write_metrics(output.path("metrics.json"))
     written = [log, "metrics.json"]
     if not args.no_plots:
-        from so3control.plotting import paper_figures
+        from so3control.apps.plotting import paper_figures
 
         figures = paper_figures(res, out, title=scen.name)
         output.add(figures)
@@ -145,7 +145,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from so3control.reproduce import reproduce
+    from so3control.apps.reproduce import reproduce
 
     out = writable_out(args.out)
     with warnings.catch_warnings():
@@ -161,7 +161,7 @@ def cmd_reproduce(args) -> int:
 def cmd_sweep(args) -> int:
     import math
 
-    from so3control import sweep
+    from so3control.apps import sweep
 
     writable_out(args.out)
     spec = sweep.load(args.spec)
@@ -189,7 +189,7 @@ def cmd_sweep(args) -> int:
 def cmd_tune(args) -> int:
     import math
 
-    from so3control import tune
+    from so3control.apps import tune
 
     writable_out(args.out)
     tune.require_optuna()
@@ -209,13 +209,13 @@ def cmd_tune(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from so3control.compare import load_suite, run_suite
+    from so3control.apps.compare import load_suite, run_suite
 
     out = writable_out(args.out)
     suite = load_suite(args.suite)
     tuned = None
     if args.tuned:
-        from so3control.tune import apply_tuned
+        from so3control.apps.tune import apply_tuned
 
         suite, labels = apply_tuned(suite, args.tuned)
         tuned = (str(args.tuned), labels)
@@ -231,13 +231,13 @@ def cmd_compare(args) -> int:
 
 
 def _html_report(out) -> Path:
-    from so3control import html
+    from so3control.apps import html
 
     return html.build(out)
 
 
 def cmd_report(args) -> int:
-    from so3control import html
+    from so3control.apps import html
 
     path = html.build(args.dir)
     print(f"wrote {path} ({html.kind_of(args.dir)}, {path.stat().st_size / 1e6:.1f} MB; opens offline)")
@@ -245,8 +245,8 @@ def cmd_report(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from so3control import scenario as sc
-    from so3control.export import export
+    from so3control.apps.export import export
+    from so3control.loop import scenario as sc
 
     out = writable_out(args.out)
     scen = sc.load(args.scenario)
@@ -263,11 +263,11 @@ def cmd_export(args) -> int:
     return 0
 
 
-# -- RotorPy flights (so3control.flight) --------------------------------------------------------
+# -- RotorPy flights (so3control.apps.flight) --------------------------------------------------------
 
 
 def cmd_flights(args) -> int:
-    from so3control import flight
+    from so3control.apps import flight
 
     for name in flight.builtin_names():
         fl = flight.load(name)
@@ -277,7 +277,7 @@ def cmd_flights(args) -> int:
 
 
 def cmd_fly(args) -> int:
-    from so3control import flight
+    from so3control.apps import flight
 
     out = writable_out(args.out)
     fl = flight.load(args.flight).with_changes(vehicle=args.vehicle, duration=args.duration)

@@ -127,7 +127,7 @@ def spd_matrix(name: str, value) -> np.ndarray:
 
 def rotation_matrix(name: str, value, project: bool = False, tol: float = 1e-6) -> np.ndarray:
     """A rotation matrix; with ``project`` the nearest rotation to ``value`` (a warning says so)."""
-    from so3control.so3 import nearest_rotation, rotation_angle, rotation_residuals
+    from so3control.geometry.so3 import nearest_rotation, rotation_angle, rotation_residuals
 
     a = finite_array(name, value, (3, 3))
     det, orth = rotation_residuals(a)

@@ -38,13 +38,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from so3control import _files
-from so3control import scenario as sc
 from so3control._text import fmt as _fmt
-from so3control.controllers import controller_class
-from so3control.disturbances import Term
+from so3control.apps.progress import Progress
+from so3control.components.controllers import controller_class
+from so3control.components.disturbances import Term
 from so3control.exceptions import InputError, check_keys, string, table, tables
-from so3control.metrics import select as select_metrics
-from so3control.progress import Progress
+from so3control.loop import scenario as sc
+from so3control.loop.metrics import select as select_metrics
 
 SUITE_KEYS = {"name", "description", "controller", "scenario"}
 CONTROLLER_KEYS = {"label", "type", "preset", "gains", "only", "implementation", "precision"}
@@ -190,7 +190,7 @@ def with_controller(scen: sc.Scenario, c: ControllerSpec) -> sc.Scenario:
 
 def measure(res, scen: sc.Scenario) -> dict:
     """The comparison's metrics of one run (``COLUMNS``): the loop's own and those of its log."""
-    from so3control import metrics as M
+    from so3control.loop import metrics as M
 
     lm = res.loop_metrics
     log = M.log_metrics(res)
@@ -239,7 +239,7 @@ class Comparison(list):
         self.out = Path(out)
 
     def _repr_html_(self) -> str:
-        from so3control.html import directory_html
+        from so3control.apps.html import directory_html
 
         return directory_html(self.out)
 
@@ -253,8 +253,8 @@ def run_suite(suite: Suite, out_dir, progress=True, tuned=None, workers: int | N
     and no loop is compiled twice (measured: faster than compiling the first group here before the
     fork, 40 s against 44 s cold for the standard suite). tuned: (tuning directory, labels of the
     controllers whose gains come from it), for the report."""
-    from so3control import executors
-    from so3control.plotting import overlay
+    from so3control.apps import executors
+    from so3control.apps.plotting import overlay
 
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise InputError(f"--workers must be a whole number ≥ 1, got {workers!r}")
@@ -302,7 +302,7 @@ def run_suite(suite: Suite, out_dir, progress=True, tuned=None, workers: int | N
                 title=f"{label}: commanded torque")
     output.write_text("report.md", _report(suite, rows, elapsed, tuned))
     _write_logs(output.path("runs.parquet"), by_scenario)
-    from so3control import html
+    from so3control.apps import html
 
     output.add([html.build(output.out)])
     output.done()

@@ -25,10 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from so3control import _files, monitor, proof
-from so3control import metrics as M
-from so3control import scenario as sc
+from so3control import _files
 from so3control._text import jsonable as _jsonable
+from so3control.apps import proof
+from so3control.components import monitor
+from so3control.loop import metrics as M
+from so3control.loop import scenario as sc
 
 PRESETS = ("paper", "levant")
 BOUND_SLACK = monitor.BOUND_SLACK  # ln Ψ above the bound of (34) still counted as holding
@@ -129,7 +131,7 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=None, single=True) 
     """Run the paper's scenario with both presets, write figures, CSVs and ``report.md``; with
     ``single`` also the section "In single precision at 500 Hz" (``single_precision``: the C law
     exported and compiled, which needs a C compiler, gcc by default)."""
-    from so3control.plotting import paper_figures
+    from so3control.apps.plotting import paper_figures
 
     progress = progress or (lambda line: None)  # the library is silent; the CLI passes print
     output = _files.Output(out_dir, "reproduce")
@@ -168,7 +170,7 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=None, single=True) 
     output.write_text("report.md", report)
     output.write_text("claims.json", json.dumps(summary, indent=2) + "\n")
     output.write_text("theorem1.json", json.dumps(_jsonable(theorem), indent=2) + "\n")
-    from so3control import html
+    from so3control.apps import html
 
     output.add([html.build(output.out)])
     output.done()
@@ -232,7 +234,7 @@ def _single_precision_section(sp) -> list[str]:
     L = ["## In single precision at 500 Hz", "",
          f"The paper's scenario with the law sampled at {SP_RATE_HZ:g} Hz (torque held between samples, the plant",
          "integrated by RK4 at 1e-4 s), as it runs on a flight controller: the Python law in double, and the",
-         "law exported to C by `so3control export` (translated from the same Python, `so3control.export`),",
+         "law exported to C by `so3control export` (translated from the same Python, `so3control.apps.export`),",
          "compiled and run in the loop (`[controller] implementation = \"c\"`) in double and in float. In the",
          "float build every number the law sees and keeps (inputs, gains, its 12 states) is a float. Claim 3's",
          f"refinement is of the control period, {1e3 / SP_RATE_HZ:g} ms → {1e3 / SP_FINE_RATE_HZ:g} ms.", ""]
@@ -351,7 +353,7 @@ def theorem_steps(res) -> list[tuple[str, str, str, str]]:
 
 def _theorem_section(steps, tolerances, accuracy, grid) -> list[str]:
     L = ["## Theorem 1, step by step", "",
-         "The monitor in the compiled loop (`so3control.monitor`) follows, at every integration step, the",
+         "The monitor in the compiled loop (`so3control.components.monitor`) follows, at every integration step, the",
          "three steps of the proof: (1) the differentiator (15) estimates d in finite time t₁, (2) the",
          "states reach s = 0 of (16) in finite time t₂ while V_o = Σ ½s² + d̃² (28) decreases, (3) on s = 0",
          "x1 reaches 0 in finite time t₃, then Ψ decays at a rate of at least k2 = k1 λmin(J⁻¹)(2 − Ψ)",
@@ -439,7 +441,7 @@ def _report(rows, summary, base, dt, steps, tolerances, accuracy, grid, sp=None)
         f"With the printed gains claims {_list(held['paper'])} hold; with Levant's gains claims "
         f"{_list(held['levant'])} hold.",
         "",
-        "Criteria (fixed before the runs; see `so3control.reproduce`):",
+        "Criteria (fixed before the runs; see `so3control.apps.reproduce`):",
         "1. max |e_R| on [9, 10] s < 1e-4·|e_R(0)|, and a log-linear fit of |e_R| from the first time it is",
         "   below ½|e_R(0)| until 1e-8 has R² ≥ 0.9 and a negative slope;",
         "2. peak |e_R| on [10, 20] s ≤ 1 % of |e_R(0)|;",

@@ -3,7 +3,7 @@
     from rotorpy.environments import Environment
     from rotorpy.vehicles.multirotor import Multirotor
     from rotorpy.vehicles.crazyflie_params import quad_params
-    from so3control.rotorpy import SO3AttitudeControl
+    from so3control.apps.rotorpy import SO3AttitudeControl
 
     vehicle = Multirotor(quad_params, control_abstraction="cmd_ctbm", aero=True)
     ctrl = SO3AttitudeControl(quad_params, "continuous_smc", "levant", vehicle=vehicle)
@@ -100,10 +100,10 @@ import numpy as np
 from rotorpy.controllers.quadrotor_control import SE3Control
 from rotorpy.vehicles.multirotor import Multirotor
 
-from so3control import _la, so3
 from so3control._jit import jit
-from so3control.controllers import make_controller
+from so3control.components.controllers import make_controller
 from so3control.exceptions import InputError, positive, suggest
+from so3control.geometry import _la, so3
 
 RATES = ("flatness", "difference", "zero")
 _E3 = np.array([0.0, 0.0, 1.0])  # private: a module-level ndarray would print numpy's whole docstring in help()
@@ -129,7 +129,7 @@ def vehicle_mixer_gains(controller, quad_params, J, J_ref=None) -> dict[str, flo
     (the rotors' mean distance from the centre; RotorPy's quadrotors are X-shaped), k_η, k_m, the hover
     thrust m g as the collective, the rotor-speed limits as thrust limits, no rotor inertia (RotorPy's
     rotors have none). Other laws: none."""
-    from so3control.controllers import controller_class
+    from so3control.components.controllers import controller_class
 
     make = getattr(controller_class(controller), "mixer_gains", None)
     if make is None:
@@ -359,7 +359,7 @@ class SO3AttitudeControl(SE3Control):
         """The adapter flying the controller of a file's ``[controller]`` table: a scenario, a tune's
         ``best.toml`` or its folder (``label`` picks one of several), a suite; its gains are stated for
         the paper's body and carried to this vehicle's J by the normalisation. ``kwargs``: as ``__init__``."""
-        from so3control.controllers import controller_table
+        from so3control.components.controllers import controller_table
 
         t = controller_table(path, label)
         return cls(quad_params, t["type"], t["preset"], gains=t["gains"], **kwargs)

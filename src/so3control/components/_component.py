@@ -53,7 +53,7 @@ def is_user_type(kind) -> bool:
 
 def build(kind: str, table: dict, base: type, where: str):
     """The user's component of ``base``'s slot for ``type = kind`` and the other keys of ``table``."""
-    from so3control._user import load_class
+    from so3control.components._user import load_class
 
     cls = load_class(kind, base, where)
     args = {k: v for k, v in table.items() if k != "type"}

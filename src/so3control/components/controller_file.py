@@ -67,11 +67,11 @@ def controller_table(path_or_name, label: str | None = None) -> dict:
 def controller_from_file(path_or_name, J=None, label: str | None = None, J_ref=None):
     """The controller of a file's table (``controller_table``) for a vehicle of model inertia J
     [kg·m²] (default: the file's own scenario's, which must then be a scenario)."""
-    from so3control.controllers import make_controller
+    from so3control.components.controllers import make_controller
 
     table = controller_table(path_or_name, label)
     if J is None:
-        from so3control import scenario as sc
+        from so3control.loop import scenario as sc
 
         p = Path(path_or_name)
         try:

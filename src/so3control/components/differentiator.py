@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 
 from so3control._jit import jit
-from so3control._la import sig, sign
+from so3control.geometry._la import sig, sign
 
 
 @jit

@@ -112,7 +112,7 @@ class Heun(Integrator):
 
 
 def builtin_names() -> tuple[str, ...]:
-    from so3control._component import builtin_types
+    from so3control.components._component import builtin_types
 
     return tuple(builtin_types(Integrator))
 
@@ -120,7 +120,7 @@ def builtin_names() -> tuple[str, ...]:
 def resolve(name, where: str = "simulation.integrator") -> Integrator:
     """The integrator ``name`` names: a built-in ``type`` (``builtin_names()``), a user's
     ``"module:Class"`` / ``"path/to/file.py:Class"`` (a subclass of ``Integrator``), or an instance."""
-    from so3control._component import builtin_types, is_user_type
+    from so3control.components._component import builtin_types, is_user_type
     from so3control.exceptions import suggest
 
     if isinstance(name, Integrator):
@@ -133,9 +133,9 @@ def resolve(name, where: str = "simulation.integrator") -> Integrator:
     if name in types:
         return types[name]()
     if is_user_type(name):
-        from so3control._user import load_class
+        from so3control.components._user import load_class
 
         return load_class(name, Integrator, where.rsplit(".", 1)[0] + ".integrator"
                           if where.endswith("integrator") else where)()
     raise InputError(f"`{where}` must be one of {', '.join(types)} or your own 'file.py:Class' (a subclass of "
-                     f"so3control.integrators.Integrator), got {name!r}" + suggest(name, types))
+                     f"so3control.components.integrators.Integrator), got {name!r}" + suggest(name, types))

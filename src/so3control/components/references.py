@@ -24,10 +24,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from so3control import _la
 from so3control._jit import jit
 from so3control.exceptions import InputError, finite_array, rotation_matrix
-from so3control.so3 import R_from_euler_zyx_t
+from so3control.geometry import _la
+from so3control.geometry.so3 import R_from_euler_zyx_t
 
 AXES = ("yaw", "pitch", "roll")
 
@@ -161,7 +161,7 @@ def attitude_from_table(where: str, sec: dict, default_identity: bool) -> np.nda
     """The attitude (3, 3) a table gives as one of ``R``, ``quat_wxyz`` (w, x, y, z) or
     ``euler_zyx_deg`` (yaw, pitch, roll [deg]); ``project = true`` takes a non-rotation R's nearest
     rotation. The identity when none is given and ``default_identity``."""
-    from so3control.so3 import R_from_euler_zyx, R_from_quat_wxyz
+    from so3control.geometry.so3 import R_from_euler_zyx, R_from_quat_wxyz
 
     given = [k for k in ("R", "quat_wxyz", "euler_zyx_deg") if k in sec]
     if len(given) > 1:

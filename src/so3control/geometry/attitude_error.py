@@ -16,8 +16,8 @@ import math
 
 import numpy as np
 
-from so3control import _la
 from so3control._jit import jit
+from so3control.geometry import _la
 
 
 @jit

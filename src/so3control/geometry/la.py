@@ -7,7 +7,7 @@ The public face of the package's own ``_la`` (a vector is a 3-tuple, a matrix a 
 Every function is compiled, and callable from a law compiled with ``so3control.jit``.
 """
 
-from so3control._la import (  # noqa: F401
+from so3control.geometry._la import (  # noqa: F401
     add,
     axpy,
     cross,

@@ -19,8 +19,8 @@ import math
 
 import numpy as np
 
-from so3control import _la
 from so3control._jit import jit
+from so3control.geometry import _la
 
 __all__ = [
     "hat",

@@ -34,12 +34,12 @@ import math
 
 import numpy as np
 
-from so3control import _la
 from so3control._jit import jit, jit_nogil
-from so3control._loop_parts import LoopConfig, accumulate, dexpinv_t, log_row, measure  # noqa: F401 (LoopConfig: simulator reads it from the kernel)
-from so3control.attitude_error import error_angle_t
-from so3control.plant import dOmega_t
-from so3control.so3 import exp_t
+from so3control.components.plant import dOmega_t
+from so3control.geometry import _la
+from so3control.geometry.attitude_error import error_angle_t
+from so3control.geometry.so3 import exp_t
+from so3control.loop._loop_parts import LoopConfig, accumulate, dexpinv_t, log_row, measure  # noqa: F401 (LoopConfig: simulator reads it from the kernel)
 
 # <components> (replaced in every generated kernel by the imports of the run's components)
 controller_law = reference_law = disturbance = applied_law = rates_law = monitor_law = user_metrics = None

@@ -7,10 +7,10 @@ from __future__ import annotations
 import math
 from collections import namedtuple
 
-from so3control import _la
 from so3control._jit import jit
-from so3control.attitude_error import Psi_t, e_Omega_t, e_R_t
-from so3control.so3 import exp_t, quat_from_R_t
+from so3control.geometry import _la
+from so3control.geometry.attitude_error import Psi_t, e_Omega_t, e_R_t
+from so3control.geometry.so3 import exp_t, quat_from_R_t
 
 # The loop's settings (``_loop``'s ``cfg``). Defined here, not in the template, so that every kernel
 # passes the same named-tuple type: a class per kernel made numba compile ``log_row`` and

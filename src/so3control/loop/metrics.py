@@ -24,9 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from so3control import monitor
 from so3control._jit import jit
-from so3control.attitude_error import error_angle_t
+from so3control.components import monitor
+from so3control.geometry.attitude_error import error_angle_t
 
 LOOP, RUN, PROOF, LOG, FLIGHT = "loop", "run", "proof", "log", "flight"
 ESTIMATE_DELAY = 2.0  # [s] after the onset before the estimate's settled error is scored (claim 4: onset + 2 s)

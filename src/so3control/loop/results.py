@@ -191,7 +191,7 @@ class SimulationResult:
         """Draw ``quantity`` against t into ``ax`` (a new figure when None) and return the axes: the
         error angle on a log scale, or the x, y, z components of a vector quantity ("e_R", "tau",
         "tau_applied", "dtau", "d", "dhat", "Omega", ...)."""
-        from so3control import plotting
+        from so3control.apps import plotting
 
         if quantity == "error_angle_deg":
             return plotting.plot_error_angle(self, ax=ax)
@@ -200,8 +200,8 @@ class SimulationResult:
     def _repr_html_(self) -> str:
         """In a notebook, the result shows itself: the figures of its ``report.html`` (time series on
         linked axes, the body frame against the desired frame animated); plotly.js comes with the
-        first result shown in the session only (``so3control.html.result_html``)."""
-        from so3control.html import result_html
+        first result shown in the session only (``so3control.apps.html.result_html``)."""
+        from so3control.apps.html import result_html
 
         return result_html(self)
 
@@ -210,7 +210,7 @@ class SimulationResult:
     def summary(self) -> dict:
         """Status, the run's settings, its in-loop metrics (every step) and the metrics only the
         log has (``metrics.log_metrics``), each computed once."""
-        from so3control.metrics import log_metrics
+        from so3control.loop.metrics import log_metrics
 
         out = {"status": self.status, "message": self.message, **self.info,
                "disturbance_onset": self.disturbance_onset}

@@ -73,19 +73,19 @@ import numpy as np
 import tomli_w
 
 from so3control import _files
-from so3control import disturbances as dist
-from so3control._component import build as build_component
-from so3control._component import builtin as builtin_component
-from so3control._component import builtin_types, is_user_type
-from so3control.actuators import Actuator
-from so3control.controllers import Controller, controller_class
-from so3control.controllers.base import J_REF
+from so3control.components import disturbances as dist
+from so3control.components._component import build as build_component
+from so3control.components._component import builtin as builtin_component
+from so3control.components._component import builtin_types, is_user_type
+from so3control.components.actuators import Actuator
+from so3control.components.controllers import Controller, controller_class
+from so3control.components.controllers.base import J_REF
+from so3control.components.monitor import Tolerances
+from so3control.components.references import EulerZYXProfile, Reference, attitude_from_table
+from so3control.components.sensors import Sensors
 from so3control.exceptions import InputError, check_keys, finite_array, spd_matrix, suggest
-from so3control.monitor import Tolerances
-from so3control.references import EulerZYXProfile, Reference, attitude_from_table
-from so3control.sensors import Sensors
-from so3control.settings import Settings
-from so3control.simulator import run_budget, simulate
+from so3control.loop.settings import Settings
+from so3control.loop.simulator import run_budget, simulate
 
 TOP_KEYS = {"name", "description", "plant", "initial", "reference", "disturbance", "controller", "simulation",
             "sensors", "actuators", "proof", "metric"}
@@ -623,8 +623,8 @@ def _build(raw: dict, old: _Parts | None = None, changed=None) -> _Parts:
 def _metrics(items) -> tuple:
     """The ``[[metric]]`` tables: in-loop metrics (``metrics.LoopMetric``), built-in by ``type`` or a
     user's 'file.py:Class', checked as a run checks them (names new and distinct)."""
-    from so3control.metrics import LoopMetric
-    from so3control.simulator import _check_metrics
+    from so3control.loop.metrics import LoopMetric
+    from so3control.loop.simulator import _check_metrics
 
     if isinstance(items, dict):
         items = [items]
@@ -636,7 +636,7 @@ def _metrics(items) -> tuple:
             out.append(build_component(kind, sec, LoopMetric, where))
         elif kind is None:
             raise InputError(f"`{where}.type` is required: one of {', '.join(builtin_types(LoopMetric))} or your "
-                             "own 'file.py:Class' (a subclass of so3control.metrics.LoopMetric)")
+                             "own 'file.py:Class' (a subclass of so3control.loop.metrics.LoopMetric)")
         else:
             out.append(builtin_component(kind, sec, LoopMetric, where, ""))
     return _check_metrics(out)
@@ -689,7 +689,7 @@ def _implementation(csec: dict, controller: Controller, settings: Settings) -> C
     if not settings.sampled:
         raise InputError("`controller.implementation = 'c'` runs the compiled C law at the control rate: set "
                          "`simulation.control = 'sampled'` and `simulation.control_rate_hz` (e.g. 500)")
-    from so3control.export.sil import c_controller
+    from so3control.apps.export.sil import c_controller
 
     return c_controller(controller, precision or "double", settings.control_period)
 

@@ -95,12 +95,12 @@ class Settings:
             warn(f"`{n['duration']}` = {duration:g} s is not a whole number of steps of dt = {dt:g} s; "
                  f"the run lasts {round(steps)} steps = {round(steps) * dt:g} s")
         if not isinstance(method, str) or method not in METHODS:
-            from so3control._component import is_user_type
+            from so3control.components._component import is_user_type
 
             if not is_user_type(method):
                 raise InputError(f"`{n['method']}` must be one of {', '.join(METHODS)} or your own 'file.py:Class' "
-                                 f"(a subclass of so3control.integrators.Integrator), got {method!r}")
-            from so3control.integrators import resolve
+                                 f"(a subclass of so3control.components.integrators.Integrator), got {method!r}")
+            from so3control.components.integrators import resolve
 
             resolve(method, n["method"])  # loadable, a subclass, its tableau sound: refused here, before any work
         if not isinstance(control, str) or control not in CONTROL_MODES:

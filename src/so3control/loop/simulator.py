@@ -37,13 +37,14 @@ import math
 
 import numpy as np
 
-from so3control import _la, integrators, monitor
-from so3control import disturbances as dist_mod
-from so3control import metrics as metrics_mod
-from so3control import references as ref_mod
-from so3control._kernel import kernel
+from so3control.components import disturbances as dist_mod
+from so3control.components import integrators, monitor
+from so3control.components import references as ref_mod
 from so3control.exceptions import InputError, finite_array, positive
-from so3control.so3 import rotation_angle_t
+from so3control.geometry import _la
+from so3control.geometry.so3 import rotation_angle_t
+from so3control.loop import metrics as metrics_mod
+from so3control.loop._kernel import kernel
 
 COLUMNS = (
     "t", "q_w", "q_x", "q_y", "q_z", "Omega_x", "Omega_y", "Omega_z",  # attitude (quat_wxyz), body rate [rad/s]
@@ -73,7 +74,7 @@ def run_budget(settings, sensors, disturbance, actuator=None) -> int:
     """``settings.check_budget`` with the sizes of what ``simulate`` allocates for this run: the
     log (``COLUMNS`` and the actuator's state), the delay buffer, the pre-drawn gust samples and
     sensor noise. Its memory [bytes], or an InputError before any work."""
-    from so3control.settings import check_budget
+    from so3control.loop.settings import check_budget
 
     t_end = settings.n_steps * settings.dt
     dt = settings.dt
@@ -130,12 +131,12 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     actually applies, so its differentiator sees only the disturbance, not the actuator's
     shortfall; every other controller is fed nothing but the measured state.
     """
-    from so3control.actuators import Actuator, IdealActuator
-    from so3control.controllers.base import AUX_SIZE, Controller
+    from so3control.components.actuators import Actuator, IdealActuator
+    from so3control.components.controllers.base import AUX_SIZE, Controller
+    from so3control.components.sensors import Sensors
     from so3control.exceptions import rotation_matrix, spd_matrix
-    from so3control.results import DIVERGED, SUCCESS, SimulationResult
-    from so3control.sensors import Sensors
-    from so3control.settings import Settings
+    from so3control.loop.results import DIVERGED, SUCCESS, SimulationResult
+    from so3control.loop.settings import Settings
 
     if not isinstance(controller, Controller):
         raise InputError(f"`controller` must be a so3control Controller, got {type(controller).__name__}")
@@ -143,7 +144,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     if settings is None:
         settings = Settings.check(dt, duration, method, control, control_rate, log_interval)
     elif not isinstance(settings, Settings):
-        raise InputError(f"`settings` must be a so3control.settings.Settings (Settings.check(...)), "
+        raise InputError(f"`settings` must be a so3control.loop.settings.Settings (Settings.check(...)), "
                          f"got {type(settings).__name__}")
     dt, n_steps, log_every = settings.dt, settings.n_steps, settings.log_every
     sampled = settings.sampled
@@ -162,7 +163,8 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         raise InputError(f"`actuator` must be a so3control Actuator, got {type(actuator).__name__}")
     sensors = Sensors() if sensors is None else sensors
     if not isinstance(sensors, Sensors):
-        raise InputError(f"`sensors` must be a so3control.sensors.Sensors or None, got {type(sensors).__name__}")
+        raise InputError("`sensors` must be a so3control.components.sensors.Sensors or None, "
+                         f"got {type(sensors).__name__}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**63:
         raise InputError(f"`seed` must be a whole number ≥ 0, got {seed!r}")
     if not sensors.ideal and not sampled:
@@ -228,7 +230,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
                        theta_threshold=math.radians(threshold), omega_limit=OMEGA_LIMIT)
     J_t, Jinv_t = _la.mat(J), _la.mat(np.linalg.inv(J))
     if proof is not None and not isinstance(proof, monitor.Tolerances):
-        raise InputError(f"`proof` must be a so3control.monitor.Tolerances, got {type(proof).__name__}")
+        raise InputError(f"`proof` must be a so3control.components.monitor.Tolerances, got {type(proof).__name__}")
     mon, ms = controller.monitor_state(), controller.monitor_settings(proof, onset, T_ctrl)
     d_extra = (0.0, 0.0, 0.0)
 
@@ -292,7 +294,7 @@ def _check_metrics(metrics) -> tuple:
     seen = set(METRIC_NAMES) | set(metrics_mod.REGISTRY)
     for x in items:
         if not isinstance(x, metrics_mod.LoopMetric):
-            raise InputError(f"`metrics` must hold so3control.metrics.LoopMetric objects, got {type(x).__name__}")
+            raise InputError(f"`metrics` must hold so3control.loop.metrics.LoopMetric objects, got {type(x).__name__}")
         names = tuple(x.names())
         if not names or any(not isinstance(n, str) or not n for n in names):
             raise InputError(f"{type(x).__name__}.names() must give its results' names (strings), got {names!r}")

@@ -20,7 +20,7 @@ DEFAULT_RATE_HZ = 500.0  # the Crazyflie's ATTITUDE_RATE; used when a scenario r
 
 def export(scenario, out, target: str = "c", precision: str = "double") -> list[Path]:
     """Write the exported library of ``scenario``'s controller into ``out``; return the files written."""
-    from so3control.export import c
+    from so3control.apps.export import c
 
     if target not in TARGETS:
         raise InputError(f"unknown `--target` {target!r}; choose one of {', '.join(TARGETS)}")
@@ -36,7 +36,7 @@ def export(scenario, out, target: str = "c", precision: str = "double") -> list[
     lib = c.generate(controller, precision, rate_hz=float(rate), scenario=scenario.name)
     files = lib.files
     if target == "crazyflie":
-        from so3control.export import crazyflie
+        from so3control.apps.export import crazyflie
 
         files = crazyflie.files(lib, {"controller": controller, "scenario": scenario.name})
     out = Path(out)

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from so3control.controllers.base import AUX_SIZE
+from so3control.apps.export import docs
+from so3control.apps.export.c import N_INPUT, Library
+from so3control.components.controllers.base import AUX_SIZE
 from so3control.exceptions import InputError
-from so3control.export import docs
-from so3control.export.c import N_INPUT, Library
 
 
 class BuildError(RuntimeError):

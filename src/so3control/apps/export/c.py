@@ -30,10 +30,10 @@ import re
 
 import numpy as np
 
-from so3control import _la
-from so3control.controllers.base import AUX_SIZE, Controller
+from so3control.apps.export.translate import CPTR, PARAMS, PTR, REAL, T, TranslationError, Translator, arr
+from so3control.components.controllers.base import AUX_SIZE, Controller
 from so3control.exceptions import InputError
-from so3control.export.translate import CPTR, PARAMS, PTR, REAL, T, TranslationError, Translator, arr
+from so3control.geometry import _la
 
 N_INPUT = 1 + 9 + 3 + 9 + 3 + 3 + 3 + 3  # t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied
 LAW_ARGS = (REAL, arr(9), arr(3), arr(9), arr(3), arr(3), arr(3), arr(3), CPTR, PARAMS, PTR, PTR)
@@ -136,7 +136,7 @@ def generate(controller, precision: str = "double", rate_hz: float = 500.0, scen
         raise TranslationError(f"the law of {controller.name!r} returns a {law.ret!r}, not a 3-tuple torque")
     init = _init_law(controller)
     init_fn = tr.function(init, INIT_ARGS, c_name=f"{P}_init_law") if init is not None else None
-    from so3control.so3 import R_from_quat_t
+    from so3control.geometry.so3 import R_from_quat_t
 
     quat = tr.function(R_from_quat_t, (arr(4),), c_name=f"{P}_R_of_quat_wxyz")
     n = int(controller.state_size)
@@ -154,7 +154,7 @@ def generate(controller, precision: str = "double", rate_hz: float = 500.0, scen
         f"{name}_params.c": _params_c(tr, ctx),
     }
     lib = Library(name, precision, files, tuple(sorted(tr.libm_used)), n, tuple(aux))
-    from so3control.export import docs
+    from so3control.apps.export import docs
 
     files["example.c"] = docs.example_c(ctx)
     files["Makefile"] = docs.makefile(ctx)
@@ -174,7 +174,7 @@ def _banner(ctx, what: str, values: bool = False) -> str:
 
 def _la_h(tr: Translator, ctx) -> str:
     shared = "\n".join(f.text for f in tr.functions(shared=True))
-    return (_banner(ctx, "so3_la.h: value types and the tuple algebra (so3control._la) the law uses.")
+    return (_banner(ctx, "so3_la.h: value types and the tuple algebra (so3control.geometry._la) the law uses.")
             + "#ifndef SO3_LA_H\n#define SO3_LA_H\n\n#include <math.h>\n\n"
             + f"typedef {ctx['real']} real_t;  /* the precision of this export */\n\n"
             + "/* step and init inline the whole law (gcc, clang): one stack frame, about a third smaller on a\n"

@@ -25,8 +25,8 @@ names written from the firmware's documented interface (field names and units on
 
 from __future__ import annotations
 
-from so3control.export import docs
-from so3control.export.c import Library
+from so3control.apps.export import docs
+from so3control.apps.export.c import Library
 
 IDLE_THRUST = 1000  # setpoint thrust (of 65535) below which the vehicle is on the ground (as Lee's)
 ARM_FLAGS = "-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -O2"

@@ -130,7 +130,7 @@ class Translator:
     returns its ``_Fn``; ``c_type(t)`` is a type's C spelling; ``functions()`` the translated
     functions in the order C needs them (callees first); ``types_c()`` the struct definitions."""
 
-    def __init__(self, precision: str = "double", params_type: str = "so3_params", shared_modules=("so3control._la",)):
+    def __init__(self, precision: str = "double", params_type: str = "so3_params", shared_modules=("so3control.geometry._la",)):
         if precision not in ("double", "float"):
             raise InputError(f"`precision` must be 'double' or 'float', got {precision!r}")
         self.precision = precision
@@ -283,7 +283,7 @@ class _Body:
 
     def fail(self, node, what: str):
         raise TranslationError(f"{_where(self.py, node)}: {what} is not translatable to C; "
-                               "write it with the tuple algebra (so3control.la), numbers and compiled helpers")
+                               "write it with the tuple algebra (so3control.geometry.la), numbers and compiled helpers")
 
     def translate(self):
         a = self.node.args

@@ -12,7 +12,7 @@ A flight file (TOML, SI units)::
     [trajectory]
     type = "circle"               # hover, step, circle, lissajous, or "module:Class": a RotorPy
     radius = 1.0                  #   trajectory class (rotorpy.trajectories.*) or a subclass of
-                                  #   so3control.flight.Trajectory, its arguments in [trajectory.params]
+                                  #   so3control.apps.flight.Trajectory, its arguments in [trajectory.params]
     freq_hz = 0.2
     [wind]                        # world-frame wind [m/s]; acts only through the aerodynamics
     type = "none"                 # none, constant, sinusoid, ladder, dryden, dryden_lp
@@ -30,7 +30,7 @@ A flight file (TOML, SI units)::
     # from_label = "levant"         #   best.toml or its folder, a suite (from_label picks one of several);
     #                               #   gains given here override the file's
     label = "levant"              # optional (default type/preset)
-    rates = "flatness"            # optional: flatness, difference, zero (see so3control.rotorpy)
+    rates = "flatness"            # optional: flatness, difference, zero (see so3control.apps.rotorpy)
     filter_tau = 0.005            # optional [s]: the low-pass of rates = "difference"
     lead = true                   # optional: command τ + τ_m dτ/dt where the law gives dτ/dt
     [simulation]
@@ -57,10 +57,10 @@ The package's rooms: ``spec`` (the file's keys and checks, read once into a ``Fl
 ``FlightResult``), ``report`` (files, figures, the comparison).
 """
 
-from so3control.flight.parts import Trajectory, make_controller, make_trajectory, make_wind, trajectory_class
-from so3control.flight.report import compare, error_components, figures, report, write
-from so3control.flight.run import METRICS, FlightResult, fly, measure
-from so3control.flight.spec import (
+from so3control.apps.flight.parts import Trajectory, make_controller, make_trajectory, make_wind, trajectory_class
+from so3control.apps.flight.report import compare, error_components, figures, report, write
+from so3control.apps.flight.run import METRICS, FlightResult, fly, measure
+from so3control.apps.flight.spec import (
     LOST_DEG,
     SE3_LABEL,
     ControllerSpec,
@@ -73,7 +73,7 @@ from so3control.flight.spec import (
     loads,
 )
 
-Trajectory.__module__ = __name__  # its public name, so3control.flight.Trajectory (also in messages)
+Trajectory.__module__ = __name__  # its public name, so3control.apps.flight.Trajectory (also in messages)
 
 __all__ = [
     "LOST_DEG", "METRICS", "SE3_LABEL", "ControllerSpec", "Flight", "FlightResult", "Trajectory", "builtin_names",

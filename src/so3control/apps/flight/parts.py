@@ -13,11 +13,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from so3control import so3
 from so3control.exceptions import InputError
+from so3control.geometry import so3
 
 if TYPE_CHECKING:
-    from so3control.flight.spec import ControllerSpec, Flight
+    from so3control.apps.flight.spec import ControllerSpec, Flight
 
 class Trajectory:
     """Base of a user's own flight trajectory, named in a flight file as ``"module:Class"`` or
@@ -40,7 +40,7 @@ def trajectory_class(kind: str) -> type:
     """The class a flight file's ``trajectory.type = "module:Class"`` names, checked before anything
     is called: a class defined in a module of ``rotorpy.trajectories`` (RotorPy's trajectories share no
     base class), or a subclass of :class:`Trajectory` (anywhere, as for every other component slot)."""
-    from so3control._user import load_class
+    from so3control.components._user import load_class
 
     module, _, cls = kind.rpartition(":")
     if not module.startswith(ROTORPY_TRAJECTORIES):
@@ -58,7 +58,7 @@ def trajectory_class(kind: str) -> type:
     if not (isinstance(obj, type) and obj.__module__.startswith(ROTORPY_TRAJECTORIES)
             and callable(getattr(obj, "update", None))):
         raise InputError(f"`trajectory.type`: {kind!r} is not a trajectory class of rotorpy.trajectories (a class "
-                         "with update(t)); name one, or a subclass of so3control.flight.Trajectory")
+                         "with update(t)); name one, or a subclass of so3control.apps.flight.Trajectory")
     return obj
 
 def make_trajectory(spec: dict):
@@ -116,8 +116,8 @@ def make_wind(spec: dict, dt: float):
 def initial_state(flight: Flight, trajectory) -> dict:
     """On the reference at t = 0 (``step``: at rest at ``from``), rotors holding the thrust."""
     qp = flight.quad_params
-    from so3control.rotorpy import _E3 as E3
-    from so3control.rotorpy import G, attitude_from_force
+    from so3control.apps.rotorpy import _E3 as E3
+    from so3control.apps.rotorpy import G, attitude_from_force
 
     flat = trajectory.update(0.0)
     if flight.trajectory["type"] == "step":
@@ -147,7 +147,7 @@ def make_controller(flight: Flight, spec: ControllerSpec | None):
     """RotorPy's SE3Control (spec None) or the adapter with the listed law."""
     from rotorpy.controllers.quadrotor_control import SE3Control
 
-    from so3control.rotorpy import SO3AttitudeControl
+    from so3control.apps.rotorpy import SO3AttitudeControl
 
     if spec is None:
         return SE3Control(flight.quad_params)

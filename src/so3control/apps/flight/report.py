@@ -14,8 +14,8 @@ import numpy as np
 
 from so3control import _files
 from so3control._text import fmt as _fmt
-from so3control.flight.run import METRICS, FlightResult, fly
-from so3control.flight.spec import SE3_LABEL, Flight
+from so3control.apps.flight.run import METRICS, FlightResult, fly
+from so3control.apps.flight.spec import SE3_LABEL, Flight
 
 # -- output --------------------------------------------------------------------------------------
 
@@ -112,7 +112,7 @@ def write(res: FlightResult, out, plots: bool = True) -> list[str]:
         paths = figures({res.controller: res}, output.out, title)
         output.add(paths)
         written += [p.name for p in paths]
-        from so3control import html
+        from so3control.apps import html
 
         output.add([html.build(output.out)])
         written.append("report.html")
@@ -148,11 +148,11 @@ def compare(flight: Flight, out, plots: bool = True, progress=None):
         output.add(figures(results, out, f"({flight.name}, {flight.vehicle})"))
     output.write_text("report.md", report(flight, rows))
     if plots:
-        from so3control import html
+        from so3control.apps import html
 
         output.add([html.build(output.out)])
     output.done()
-    from so3control.compare import Comparison
+    from so3control.apps.compare import Comparison
 
     return Comparison(rows, output.out)
 

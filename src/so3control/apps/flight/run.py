@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from so3control import so3
-from so3control.flight.parts import initial_state, make_controller, make_trajectory, make_wind, payload
-from so3control.flight.spec import LOST_DEG, SE3_LABEL, Flight
-from so3control.metrics import select as select_metrics
-from so3control.results import DIVERGED, SUCCESS
+from so3control.apps.flight.parts import initial_state, make_controller, make_trajectory, make_wind, payload
+from so3control.apps.flight.spec import LOST_DEG, SE3_LABEL, Flight
+from so3control.geometry import so3
+from so3control.loop.metrics import select as select_metrics
+from so3control.loop.results import DIVERGED, SUCCESS
 
 # a flight's metrics (entries of ``metrics.REGISTRY``), in its table's order; each better when smaller
 COLUMNS = ("position_rms_mm", "position_peak_mm", "attitude_rms_deg", "attitude_peak_deg", "saturation_time_s",
@@ -63,7 +63,7 @@ class FlightResult:
         return self.column("t")
 
     def _repr_html_(self) -> str:
-        from so3control.html import flight_html  # in a notebook: the figures of the fly report page
+        from so3control.apps.html import flight_html  # in a notebook: the figures of the fly report page
 
         return flight_html(self)
 
@@ -139,7 +139,7 @@ def fly(flight: Flight, controller: str | None = None) -> FlightResult:
     ``"se3"``: RotorPy's SE3Control), every one under RotorPy's ``cmd_ctbm`` abstraction."""
     from rotorpy.environments import Environment
 
-    from so3control.rotorpy import PayloadMultirotor, applied_torque
+    from so3control.apps.rotorpy import PayloadMultirotor, applied_torque
 
     spec = flight.controller(controller)
     label = SE3_LABEL if spec is None else spec.label
@@ -229,7 +229,7 @@ def fly(flight: Flight, controller: str | None = None) -> FlightResult:
 
 def measure(res: FlightResult, flight: Flight, saturated, wall: float) -> dict:
     """``COLUMNS`` and ``disturbance_rms`` of a flight, after ``flight.startup`` (``metrics.REGISTRY``)."""
-    from so3control import metrics as M
+    from so3control.loop import metrics as M
 
     t = res.t
     win = (flight.startup, None)

@@ -1,6 +1,6 @@
 """The flight file: its keys, their checks, and ``Flight``, the one value a file is read into.
 
-The format is in the package's docstring (``so3control.flight``). Everything after reading takes the
+The format is in the package's docstring (``so3control.apps.flight``). Everything after reading takes the
 ``Flight``: nothing is parsed again.
 """
 
@@ -14,9 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from so3control import _files, _paramfile
-from so3control.controllers import CONTROLLERS
-from so3control.controllers.base import J_REF
+from so3control import _files
+from so3control.apps import _paramfile
+from so3control.apps.flight.parts import dryden_classes, trajectory_class
+from so3control.components.controllers import CONTROLLERS
+from so3control.components.controllers.base import J_REF
 from so3control.exceptions import (
     InputError,
     check_keys,
@@ -29,7 +31,6 @@ from so3control.exceptions import (
     tables,
     whole,
 )
-from so3control.flight.parts import dryden_classes, trajectory_class
 
 PACKAGE = "so3control.flights"
 LOST_DEG = 90.0  # [deg] an attitude error above this is a lost vehicle, whatever RotorPy's exit status
@@ -273,7 +274,7 @@ def _wind(sec: dict, aero: bool) -> dict:
     return out
 
 def _disturbances(items, J) -> list:
-    from so3control import scenario as sc
+    from so3control.loop import scenario as sc
 
     items = tables("disturbance", items, '[[disturbance]] type = "constant", value = [0.5, 0, 0]')
     alpha = float(np.trace(J) / np.trace(J_REF))
@@ -309,7 +310,7 @@ def _controller_source(i: int, c: dict) -> dict:
     for k in ("type", "preset"):
         if k in c:
             raise InputError(f"`controller[{i}]`: give `{k}` or `from` (the file's own type and preset), not both")
-    from so3control.controller_file import controller_table
+    from so3control.components.controller_file import controller_table
 
     where = string(f"controller[{i}].from", c["from"])
     label = string(f"controller[{i}].from_label", c.get("from_label"), optional=True)
@@ -325,8 +326,8 @@ def _controllers(items) -> list[ControllerSpec]:
     items = tables("controller", items, '[[controller]] type = "continuous_smc", preset = "levant"')
     if not items:
         raise InputError("a flight needs at least one [[controller]] (type = \"continuous_smc\", preset = \"levant\")")
-    from so3control.controllers import controller_class
-    from so3control.rotorpy import RATES
+    from so3control.apps.rotorpy import RATES
+    from so3control.components.controllers import controller_class
 
     specs = []
     for i, c in enumerate(items):

@@ -14,15 +14,15 @@ the package) and, for a tuning's page, optuna.
 
 from pathlib import Path
 
-from so3control.html.page import Page, new_prefix, notebook_reset
-from so3control.html.report import KINDS, REPORT, build, kind_of, read_run, render
+from so3control.apps.html.page import Page, new_prefix, notebook_reset
+from so3control.apps.html.report import KINDS, REPORT, build, kind_of, read_run, render
 
 
 def result_html(res, title: str = "", plotlyjs: bool | None = None) -> str:
     """The figures of a ``SimulationResult`` as its report page shows them (metrics, time series on
     linked axes, the 3-D attitude), as one HTML fragment for a notebook's output. ``plotlyjs``:
     None (default) inlines plotly.js in the first output of the session only; True always; False never."""
-    from so3control.html.report import run_section
+    from so3control.apps.html.report import run_section
 
     page = Page(title, prefix=new_prefix(), notebook=True)
     run_section(page, res, title or "run")
@@ -32,7 +32,7 @@ def result_html(res, title: str = "", plotlyjs: bool | None = None) -> str:
 def flight_html(res, plotlyjs: bool | None = None) -> str:
     """A ``FlightResult``'s metrics, 3-D path, errors and rotor speeds, as the fly report page shows
     them, as one HTML fragment for a notebook's output (``plotlyjs`` as in ``result_html``)."""
-    from so3control.html.report import fly_sections
+    from so3control.apps.html.report import fly_sections
 
     page = Page(f"Flight {res.flight} on the {res.vehicle}: {res.controller}", prefix=new_prefix(), notebook=True)
     fly_sections(page, {res.controller: res}, [{"controller": res.controller, **res.metrics, "status": res.status}])
@@ -42,7 +42,7 @@ def flight_html(res, plotlyjs: bool | None = None) -> str:
 def directory_html(directory, plotlyjs: bool | None = None) -> str:
     """The report page of a results directory (``build``'s page, without writing it) as one HTML
     fragment for a notebook's output (``plotlyjs`` as in ``result_html``)."""
-    from so3control.html.report import BUILDERS
+    from so3control.apps.html.report import BUILDERS
 
     d = Path(directory)
     return BUILDERS[kind_of(d)](d, prefix=new_prefix(), notebook=True).fragment(plotlyjs)

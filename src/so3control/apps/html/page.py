@@ -76,7 +76,7 @@ style="height:100%%; width:100%%;"></div><script>(function () {
   });  // a page's own scripts wait for it: gd.drawn.then(...)
 })();</script></div>"""
 NO_PLOTLY = ("plotly.js is not loaded in this page: it came with the first result shown in this Python session, "
-             "and that output is gone. Run so3control.html.notebook_reset() and show the result again.")
+             "and that output is gone. Run so3control.apps.html.notebook_reset() and show the result again.")
 
 # the page's style inside a notebook: every rule scoped to the fragment, the body's to its root
 def _scoped(css: str, root: str) -> str:

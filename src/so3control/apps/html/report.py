@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
+from so3control.apps.html import figures as F
+from so3control.apps.html.page import Page, packed_blob
 from so3control.exceptions import InputError
-from so3control.html import figures as F
-from so3control.html.page import Page, packed_blob
-from so3control.metrics import select as select_metrics
+from so3control.loop.metrics import select as select_metrics
 
 REPORT = "report.html"
 KINDS = ("run", "reproduce", "compare", "sweep", "tune", "fly", "fly --compare")
@@ -78,7 +78,7 @@ def _read_table(path: Path):
 
 def read_run(folder: Path):
     """A ``SimulationResult`` from a run's log (timeseries.csv or .parquet) and its metrics.json."""
-    from so3control.results import SimulationResult
+    from so3control.loop.results import SimulationResult
 
     log = next((folder / n for n in ("timeseries.parquet", "timeseries.csv") if (folder / n).exists()), None)
     if log is None:
@@ -185,7 +185,7 @@ def metrics_table(page: Page, rows: list[dict], label: str, cols: list[str], uni
 
 
 def page_compare(d: Path, **page_options) -> Page:
-    from so3control.compare import METRICS
+    from so3control.apps.compare import METRICS
 
     rows = _csv_rows(d / "results.csv")
     cols = [m[0] for m in METRICS]
@@ -298,13 +298,13 @@ COMMAND_SLOT = 987654321987  # a trial number no sweep has: where the template's
 
 def command_template(spec_arg: str, d: Path) -> list[str]:
     """``rerun_command`` split where the trial number goes: joined with k, the command of trial k."""
-    from so3control.sweep.report import rerun_command
+    from so3control.apps.sweep.report import rerun_command
 
     return rerun_command(spec_arg, COMMAND_SLOT, d).split(str(COMMAND_SLOT))
 
 
 def page_sweep(d: Path, **page_options) -> Page:
-    from so3control.sweep.report import angle_bins, rerun_command, wilson_interval, worst_trials
+    from so3control.apps.sweep.report import angle_bins, rerun_command, wilson_interval, worst_trials
 
     manifest = json.loads((d / "sweep.json").read_text())
     spec_arg = manifest.get("spec_arg") or manifest.get("name", "SPEC")
@@ -399,8 +399,8 @@ def _item(v):
 def page_tune(d: Path, **page_options) -> Page:
     import optuna
 
-    from so3control.tune.outputs import candidates, choose
-    from so3control.tune.spec import from_normalized
+    from so3control.apps.tune.outputs import candidates, choose
+    from so3control.apps.tune.spec import from_normalized
 
     manifest = json.loads((d / "tune.json").read_text())
     tune = from_normalized(manifest["spec"])
@@ -517,7 +517,7 @@ def _feasible_study(tune, st, ok):
 
 
 def _read_flight(path: Path, label: str, metrics: dict):
-    from so3control.flight import FlightResult
+    from so3control.apps.flight import FlightResult
 
     table = _read_table(path)
     data = np.column_stack([table.column(c).to_numpy(zero_copy_only=False).astype(float) for c in table.column_names])
@@ -549,7 +549,7 @@ def page_fly(d: Path, **page_options) -> Page:
 
 def fly_sections(page: Page, flights: dict, rows: list[dict]) -> None:
     """A flight's (or several flights') metrics table, 3-D path, errors and rotor speeds."""
-    from so3control.flight import METRICS
+    from so3control.apps.flight import METRICS
 
     cols = [m[0] for m in METRICS if m[0] in rows[0]]
     units = {m[0]: m[1] for m in METRICS}

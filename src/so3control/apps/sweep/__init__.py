@@ -15,14 +15,14 @@ One module per concern, each importing only those before it:
     sampling    trial k's seed, drawn values and scenario
     spec        ``Sweep``, ``Param``: parsing and validation of a spec, its digest, its table's columns
     storage     ``ResultsDir``: the manifest, the lock, atomic chunk files, the assembled table
-    (so3control.executors: where chunks run, this process, a pool of forked processes, Dask)
+    (so3control.apps.executors: where chunks run, this process, a pool of forked processes, Dask)
     report      ``report.md`` and its figures, from the table alone
     runner      ``run`` (resumable), ``run_single`` (``--trial K``), ``compute_chunk``
 """
 
-from so3control.executors import ClusterError, cpu_count
-from so3control.sweep.report import rerun_command, write_report
-from so3control.sweep.runner import (
+from so3control.apps.executors import ClusterError, cpu_count
+from so3control.apps.sweep.report import rerun_command, write_report
+from so3control.apps.sweep.runner import (
     TrialRun,
     compute_chunk,
     default_chunk_size,
@@ -32,8 +32,8 @@ from so3control.sweep.runner import (
     run_single,
     run_trial,
 )
-from so3control.sweep.spec import Param, Sweep, builtin_names, from_dict, load, loads, metric_names
-from so3control.sweep.storage import ResultsDir
+from so3control.apps.sweep.spec import Param, Sweep, builtin_names, from_dict, load, loads, metric_names
+from so3control.apps.sweep.storage import ResultsDir
 
 __all__ = [
     "ClusterError", "Param", "ResultsDir", "Sweep", "TrialRun", "builtin_names", "compute_chunk",

@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from so3control._text import fmt as _fmt
-from so3control.metrics import select as select_metrics
-from so3control.monitor import BOUND_SLACK
-from so3control.sweep.sampling import grid_point
-from so3control.sweep.storage import atomic_write_bytes
+from so3control.apps.sweep.sampling import grid_point
+from so3control.apps.sweep.storage import atomic_write_bytes
+from so3control.components.monitor import BOUND_SLACK
+from so3control.loop.metrics import select as select_metrics
 
 QUANTILES = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
 ONSET_ONLY = {"peak_error_after_onset_deg", "recovery_time"}  # shown only with a disturbance onset
@@ -83,7 +83,7 @@ def worst_trials(table, n: int = N_WORST) -> np.ndarray:
     return np.lexsort((second, first, rank))[:n]
 
 
-# Theorem 1's steps (``so3control.monitor``): a step holds in a trial when its time is finite (the
+# Theorem 1's steps (``so3control.components.monitor``): a step holds in a trial when its time is finite (the
 # quantity ends below its tolerance); the rate holds when Ψ decays at least as fast as the bound k2
 STEPS = (("step 1: d̄ → d", "proof_t1"), ("step 2: s → 0", "proof_t2"), ("step 3: x1 → 0", "proof_t3"))
 
@@ -109,7 +109,8 @@ def _theorem_section(table, bins, has_onset: bool) -> list[str]:
     if theorem_counts(table, np.ones(n, bool)) is None:
         return []
     L = ["## Theorem 1, step by step", "",
-         "In how many trials each step of the proof holds (`so3control.monitor`): its time t_i is finite, i.e.",
+         "In how many trials each step of the proof holds (`so3control.components.monitor`): its time t_i is "
+         "finite, i.e.",
          "|d̄ − d|, |s|, |x1| end below their tolerances; \"rate ≥ k2\": after t₃ Ψ decays at least as fast as",
          "the bound of (34) at every step (of the trials where Ψ stays above its floor long enough to measure).", ""]
     windows = [("", "before the disturbance onset" if has_onset else "the whole run")]
@@ -253,7 +254,7 @@ def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
     path = out / "report.md"
     atomic_write_bytes(path, "\n".join(L).encode())
     if plots and (out / "sweep.json").exists():  # the page reads the sweep's results directory
-        from so3control import html
+        from so3control.apps import html
 
         html.build(out)
     return path

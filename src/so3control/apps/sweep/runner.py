@@ -19,12 +19,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from so3control import executors
+from so3control.apps import executors
+from so3control.apps.progress import Progress
+from so3control.apps.sweep.report import write_report
+from so3control.apps.sweep.spec import Sweep, from_dict, metric_names
+from so3control.apps.sweep.storage import ResultsDir, atomic_write_bytes, atomic_write_table
 from so3control.exceptions import InputError
-from so3control.progress import Progress
-from so3control.sweep.report import write_report
-from so3control.sweep.spec import Sweep, from_dict, metric_names
-from so3control.sweep.storage import ResultsDir, atomic_write_bytes, atomic_write_table
 
 
 class TrialRun(NamedTuple):
@@ -147,7 +147,7 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
         plots: bool = True, stream=None,
         scheduler_timeout: float = executors.DEFAULT_SCHEDULER_TIMEOUT) -> dict:
     """Run (or resume) the sweep into ``out``; returns a summary dict (an
-    ``so3control.html.Summary``: in a notebook it shows the figures of the report page).
+    ``so3control.apps.html.Summary``: in a notebook it shows the figures of the report page).
 
     workers: local processes (default all cores; 1 runs in this process). scheduler: a Dask
     scheduler address (then ``workers`` is ignored); every wait on it is bounded by
@@ -239,7 +239,7 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
                    "table": str(rd.out / "trials.parquet")}
         if report:
             summary["report"] = str(write_report(table, sweep, rd.out, spec_arg, plots=plots))
-        from so3control.html import Summary
+        from so3control.apps.html import Summary
 
         return Summary(summary)  # a dict; in a notebook it shows the figures of the directory's report page
     finally:
@@ -268,16 +268,16 @@ def run_single(sweep: Sweep, k: int, out, plots: bool = True) -> tuple[dict, obj
         # the trial's own scenario: its onset may be one of the drawn values
         meta = {"trial": row, "run": res.summary()}
         if plots:
-            from so3control.plotting import paper_figures
+            from so3control.apps.plotting import paper_figures
 
             paper_figures(res, out, title=f"{sweep.name}, trial {k}")
     else:
         meta = {"trial": row}
-    from so3control.results import _jsonable
+    from so3control.loop.results import _jsonable
 
     atomic_write_bytes(out / "metrics.json", (json.dumps(_jsonable(meta), indent=2) + "\n").encode())
     if plots and res is not None:
-        from so3control import html
+        from so3control.apps import html
 
         html.build(out)
     return row, res

@@ -14,7 +14,7 @@ import warnings
 import numpy as np
 
 from so3control.exceptions import InputError
-from so3control.so3 import exp, rotation_angle
+from so3control.geometry.so3 import exp, rotation_angle
 
 AXES = ("x", "y", "z")
 GRID_ANGLE_KEY = "initial.angle_deg"

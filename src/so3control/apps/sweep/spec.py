@@ -20,12 +20,12 @@ from pathlib import Path
 import numpy as np
 
 from so3control import _files
-from so3control import scenario as sc
-from so3control._component import is_user_type
+from so3control.apps.sweep import sampling
+from so3control.apps.sweep.sampling import AXES, GRID_ANGLE_KEY
+from so3control.components._component import is_user_type
 from so3control.exceptions import InputError, check_keys, suggest
-from so3control.simulator import METRIC_NAMES
-from so3control.sweep import sampling
-from so3control.sweep.sampling import AXES, GRID_ANGLE_KEY
+from so3control.loop import scenario as sc
+from so3control.loop.simulator import METRIC_NAMES
 
 # Version of the normalized spec and of the results directory. 2: the scenario's whole-valued
 # floats are written as integers (duration = 2.0 is duration = 2), which changed most digests.

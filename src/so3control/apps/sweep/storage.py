@@ -24,8 +24,8 @@ from so3control._files import (  # noqa: F401 (public here too)
     atomic_write_table,
     first_difference,
 )
+from so3control.apps.sweep.spec import FORMAT, Sweep
 from so3control.exceptions import warn
-from so3control.sweep.spec import FORMAT, Sweep
 
 CHUNK_RE = re.compile(r"^trials-(\d+)-(\d+)\.parquet$")
 

@@ -23,11 +23,11 @@ One module per concern, each importing only those before it:
     tuned       ``apply_tuned``: a suite's controllers with the gains of a tuning directory
 """
 
-from so3control.tune.objective import ALL_METRICS, STATISTICS, aggregate
-from so3control.tune.runner import require_optuna, run
-from so3control.tune.space import FreeGain, Space, parse_space
-from so3control.tune.spec import Tune, builtin_names, from_dict, load, loads
-from so3control.tune.tuned import apply_tuned, read_tuned
+from so3control.apps.tune.objective import ALL_METRICS, STATISTICS, aggregate
+from so3control.apps.tune.runner import require_optuna, run
+from so3control.apps.tune.space import FreeGain, Space, parse_space
+from so3control.apps.tune.spec import Tune, builtin_names, from_dict, load, loads
+from so3control.apps.tune.tuned import apply_tuned, read_tuned
 
 __all__ = [
     "ALL_METRICS", "FreeGain", "STATISTICS", "Space", "Tune", "aggregate", "apply_tuned", "builtin_names",

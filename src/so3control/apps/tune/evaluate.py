@@ -2,7 +2,7 @@
 of every executor), and the aggregation of a candidate's runs into its score.
 
 A batch of candidates is flattened into items ``(candidate j, case c, sample k)``, candidate
-major; the executors of ``so3control.executors`` run contiguous pieces of it anywhere (this
+major; the executors of ``so3control.apps.executors`` run contiguous pieces of it anywhere (this
 process, forked workers, Dask) and ``compute_piece`` depends only on its arguments, so a
 candidate's runs are the same whichever worker runs them.
 """
@@ -13,10 +13,10 @@ import math
 import os
 import warnings
 
+from so3control.apps.tune.objective import ALL_METRICS, LOG_METRICS, aggregate, log_metrics
+from so3control.apps.tune.spec import Tune, digest_of, from_normalized
 from so3control.exceptions import InputError
-from so3control.simulator import METRIC_NAMES
-from so3control.tune.objective import ALL_METRICS, LOG_METRICS, aggregate, log_metrics
-from so3control.tune.spec import Tune, digest_of, from_normalized
+from so3control.loop.simulator import METRIC_NAMES
 
 AGG_STATS = ("mean", "max")  # every metric's aggregates kept in the table, besides the objectives'
 LOG_INTERVAL = 0.01  # [s] of the decimated log the log metrics are computed from

@@ -23,10 +23,10 @@ import numpy as np
 import tomli_w
 
 from so3control._text import jsonable as _jsonable
-from so3control.sweep.storage import atomic_write_bytes, atomic_write_table
-from so3control.tune import evaluate as ev
-from so3control.tune.spec import StudySpec, Tune
-from so3control.tune.study import told
+from so3control.apps.sweep.storage import atomic_write_bytes, atomic_write_table
+from so3control.apps.tune import evaluate as ev
+from so3control.apps.tune.spec import StudySpec, Tune
+from so3control.apps.tune.study import told
 
 
 def candidates(study, st: StudySpec) -> list[dict]:
@@ -159,9 +159,9 @@ def broken_constraints(tune: Tune, sc: dict) -> list[str]:
 def claims(tune: Tune, st: StudySpec, controller: dict, stream=None) -> dict:
     """Claims 2 and 4 of ``so3control reproduce`` (its CRITERIA and evaluate_claims) for a
     controller table: on the paper's scenario at its own step (1e-4 s), as reproduce runs it."""
-    from so3control import scenario as sc
-    from so3control.compare import ControllerSpec, with_controller
-    from so3control.reproduce import evaluate_claims
+    from so3control.apps.compare import ControllerSpec, with_controller
+    from so3control.apps.reproduce import evaluate_claims
+    from so3control.loop import scenario as sc
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -174,7 +174,7 @@ def claims(tune: Tune, st: StudySpec, controller: dict, stream=None) -> dict:
 
 
 def write_all(tune: Tune, rd, studies, evaluate, spec_arg: str, plots: bool = True, stream=None) -> dict:
-    from so3control.tune.report import write_report
+    from so3control.apps.tune.report import write_report
 
     out = rd.out
     per_study, results, lines = [], [], []

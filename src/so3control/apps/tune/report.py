@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from so3control._text import fmt
-from so3control.tune.spec import Tune
+from so3control.apps.tune.spec import Tune
 
 
 def _fmt(v) -> str:
@@ -22,7 +22,7 @@ def _fmt(v) -> str:
 
 
 def _default_preset(st) -> str:
-    from so3control.controllers import controller_class
+    from so3control.components.controllers import controller_class
 
     return controller_class(st.space.controller_type).DEFAULT_PRESET
 
@@ -205,7 +205,7 @@ def write_report(tune: Tune, out, results: list[dict], spec_arg: str, plots: boo
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     if plots:
-        from so3control import html
+        from so3control.apps import html
 
         html.build(out)
     return path

@@ -2,7 +2,7 @@
 
 ``run`` opens the directory (``study``), loads the compiled loops and the samples once (before any
 fork), then for each controller asks fixed batches of ``search.batch`` candidates, evaluates every
-(candidate, scenario, sample) run on an executor of ``so3control.executors`` (this process,
+(candidate, scenario, sample) run on an executor of ``so3control.apps.executors`` (this process,
 a fork pool, Dask), scores each candidate (``evaluate.score``) and tells the scores in ask order.
 When the budget is spent it writes the outputs (``outputs``: best.toml, trials.parquet,
 validation) and the report (``report``).
@@ -14,11 +14,11 @@ import math
 import sys
 import time
 
-from so3control import executors
+from so3control.apps import executors
+from so3control.apps.tune import evaluate as ev
+from so3control.apps.tune.spec import Tune
+from so3control.apps.tune.study import PENALTY, TuneDir, sampler_for, told
 from so3control.exceptions import InputError
-from so3control.tune import evaluate as ev
-from so3control.tune.spec import Tune
-from so3control.tune.study import PENALTY, TuneDir, sampler_for, told
 
 
 class Evaluator:
@@ -185,7 +185,7 @@ def run(tune: Tune, out, *, workers: int | None = None, scheduler: str | None = 
         progress: bool = True, outputs: bool = True, plots: bool = True, stream=None,
         scheduler_timeout: float = executors.DEFAULT_SCHEDULER_TIMEOUT) -> dict:
     """Run (or resume) the study into ``out``; returns a summary dict (an
-    ``so3control.html.Summary``: in a notebook it shows the figures of the report page).
+    ``so3control.apps.html.Summary``: in a notebook it shows the figures of the report page).
 
     workers: local processes (default all cores; 1 runs here). scheduler: a Dask scheduler address
     (every wait bounded by ``scheduler_timeout`` [s]; a failing cluster is a ``ClusterError``)."""
@@ -232,10 +232,10 @@ def run(tune: Tune, out, *, workers: int | None = None, scheduler: str | None = 
                    "runs_per_s": evaluate.runs / evaluate.seconds if evaluate.seconds > 0 else math.nan,
                    "workers": n_workers}
         if outputs:
-            from so3control.tune import outputs as out_mod
+            from so3control.apps.tune import outputs as out_mod
 
             summary.update(out_mod.write_all(tune, rd, studies, evaluate, spec_arg, plots=plots, stream=stream))
-        from so3control.html import Summary
+        from so3control.apps.html import Summary
 
         return Summary(summary)  # a dict; in a notebook it shows the figures of the directory's report page
     finally:

@@ -31,7 +31,7 @@ import math
 import warnings
 from fractions import Fraction
 
-from so3control.controllers import controller_class
+from so3control.components.controllers import controller_class
 from so3control.exceptions import InputError, InputWarning, check_keys, string, suggest
 
 GAIN_KEYS = ("name", "low", "high", "log", "integer", "max")

@@ -33,7 +33,7 @@ The format is described in full in ``docs/tune-spec.md``. In short::
     [validation]
     samples = 64
 
-Each scenario becomes a ``so3control.sweep.Sweep`` with the tuned controller, the draws and
+Each scenario becomes a ``so3control.apps.sweep.Sweep`` with the tuned controller, the draws and
 ``samples + validation.samples`` trials: sample k of every candidate is trial k of that sweep
 (seed ``SeedSequence(seed, spawn_key=(k,))``), so every candidate runs on the same samples (common
 random numbers) and differs from the others only by its gains; the validation samples are the
@@ -50,17 +50,17 @@ import warnings
 from pathlib import Path
 
 from so3control import _files
-from so3control import scenario as sc
-from so3control.exceptions import InputError, check_keys, string, suggest, table
-from so3control.sweep import spec as sweep_spec
-from so3control.tune.objective import (
+from so3control.apps.sweep import spec as sweep_spec
+from so3control.apps.tune.objective import (
     LOG_METRICS,
     Constraint,
     Objective,
     parse_constraints,
     parse_objectives,
 )
-from so3control.tune.space import Space, parse_space
+from so3control.apps.tune.space import Space, parse_space
+from so3control.exceptions import InputError, check_keys, string, suggest, table
+from so3control.loop import scenario as sc
 
 FORMAT = 1
 SPEC_KEYS = ("name", "description", "seed", "samples", "scenario", "scenarios", "suite", "scenario_overrides",
@@ -188,7 +188,7 @@ def _scenarios(raw: dict, base_dir: Path | None) -> tuple[list[tuple[str, dict]]
         raise InputError("give exactly one of `scenario` (a name, path or table), `scenarios` (a list) or "
                          f"`suite` (a comparison suite), got {given or 'none'}")
     if "suite" in raw:
-        from so3control.compare import load_suite
+        from so3control.apps.compare import load_suite
 
         suite = load_suite(raw["suite"])
         return [(s.label, s.scenario.raw) for s in suite.scenarios], suite
@@ -209,7 +209,7 @@ def _scenarios(raw: dict, base_dir: Path | None) -> tuple[list[tuple[str, dict]]
 
 
 def _case(label: str, table: dict, ctrl: dict, raw: dict, trials: int) -> Case:
-    from so3control.compare import ControllerSpec, with_controller
+    from so3control.apps.compare import ControllerSpec, with_controller
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -22,9 +22,9 @@ import math
 import warnings
 
 from so3control._files import ManifestDir
+from so3control.apps.sweep.sampling import trial_seed
+from so3control.apps.tune.spec import FORMAT, StudySpec, Tune
 from so3control.exceptions import InputError
-from so3control.sweep.sampling import trial_seed
-from so3control.tune.spec import FORMAT, StudySpec, Tune
 
 PENALTY = 1e9  # the value told for a candidate that is infeasible, diverged or invalid
 

@@ -58,7 +58,7 @@ def apply_tuned(suite, tuned_dir):
         t = by_label.get(c.label)
         if t is None and len(tables) == 1 and "label" not in tables[0]:
             one = tables[0]
-            from so3control.controllers import controller_class
+            from so3control.components.controllers import controller_class
 
             default = controller_class(c.type).DEFAULT_PRESET
             if one["type"] == c.type and (one.get("preset") or default) == (c.preset or default):

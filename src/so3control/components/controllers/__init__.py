@@ -10,19 +10,19 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
-from so3control.controller_file import controller_from_file, controller_table
-from so3control.controllers.ablation_estimator_pd import EstimatorPD
-from so3control.controllers.ablation_sliding_only import SlidingOnly
-from so3control.controllers.base import Controller, Gains
-from so3control.controllers.continuous_smc import ContinuousSMC
-from so3control.controllers.eso_geometric import ESOGeometric
-from so3control.controllers.geometric_pd import GeometricPD
-from so3control.controllers.geometric_pid import GeometricPID
-from so3control.controllers.indi import INDI
-from so3control.controllers.open_loop import OpenLoop
-from so3control.controllers.px4_cascade import PX4Cascade
-from so3control.controllers.sliding_mode import SlidingMode
-from so3control.controllers.super_twisting import SuperTwisting
+from so3control.components.controller_file import controller_from_file, controller_table
+from so3control.components.controllers.ablation_estimator_pd import EstimatorPD
+from so3control.components.controllers.ablation_sliding_only import SlidingOnly
+from so3control.components.controllers.base import Controller, Gains
+from so3control.components.controllers.continuous_smc import ContinuousSMC
+from so3control.components.controllers.eso_geometric import ESOGeometric
+from so3control.components.controllers.geometric_pd import GeometricPD
+from so3control.components.controllers.geometric_pid import GeometricPID
+from so3control.components.controllers.indi import INDI
+from so3control.components.controllers.open_loop import OpenLoop
+from so3control.components.controllers.px4_cascade import PX4Cascade
+from so3control.components.controllers.sliding_mode import SlidingMode
+from so3control.components.controllers.super_twisting import SuperTwisting
 from so3control.exceptions import InputError, suggest
 
 
@@ -46,7 +46,8 @@ def controller_class(name) -> type[Controller]:
     if isinstance(name, type):
         if issubclass(name, Controller):
             return name
-        raise InputError(f"controller class {name.__name__} does not subclass so3control.controllers.Controller")
+        raise InputError(f"controller class {name.__name__} does not subclass "
+                         "so3control.components.controllers.Controller")
     if not isinstance(name, str):
         raise InputError(f"`controller.type` must be a name or 'module:Class', got {name!r}")
     if name in CONTROLLERS:
@@ -54,7 +55,7 @@ def controller_class(name) -> type[Controller]:
     if ":" not in name:
         raise InputError(f"unknown controller {name!r}" + suggest(name, CONTROLLERS)
                          + "; or give your own as 'package.module:Class' or 'path/to/file.py:Class'")
-    from so3control._user import load_class
+    from so3control.components._user import load_class
 
     return load_class(name, Controller, "controller")
 

@@ -35,12 +35,12 @@ from __future__ import annotations
 
 import dataclasses
 
-from so3control import _la
 from so3control._jit import jit
-from so3control.controllers import geometric_pd
-from so3control.controllers.base import Controller, Gains
-from so3control.controllers.continuous_smc import _PAPER, check_levant_gains, estimator_t, x1_t
-from so3control.differentiator import levant_constants
+from so3control.components.controllers import geometric_pd
+from so3control.components.controllers.base import Controller, Gains
+from so3control.components.controllers.continuous_smc import _PAPER, check_levant_gains, estimator_t, x1_t
+from so3control.components.differentiator import levant_constants
+from so3control.geometry import _la
 
 
 @jit

@@ -31,10 +31,10 @@ from __future__ import annotations
 
 import dataclasses
 
-from so3control import _la
 from so3control._jit import jit
-from so3control.controllers.base import Controller, Gains
-from so3control.controllers.continuous_smc import _PAPER, check_sliding_gains, f_s_t, sliding_rate_t, x1_t
+from so3control.components.controllers.base import Controller, Gains
+from so3control.components.controllers.continuous_smc import _PAPER, check_sliding_gains, f_s_t, sliding_rate_t, x1_t
+from so3control.geometry import _la
 
 
 @jit

@@ -1,7 +1,7 @@
 """What every controller shares: frozen validated gains, parameters by name, explicit state.
 
 A controller is a class with a compiled law, a gains dataclass and presets; the simulator binds
-its law into the compiled loop (``so3control._kernel``), so a user's own controller, in its own
+its law into the compiled loop (``so3control.loop._kernel``), so a user's own controller, in its own
 file, runs there exactly as fast as a built-in one. The law is one compiled function,
 
     tau = law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux)
@@ -54,10 +54,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from so3control import _la
-from so3control import monitor as _monitor
 from so3control._jit import jit
+from so3control.components import monitor as _monitor
 from so3control.exceptions import InputError, finite_array, spd_matrix, suggest
+from so3control.geometry import _la
 
 
 @dataclasses.dataclass(frozen=True)

@@ -32,12 +32,13 @@ import dataclasses
 
 import numpy as np
 
-from so3control import _la, monitor
 from so3control._jit import jit
-from so3control.attitude_error import e_Omega_t, e_R_t
-from so3control.controllers.base import Controller, Gains
-from so3control.differentiator import levant, levant_constants
+from so3control.components import monitor
+from so3control.components.controllers.base import Controller, Gains
+from so3control.components.differentiator import levant, levant_constants
 from so3control.exceptions import InputError, warn
+from so3control.geometry import _la
+from so3control.geometry.attitude_error import e_Omega_t, e_R_t
 
 
 @jit

@@ -57,11 +57,11 @@ from __future__ import annotations
 
 import dataclasses
 
-from so3control import _la
 from so3control._jit import jit
-from so3control.controllers import geometric_pd
-from so3control.controllers.base import Controller, Gains
+from so3control.components.controllers import geometric_pd
+from so3control.components.controllers.base import Controller, Gains
 from so3control.exceptions import InputError
+from so3control.geometry import _la
 
 
 @jit

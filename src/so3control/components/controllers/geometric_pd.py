@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import dataclasses
 
-from so3control import _la
 from so3control._jit import jit
-from so3control.attitude_error import e_Omega_t, e_R_t, feedforward_t
-from so3control.controllers.base import Controller, Gains
+from so3control.components.controllers.base import Controller, Gains
+from so3control.geometry import _la
+from so3control.geometry.attitude_error import e_Omega_t, e_R_t, feedforward_t
 
 
 @jit

@@ -70,12 +70,12 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from so3control import _la
 from so3control._jit import jit
-from so3control.controllers.base import Controller, Gains
-from so3control.controllers.px4_cascade import qcanonical, qconj, qmul
+from so3control.components.controllers.base import Controller, Gains
+from so3control.components.controllers.px4_cascade import qcanonical, qconj, qmul
 from so3control.exceptions import InputError
-from so3control.so3 import quat_from_R_t
+from so3control.geometry import _la
+from so3control.geometry.so3 import quat_from_R_t
 
 SQRT2 = math.sqrt(2.0)
 

@@ -84,12 +84,12 @@ import math
 
 import numpy as np
 
-from so3control import _la
 from so3control._jit import jit
-from so3control.actuators import QuadXMixer
-from so3control.controllers import indi
-from so3control.controllers.base import J_REF, Controller, Gains
+from so3control.components.actuators import QuadXMixer
+from so3control.components.controllers import indi
+from so3control.components.controllers.base import J_REF, Controller, Gains
 from so3control.exceptions import InputError, spd_matrix
+from so3control.geometry import _la
 
 
 @jit

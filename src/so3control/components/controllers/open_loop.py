@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 
 from so3control._jit import jit
-from so3control.controllers.base import Controller, Gains
+from so3control.components.controllers.base import Controller, Gains
 
 
 @jit

@@ -50,12 +50,12 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from so3control import _la
 from so3control._jit import jit
-from so3control.controllers.base import Controller, Gains
-from so3control.controllers.geometric_pid import clamp3, windup_rate3
+from so3control.components.controllers.base import Controller, Gains
+from so3control.components.controllers.geometric_pid import clamp3, windup_rate3
 from so3control.exceptions import InputError
-from so3control.so3 import quat_from_R_t
+from so3control.geometry import _la
+from so3control.geometry.so3 import quat_from_R_t
 
 TILT_FALLBACK_W = 4.4e-3  # w of q_tilt below this (tilt error within 0.5° of 180°): use the full q_d
 I_FACTOR_RATE = math.radians(400.0)  # [rad/s] PX4's rate error at which the integral gain reaches 0

@@ -28,11 +28,11 @@ from __future__ import annotations
 
 import dataclasses
 
-from so3control import _la
 from so3control._jit import jit
-from so3control.attitude_error import de_R_t, e_Omega_t, e_R_t, feedforward_t
-from so3control.controllers.base import Controller, Gains
+from so3control.components.controllers.base import Controller, Gains
 from so3control.exceptions import InputError
+from so3control.geometry import _la
+from so3control.geometry.attitude_error import de_R_t, e_Omega_t, e_R_t, feedforward_t
 
 
 @jit

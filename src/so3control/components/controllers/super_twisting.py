@@ -22,10 +22,10 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from so3control import _la
 from so3control._jit import jit
-from so3control.controllers.base import Controller, Gains
-from so3control.controllers.sliding_mode import equivalent_torque_t, sliding_variable_t
+from so3control.components.controllers.base import Controller, Gains
+from so3control.components.controllers.sliding_mode import equivalent_torque_t, sliding_variable_t
+from so3control.geometry import _la
 
 
 @jit
