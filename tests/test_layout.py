@@ -87,6 +87,15 @@ def test_every_form_of_import_of_an_old_path():
         so3control.nope  # noqa: B018
 
 
+def test_an_old_name_that_cannot_be_imported(monkeypatch):
+    """As a module whose optional dependency is missing: an AttributeError as an attribute (getattr
+    with a default gives the default), the ImportError as an import."""
+    monkeypatch.setitem(so3control._MOVED, "gone", "apps")
+    assert getattr(so3control, "gone", None) is None
+    with pytest.raises(ImportError, match="gone"):
+        from so3control import gone  # noqa: F401
+
+
 FRESH = """
 import importlib, json, sys, warnings
 warnings.simplefilter("error")  # the old names raise no warning

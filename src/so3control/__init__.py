@@ -111,7 +111,12 @@ if not any(getattr(f, "__module__", None) == __name__ for f in sys.meta_path):  
 
 def __getattr__(name: str):
     """``so3control.scenario`` without importing it first, as when the flat package's __init__ had
-    imported it: the module at its new path."""
+    imported it: the module at its new path. One that cannot be imported (``rotorpy`` without
+    RotorPy) is an AttributeError here, so ``getattr(so3control, name, None)`` stays None; an
+    import of it raises the ImportError itself."""
     if name in _MOVED:
-        return importlib.import_module(f"so3control.{name}")
+        try:
+            return importlib.import_module(f"so3control.{name}")
+        except ImportError as e:
+            raise AttributeError(f"module 'so3control' has no attribute {name!r} ({e})") from e
     raise AttributeError(f"module 'so3control' has no attribute {name!r}")
