@@ -80,10 +80,10 @@ def _source(components: dict[str, tuple[str, str]], n_disturbances: int, integra
             lines.append(f"from {module} import {name} as {alias}")
         else:  # a user's file named e.g. my-pd.py or class.py: importable, but not by an import statement
             lines.append(f"{alias} = __import__('importlib').import_module({module!r}).{name}")
-    lines += ["", "", "@jit", "def disturbance(t, R, Omega, dp):", "    d = (0.0, 0.0, 0.0)"]
+    lines += ["", "", "@jit_inline", "def disturbance(t, R, Omega, dp):", "    d = (0.0, 0.0, 0.0)"]
     for i in range(n_disturbances):
         lines.append(f"    d = _la.add(d, disturbance_law_{i}(t, R, Omega, dp[{i}]))")
-    lines += ["    return d", "", "", "@jit", "def user_metrics(t, h, R, Omega, R_d, tau, tau_a, d, mm, mp):"]
+    lines += ["    return d", "", "", "@jit_inline", "def user_metrics(t, h, R, Omega, R_d, tau, tau_a, d, mm, mp):"]
     lines += [f"    metric_law_{i}(t, h, R, Omega, R_d, tau, tau_a, d, mm[{i}], mp[{i}])" for i in range(n_metrics)]
     lines += ["    return 0"] + _integrator_lines(integrator) + ["", "", _END]
     return head + "\n".join(lines) + "\n" + tail

@@ -48,7 +48,7 @@ MAX_STAGES = 7  # of an integrator's tableau (``integrators.MAX_STAGES``)
 WORK_ROWS = 6 + MAX_STAGES  # of run_chunk's ``work``: x, xtmp, the four RK4 slopes, a tableau's stage slopes
 
 
-@jit
+@jit_inline
 def control(t, R, Omega, ref, x, cfg, cp, ap, dc, aux):
     """The controller's torque [N·m]: its law on the normalised body J/α (``controllers.base``),
     told the torque its torque state receives from the actuators; dc gets its state derivative."""
