@@ -126,3 +126,51 @@ def test_a_user_file_whose_name_is_not_an_identifier_gives_a_valid_kernel(tmp_pa
                                              "disturbance": []})
         r = s.run(dt=1e-3, duration=0.1, log_interval=0.1)
         assert r.success and np.isfinite(r.tau).all()
+
+
+PRIME = """
+import json, sys, warnings
+warnings.simplefilter("ignore")
+from numba.core import event
+from so3control.loop import scenario as sc
+compiled = []
+
+class Listener(event.Listener):
+    def on_start(self, e):
+        d = e.data.get("dispatcher")
+        if d is not None:
+            compiled.append(d.py_func.__module__ + "." + d.py_func.__qualname__)
+
+    def on_end(self, e):
+        pass
+
+s = sc.load("paper").with_overrides({"controller.type": "geometric_pd", "controller.preset": None})
+shares = int(sys.argv[1])
+for i in range(shares):
+    assert s.run(prime=(i, shares)) is None
+event.register("numba:compile", Listener())
+s.run(dt=1e-3, duration=0.1)
+print(json.dumps(sorted(set(compiled))))
+"""
+SHARED_MODULES = ("so3control.loop._loop_parts", "so3control.components.actuators", "so3control.components.references",
+                  "so3control.components.disturbances", "so3control.components.plant", "so3control.components.monitor")
+
+
+def test_priming_compiles_what_every_loop_shares(tmp_path):
+    """simulate(prime=(i, n)) compiles the shared functions for the loop's own types: a kernel
+    compiled after both shares compiles none of them again (without priming it compiles them)."""
+
+    def compiled_by_the_run(shares: int) -> list[str]:
+        env = dict(os.environ, SO3CONTROL_CACHE_DIR=str(tmp_path / f"cache{shares}"), NUMBA_DISABLE_JIT="0")
+        p = subprocess.run([sys.executable, "-c", PRIME, str(shares)], capture_output=True, text=True, env=env,
+                           timeout=900)
+        assert p.returncode == 0, p.stderr
+        return json.loads(p.stdout.strip().splitlines()[-1])
+
+    def shared(names):
+        return [n for n in names if n.startswith(SHARED_MODULES)]
+
+    unprimed = compiled_by_the_run(0)
+    assert {"so3control.loop._loop_parts.log_row", "so3control.components.actuators.builtin_applied",
+            "so3control.components.references.attitude_law"} <= set(shared(unprimed))
+    assert shared(compiled_by_the_run(2)) == []

@@ -18,12 +18,14 @@ This module stays at the top of the package, below every layer: ``geometry`` com
 then ``components``, the loop's kernels and a user's laws. Its cache locator covers every module
 under the package's folder, whatever the layer.
 
-Inlining: the closed loop is written as many small functions on tuples (one per equation). LLVM's
-default inlining threshold leaves the larger ones (e.g. G and H of (12)) as calls, which costs a
-third of the time of a controller evaluation and hides common subexpressions between equations
-(R_c, Ξ, e_Omega are shared by x1, f_s, G and H). ``INLINE_THRESHOLD`` raises it for this process
-(an LLVM option: it applies to every numba function compiled here, and changes only speed and
-compile time, never results).
+Inlining: the closed loop is written as many small functions on tuples (one per equation). numba
+inlines the loop's ``stage`` itself (``jit_inline``); LLVM inlines the rest, and its default
+threshold leaves the larger shared parts (the actuator and reference families, the controllers'
+G and H) as calls: the standard comparison's runs took 12.7 s warm at the default, 11.7 s at
+2500, 11.0 s at 5000 (numba 0.68, 2 cores, each on an empty cache). ``INLINE_THRESHOLD`` = 2500:
+its kernels compile as fast as the default's (the comparison 33 s cold at 2500 and 5000, 32 s at
+the default; one kernel 12 % longer at 5000 than at 2500). An LLVM option: it applies to every
+numba function compiled in this process, and changes only speed and compile time, never results.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from numba.core import types as nbtypes
 from numba.core.registry import CPUDispatcher
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
-INLINE_THRESHOLD = 5000
+INLINE_THRESHOLD = 2500
 
 
 def _raise_inline_threshold() -> None:
@@ -113,10 +115,14 @@ def _module_source(name: str) -> bytes:
     return name.encode()  # no file (e.g. an interactive session): the name only
 
 
+_OWN_SOURCE = Path(__file__).read_bytes()  # how everything is compiled: part of every compiled function's identity
+
+
 def source_digest(*module_names: str) -> str:
-    """Hex digest of the sources of every module the given modules' compiled code can reach."""
+    """Hex digest of the sources of every module the given modules' compiled code can reach, and of
+    this file (its decorators' options and call typing change the machine code of all of them)."""
     names = sorted(set().union(*(module_closure(n) for n in module_names)))
-    digest = hashlib.sha256(numba.__version__.encode())
+    digest = hashlib.sha256(numba.__version__.encode() + _OWN_SOURCE)
     for n in names:
         digest.update(n.encode() + b"\0")
         digest.update(_module_source(n))
@@ -199,6 +205,14 @@ class _HealingCache(caching.FunctionCache):
             except OSError:
                 pass
             return None
+
+
+def on_disk(dispatcher) -> bool:
+    """Whether numba's disk cache holds a compiled version of ``dispatcher`` (its index file)."""
+    try:
+        return os.path.exists(dispatcher._cache._cache_file._index_path)
+    except AttributeError:  # uncompiled (NUMBA_DISABLE_JIT) or another numba's cache layout
+        return True
 
 
 def _compile(func, **options):

@@ -95,10 +95,92 @@ def run_budget(settings, sensors, disturbance, actuator=None) -> int:
                         0 if sensors.ideal else settings.control_samples, log_columns=columns)
 
 
+def _loop_config(k, settings, controller, actuator, sensors, onset: float, threshold_deg: float):
+    """The loop's settings (``_loop_parts.LoopConfig``); its field types are part of the kernel's
+    signature, so the run and ``_prime`` build it here alike."""
+    sampled = settings.sampled
+    return k.LoopConfig(sampled=int(sampled), sample_every=settings.sample_every if sampled else 1,
+                        T_ctrl=settings.control_period if sampled else settings.dt, nc=controller.state_size,
+                        na=actuator.state_size, torque_state=controller.torque_state_index, alpha=controller.alpha,
+                        delay=sensors.delay_periods, log_every=settings.log_every, onset=onset,
+                        theta_threshold=math.radians(threshold_deg), omega_limit=OMEGA_LIMIT)
+
+
+def shared_compiled() -> bool:
+    """Whether the compiled functions every loop shares (``SHARED``) are in the compile cache: when
+    not, a pool's workers split them with ``simulate(prime=...)`` before their first runs."""
+    from so3control._jit import on_disk
+    from so3control.loop import _loop_parts as parts
+
+    return on_disk(parts.log_row)
+
+
+# The compiled functions every loop shares, called as the loop calls them, with the CPU seconds
+# each takes to compile on an empty cache (2 cores, numba 0.68): ``_prime`` deals them out in shares
+# of equal cost. (A call whose types differ from the loop's compiles a version the loop does not use:
+# only time lost; tests/test_cache.py checks that a kernel compiled after priming compiles none of
+# them again.)
+SHARED = (
+    ("actuator", 1.4), ("geometry", 1.4), ("reference", 1.2), ("log_row", 0.7), ("disturbance", 0.4),
+    ("measure", 0.3), ("accumulate", 0.3),
+)
+
+
+def _prime(share, k, controller, actuator, sensors, settings, ref_law, rp, laws, dp, ap, J) -> None:
+    """Compile share i of n of ``SHARED`` for this run's types (``simulate(prime=(i, n))``)."""
+    from so3control.components.controllers.base import AUX_SIZE
+    from so3control.components.plant import dOmega_t
+    from so3control.geometry.attitude_error import error_angle_t
+    from so3control.geometry.so3 import exp_t
+    from so3control.loop import _loop_parts as parts
+
+    i, n = share
+    loads = [0.0] * n
+    mine = set()
+    for name, cost in sorted(SHARED, key=lambda item: -item[1]):  # the costliest first, to the lightest share
+        j = loads.index(min(loads))
+        loads[j] += cost
+        if j == i:
+            mine.add(name)
+    nc, na = controller.state_size, actuator.state_size
+    cfg = _loop_config(k, settings, controller, actuator, sensors, math.inf, 0.1)
+    eye = tuple(float(v) for v in np.eye(3).reshape(9))
+    zero = (0.0, 0.0, 0.0)
+    work = np.zeros((k.WORK_ROWS, nc + na))
+    x, dx = work[0], work[2]
+    aux = np.full(AUX_SIZE, np.nan)
+    ref = ref_law(0.0, rp) if ref_law is not None and "reference" in mine else (eye, zero, zero, zero)
+    J_t, Jinv_t = _la.mat(J), _la.mat(np.linalg.inv(J))
+    if "actuator" in mine:
+        type(actuator).applied_law(zero, x, nc, ap)
+        type(actuator).rates_law(zero, x, dx, nc, ap)
+    if "disturbance" in mine:
+        for law, p in zip(laws, dp):
+            law(0.0, eye, zero, p)
+    if "log_row" in mine:
+        parts.log_row(np.zeros((1, len(COLUMNS) + na)), 0, 0.0, eye, zero, ref, x, cfg, zero, zero, zero, aux)
+    if "measure" in mine:
+        parts.measure(eye, zero, 0, np.zeros((0, 6)), cfg.delay, np.zeros((cfg.delay + 1, 12)))
+    if "accumulate" in mine:
+        parts.accumulate(np.zeros(len(LOOP_METRICS)), np.zeros(7), zero, aux, 0.1, 0.0, 0.0, cfg, zero)
+    if "geometry" in mine:
+        error_angle_t(eye, ref[0])
+        rotation_angle_t(eye)
+        dOmega_t(zero, zero, zero, J_t, Jinv_t)
+        exp_t(zero)
+        parts.dexpinv_t(zero, zero)
+        y = np.zeros(12 + nc + na)
+        _la.store(y, 0, _la.mat_at(y, 0))
+        _la.store(y, 9, _la.axpy(0.1, _la.vec_at(y, 9), zero))
+        if type(controller).monitor_law is monitor.no_monitor:
+            monitor.no_monitor(0.0, 0.1, eye, zero, ref, x, zero, aux, controller.monitor_state(),
+                               controller.monitor_settings(None, math.inf, settings.dt))
+
+
 def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None, dt=1e-4,
              duration=20.0, method="rk4", control="continuous", control_rate=None,
              log_interval=None, actuator=None, sensors=None, seed=0, settle_threshold_deg=None,
-             chunk_steps=5000, proof=None, settings=None, metrics=(), log_sink=None):
+             chunk_steps=5000, proof=None, settings=None, metrics=(), log_sink=None, prime=None):
     """Simulate the closed loop and return a ``SimulationResult``.
 
     controller: a ``Controller`` (its own J is its model; ``J`` here is the plant's) [kg·m²].
@@ -125,6 +207,9 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     log_sink: ``log_sink(columns, rows)`` is called with the log's new rows after every chunk of
     ``LOG_CHUNK_STEPS`` steps, while the run goes on (e.g. ``results.LogWriter``: the log written
     beside the loop, which releases the GIL); the result holds the whole log either way.
+    prime: (i, n): run nothing, return None; compile (or load) the i-th of n shares of the compiled
+    functions that every loop shares (``SHARED``), for this run's types, so that n processes on an
+    empty compile cache split them instead of each compiling all (``compare.run_suite``).
 
     A controller that integrates its own torque (the paper's) is told the torque the actuator
     actually applies, so its differentiator sees only the disturbance, not the actuator's
@@ -200,6 +285,9 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     k = kernel(type(controller).law, ref_law, laws, type(actuator).applied_law, type(actuator).rates_law,
                (controller.params, rp, dp, ap, mp), type(controller).monitor_law, integrator,
                tuple(type(x).law for x in metrics))
+    if prime is not None:
+        _prime(prime, k, controller, actuator, sensors, settings, None if tabulated else ref_law, rp, laws, dp, ap, J)
+        return None
 
     ref0 = reference.evaluate(0.0)
     if not tabulated:  # a compiled reference's R_d, checked where it starts (the table is checked as drawn)
@@ -223,10 +311,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     threshold = positive("settle_threshold_deg", settle_threshold_deg)
     onsets = [float(term.onset) for term in terms]
     onset = min(onsets) if onsets else math.inf
-    cfg = k.LoopConfig(sampled=int(sampled), sample_every=sample_every,
-                       T_ctrl=T_ctrl, nc=nc, na=na, torque_state=controller.torque_state_index, alpha=controller.alpha,
-                       delay=sensors.delay_periods, log_every=log_every, onset=onset,
-                       theta_threshold=math.radians(threshold), omega_limit=OMEGA_LIMIT)
+    cfg = _loop_config(k, settings, controller, actuator, sensors, onset, threshold)
     J_t, Jinv_t = _la.mat(J), _la.mat(np.linalg.inv(J))
     if proof is not None and not isinstance(proof, monitor.Tolerances):
         raise InputError(f"`proof` must be a so3control.components.monitor.Tolerances, got {type(proof).__name__}")
