@@ -19,13 +19,14 @@ then ``components``, the loop's kernels and a user's laws. Its cache locator cov
 under the package's folder, whatever the layer.
 
 Inlining: the closed loop is written as many small functions on tuples (one per equation). numba
-inlines the loop's ``stage`` itself (``jit_inline``); LLVM inlines the rest, and its default
-threshold leaves the larger shared parts (the actuator and reference families, the controllers'
-G and H) as calls: the standard comparison's runs took 12.7 s warm at the default, 11.7 s at
-2500, 11.0 s at 5000 (numba 0.68, 2 cores, each on an empty cache). ``INLINE_THRESHOLD`` = 2500:
-its kernels compile as fast as the default's (the comparison 33 s cold at 2500 and 5000, 32 s at
-the default; one kernel 12 % longer at 5000 than at 2500). An LLVM option: it applies to every
-numba function compiled in this process, and changes only speed and compile time, never results.
+inlines the loop's ``stage`` and the largest equations of the paper's law (``jit_inline``); LLVM
+inlines the rest, and its default threshold leaves the larger shared parts (the actuator and
+reference families, a law's G and H) as calls: the standard comparison's runs took 12.7 s warm at
+the default, 11.7 s at 2500, 11.0 s at 5000 (numba 0.68, 2 cores, each on an empty cache), and a
+kernel 12-14 % longer to compile at 5000 than at 2500. ``INLINE_THRESHOLD`` = 2500, with the
+paper's law's G, H and halves inlined by numba: its loop then runs as at 5000. An LLVM option: it
+applies to every numba function compiled in this process, and changes only speed and compile
+time, never results.
 """
 
 from __future__ import annotations

@@ -298,10 +298,9 @@ def run_suite(suite: Suite, out_dir, progress=True, tuned=None, workers: int | N
     if n <= 1:
         executors.run_serial(_run_pieces, (suite, order), pieces, done)
     else:
-        if not simulator.shared_compiled():  # an empty cache: the workers split what every loop shares
-            executors.run_pool(_prime_piece, (suite, order), [(i, n) for i in range(n)], n, lambda _: None,
-                               sys.stderr)
-        executors.run_pool(_run_pieces, (suite, order), pieces, n, done, sys.stderr)
+        # an empty cache: the workers first split what every loop shares
+        prime = None if simulator.shared_compiled() else (_prime_piece, (suite, order), [(i, n) for i in range(n)])
+        executors.run_pool(_run_pieces, (suite, order), pieces, n, done, sys.stderr, before=prime)
     if bar:
         bar.close()
     rows, by_scenario = [], {}

@@ -46,8 +46,12 @@ def _worker_init() -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def run_pool(fn, args: tuple, pieces, workers: int, on_done, stream) -> None:
+def run_pool(fn, args: tuple, pieces, workers: int, on_done, stream, before=None) -> None:
     """The pieces in ``workers`` processes forked from this one (spawned where fork is unsafe).
+
+    before: (fn, args, pieces) run first by the same workers, every one finished before the pieces
+    start, their results dropped: work the pieces share (``compare``: compiling what every loop
+    shares), kept in the workers' memory.
 
     Ctrl-C: the pieces not started are dropped, the running ones are finished and handed to
     ``on_done`` (a second Ctrl-C drops them too), then KeyboardInterrupt is raised again."""
@@ -62,6 +66,10 @@ def run_pool(fn, args: tuple, pieces, workers: int, on_done, stream) -> None:
                              initializer=_worker_init)
     pending = set()
     try:
+        if before is not None:
+            first_fn, first_args, first_pieces = before
+            for f in [ex.submit(first_fn, *first_args, a, b) for a, b in first_pieces]:
+                f.result()
         pending = {ex.submit(fn, *args, a, b) for a, b in pieces}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)

@@ -32,7 +32,7 @@ import dataclasses
 
 import numpy as np
 
-from so3control._jit import jit
+from so3control._jit import jit, jit_inline
 from so3control.components import monitor
 from so3control.components.controllers.base import Controller, Gains
 from so3control.components.differentiator import levant, levant_constants
@@ -53,7 +53,8 @@ def f_s_t(R, Omega, R_d, Omega_d, dOmega_d, J, k1):
     return _la.add(_la.sub(term1, term2), term3)
 
 
-@jit
+@jit_inline  # numba inlines G_H_t, estimator_t and sliding_rate_t: at LLVM's threshold (_jit) they stay
+# calls, and the paper's loop is 8-10 % slower (bench_core: 1.00x C against 1.08-1.10x)
 def G_H_t(R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, J, k1):
     """G (3-vector) and H (3x3) with d f_s/dt = G + H dOmega/dt (12)-(13), corrected:
 
@@ -95,7 +96,7 @@ def init_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, p, c):
     _la.store(c, 3, x1_t(R, Omega, R_d, Omega_d, p.J, p.k1))
 
 
-@jit
+@jit_inline
 def estimator_t(R, Omega, R_d, Omega_d, dOmega_d, tau_a, xbar1, dbar, e, p):
     """The estimator half of the law: x1 (9), x2 = tau_a + f_s (11) and the differentiator (15) on them.
     Returns (x1, x2, dx̄1/dt, v1 = dd̄/dt, de/dt); p needs J, k1, kaL, kbL, kcL. The ablation
@@ -106,7 +107,7 @@ def estimator_t(R, Omega, R_d, Omega_d, dOmega_d, tau_a, xbar1, dbar, e, p):
     return x1, x2, dxbar1, v1, de
 
 
-@jit
+@jit_inline
 def sliding_rate_t(R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau, tau_a, x1, x2, dbar, v1, p):
     """The terminal-sliding-mode half of the law: dtau/dt (16)-(19) for the estimate d̄ and its rate
     v1, and s (16). Returns (dtau/dt, s); p needs J, Jinv, k1, k_o, ab, xi, k_aw. The ablation
