@@ -134,6 +134,10 @@ def _prime(share, k, controller, actuator, sensors, settings, ref_law, rp, laws,
     from so3control.geometry.so3 import exp_t
     from so3control.loop import _loop_parts as parts
 
+    ok = isinstance(share, tuple) and len(share) == 2 and all(isinstance(v, int) and not isinstance(v, bool)
+                                                              for v in share)
+    if not ok or not 0 <= share[0] < share[1]:
+        raise InputError(f"`prime` must be (i, n) with whole numbers 0 ≤ i < n, got {share!r}")
     i, n = share
     loads = [0.0] * n
     mine = set()
