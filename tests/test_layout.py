@@ -23,7 +23,7 @@ import so3control
 from so3control.loop import scenario as sc
 
 PACKAGE = Path(so3control.__file__).parent
-ROOT = PACKAGE.parents[1]
+ROOT = Path(__file__).resolve().parents[1]  # the checkout (the package may be installed elsewhere)
 OLD = sorted(so3control._MOVED)
 LAYER_RANK = {"geometry": 1, "components": 2, "loop": 3, "apps": 4, "cli": 5}  # the shared top modules: 0
 OPTIONAL = {"rotorpy", "optuna", "dask", "distributed", "pandas", "selenium"}  # extras a module may need
