@@ -251,11 +251,12 @@ def _plain_int_calls(dispatcher):
 
 
 def jit_inline(func):
-    """``jit`` that numba inlines into every compiled caller before typing it (``inline="always"``):
-    the loop's ``stage``. Inlined by LLVM instead (it is too large for LLVM's threshold), it stayed a
-    call whose entry and exit count references on the three arrays it takes; inlined here, with the
-    loop's arrays borrowed (``_loop_parts.borrowed``), the loop is ≈ 13 % faster (bench_core, numba
-    0.68)."""
+    """``jit`` that numba inlines into every compiled caller before typing it (``inline="always"``).
+    For the loop's ``stage`` (inlined by LLVM instead it stayed a call, too large for the threshold,
+    whose entry and exit counted references on its arrays: with the loop's arrays borrowed,
+    ``_loop_parts.borrowed``, the loop is ≈ 13 % faster, bench_core, numba 0.68); for the kernel's
+    own ``control``, summed disturbance and user metrics (not compiled and cached on their own: each
+    kernel compiles 6-10 % faster); and for the paper's law's largest equations (see above)."""
     return _compile(func, inline="always")
 
 

@@ -77,7 +77,7 @@ def dexpinv_t(theta, Omega):
 @jit
 def measure(R, Omega, k_s, noise, delay, meas):
     """What the controller reads at control sample k_s: noisy, and delay samples old."""
-    if noise.shape[0] > 0:  # (no array views in the loop: each costs a reference count)
+    if noise.shape[0] > 0:
         R = _la.matmul(R, exp_t((noise[k_s, 0], noise[k_s, 1], noise[k_s, 2])))
         Omega = _la.add(Omega, (noise[k_s, 3], noise[k_s, 4], noise[k_s, 5]))
     if delay == 0:
