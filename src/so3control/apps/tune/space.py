@@ -263,7 +263,8 @@ def parse_space(controller: dict, raw_gains, where: str = "", max_pair: int = 19
             continue
         for v in (g.low, g.high):
             _check_admissible(cls, p, fixed, f"{where}gain[{i}]", {**mids, g.names[0]: v}, shown={g.names[0]: v})
-    return Space(cls.name, preset, fixed, tuple(out))
+    # the type as the file gave it: a registry name, or a user's 'file.py:Class' (its class has no registry name)
+    return Space(ctype if isinstance(ctype, str) and ":" in ctype else cls.name, preset, fixed, tuple(out))
 
 
 def _middle(g: FreeGain) -> float:
