@@ -20,3 +20,14 @@ def quiet():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", InputWarning)
         yield
+
+
+@pytest.fixture
+def allow_code():
+    """``so3control.allow_code`` for one test (its ``--allow-code``): the roots are forgotten after it."""
+    from so3control import _trust
+
+    before = _trust.allowed_roots()
+    yield _trust.allow_code
+    _trust.reset_allowed()
+    _trust.allow_code(*before)

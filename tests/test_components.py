@@ -264,9 +264,11 @@ def test_unknown_gain_keywords_list_the_valid_gains():
         make_controller("geometric_pd", J, {"a": 1})
 
 
-def test_a_users_controller_runs_in_a_sweep_and_a_comparison(tmp_path, quiet):
+def test_a_users_controller_runs_in_a_sweep_and_a_comparison(tmp_path, quiet, allow_code):
     from so3control.apps import sweep as sw
     from so3control.apps.compare import load_suite, run_suite
+
+    allow_code(EXAMPLES)  # the suite file below names a .py file outside its own folder
 
     path = f"{EXAMPLES / 'my_pd.py'}:MyPD"
     spec = sw.loads(f"""

@@ -145,7 +145,7 @@ def test_a_users_actuator_and_reference_from_a_file(parts, quiet):
     ({"type": "{p}:Wobble", "amplitude": 0.1, "frequncy_hz": 0.5}, "did you mean 'frequency_hz'"),
     ({"type": "{p}:Wobble", "amplitude": 0.1}, "needs `frequency_hz`"),
     ({"type": "{p}:NotOne"}, "not a subclass of so3control.components.disturbances.Disturbance"),
-    ({"type": "os:system", "command": "true"}, "not a subclass"),
+    ({"type": "os:system", "command": "true"}, "not imported"),  # refused before import: no plugin names it
     ({"type": "{p}:Spin", "rate": 1.0}, "not a subclass of so3control.components.disturbances.Disturbance"),
     ({"type": "{p}:BiasedGyro", "bias_x": 0.1}, "not a subclass of so3control.components.disturbances.Disturbance"),
 ])

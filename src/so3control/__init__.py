@@ -17,6 +17,7 @@ import importlib.util
 import sys
 
 from so3control._jit import jit
+from so3control._trust import allow_code
 from so3control.components.actuators import Actuator, QuadXMixer, TorqueSaturation
 from so3control.components.controllers import (
                                     CONTROLLERS,
@@ -45,7 +46,7 @@ __all__ = [
     "CONTROLLERS", "Actuator", "Constant", "ConstantAttitude", "ContinuousSMC", "Controller", "Disturbance",
     "EulerZYXProfile", "Gains", "GeometricPD", "GeometricPID", "Gust", "Impulse", "InputError", "InputWarning",
     "OpenLoop", "PX4Cascade", "QuadXMixer", "Ramp", "Reference", "RigidBody", "Sensors", "SimulationResult",
-    "SineTerm", "Sinusoid", "SlidingMode", "SuperTwisting", "TorqueSaturation", "jit", "make_controller",
+    "SineTerm", "Sinusoid", "SlidingMode", "SuperTwisting", "TorqueSaturation", "allow_code", "jit", "make_controller",
     "simulate",
 ]  # fmt: skip
 

@@ -84,9 +84,14 @@ def read_file(p: Path, what: str, hint: str = "; give the path of a .toml file")
                          "give a TOML text file") from None
 
 
-def parse_toml(text: str, source: str) -> dict:
+def parse_toml(text: str, source: str, folder: Path | None = None) -> dict:
     """The TOML ``text`` as a dict, or an InputError naming ``source`` and where the syntax breaks
-    (or that it is too large, or nests too deeply for the parser)."""
+    (or that it is too large, or nests too deeply for the parser).
+
+    ``folder``: the folder of the file the text was read from (``read``'s third value). Every
+    ``file.py:Class`` the file names is then resolved against it and must lie in its tree, or under a
+    root of ``--allow-code`` (``_trust.locate_code``): the paths of the dict returned are absolute.
+    ``None`` is text that no file gave (a built-in spec, a string from the caller's own Python)."""
     if not isinstance(text, str):
         raise InputError(f"{source}: TOML text must be a string, got {type(text).__name__}")
     if len(text) > MAX_BYTES:
@@ -103,6 +108,10 @@ def parse_toml(text: str, source: str) -> dict:
     if depth > MAX_DEPTH:
         raise InputError(f"{source} nests tables or arrays {depth} deep, more than the {MAX_DEPTH} levels a spec "
                          "may have; a spec needs a few levels")
+    if folder is not None:
+        from so3control._trust import locate_code
+
+        raw = locate_code(raw, folder, source)
     return raw
 
 

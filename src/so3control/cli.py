@@ -237,9 +237,11 @@ def _html_report(out) -> Path:
 
 
 def cmd_report(args) -> int:
+    from so3control import _trust
     from so3control.apps import html
 
-    path = html.build(args.dir)
+    with _trust.no_code("`so3control report`"):  # a folder from someone else is drawn, none of its code run
+        path = html.build(args.dir)
     print(f"wrote {path} ({html.kind_of(args.dir)}, {path.stat().st_size / 1e6:.1f} MB; opens offline)")
     return 0
 
@@ -386,6 +388,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--precision", choices=("float", "double"),
                    help="real type of the C code (default: double for c, float for crazyflie)")
     s.set_defaults(func=cmd_export)
+    for s in sub.choices.values():
+        s.add_argument("--allow-code", action="append", metavar="PATH", default=[],
+                       help="let the files given run .py files under PATH too (by default only those in each "
+                            "file's own folder; see the README)")
     return p
 
 
@@ -395,7 +401,12 @@ def main(argv=None) -> int:
     import matplotlib
 
     matplotlib.use("Agg")  # the CLI only writes files; the library leaves the backend to the user
+    from so3control import _trust
+
+    before = _trust.allowed_roots()
     try:
+        _trust.reset_allowed()  # the command's own --allow-code, nothing a caller allowed before
+        _trust.allow_code(*args.allow_code)
         return args.func(args)
     except InputError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
@@ -408,6 +419,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        _trust.reset_allowed()
+        _trust.allow_code(*before)
 
 
 if __name__ == "__main__":

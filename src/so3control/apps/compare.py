@@ -165,7 +165,7 @@ def builtin_suites() -> list[str]:
 def load_suite(path_or_name) -> Suite:
     """A suite from a TOML file, or a built-in suite by name."""
     text, source, folder = _files.read(path_or_name, "so3control.suites", "suite")
-    raw = _files.parse_toml(text, source)
+    raw = _files.parse_toml(text, source, folder)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # scenario warnings are shown when the scenario runs
         return suite_from_dict(raw, folder or Path("."), source)

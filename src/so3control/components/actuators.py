@@ -154,6 +154,8 @@ def quad_x_rates(tau_cmd, x, dx, i, p):
 class Actuator:
     """Base class: subclasses give ``applied_law``, ``rates_law`` (compiled), ``state_size``, ``params()``."""
 
+    SLOT = "actuators"  # a plugin's entry-point group: so3control.actuators
+
     applied_law = ideal_applied
     rates_law = no_rates
     state_size = 0

@@ -32,9 +32,9 @@ def controller_table(path_or_name, label: str | None = None) -> dict:
         p = p / "best.toml"
         if not p.is_file():
             raise InputError(f"{path_or_name} is a folder without best.toml; give a scenario or a tune's best.toml")
-    text, source, _ = _files.read(p if p.suffix == ".toml" or p.exists() else path_or_name,
-                                  "so3control.scenarios", "scenario")
-    raw = _files.parse_toml(text, source)
+    text, source, folder = _files.read(p if p.suffix == ".toml" or p.exists() else path_or_name,
+                                       "so3control.scenarios", "scenario")
+    raw = _files.parse_toml(text, source, folder)
     ctrl = raw.get("controller")
     if isinstance(ctrl, dict):
         if label is not None and ctrl.get("label", label) != label:

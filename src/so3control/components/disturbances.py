@@ -114,6 +114,8 @@ class Disturbance:
     ``law(t, R, Omega, p)`` and ``params()`` (module docstring); ``onset`` [s] is when it starts
     (for the metrics before and after it; 0 unless the subclass says otherwise)."""
 
+    SLOT = "disturbances"  # a plugin's entry-point group: so3control.disturbances
+
     law = None
     onset = 0.0
 

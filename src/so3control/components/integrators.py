@@ -38,6 +38,8 @@ class Integrator:
     (s weights summing to 1), ``c`` (the stage times, default the row sums of A, which they must
     equal), ``ORDER`` (the order it is stated to have; the tests measure it)."""
 
+    SLOT = "integrators"  # a plugin's entry-point group: so3control.integrators
+
     TYPE = ""  # a built-in's `simulation.integrator` name
     A: tuple = ()
     b: tuple = ()

@@ -132,6 +132,8 @@ def table_law(t, p):
 class Reference:
     """Base class of compiled references: subclasses give ``law`` (compiled) and ``params()``."""
 
+    SLOT = "references"  # a plugin's entry-point group: so3control.references
+
     law = None
 
     def params(self):

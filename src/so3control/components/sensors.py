@@ -28,6 +28,7 @@ from so3control.exceptions import InputError, finite_array
 
 @dataclass(frozen=True)
 class Sensors:
+    SLOT = "sensors"  # a plugin's entry-point group: so3control.sensors
     gyro_noise_std: float = 0.0  # [rad/s] per sample
     gyro_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))  # [rad/s]
     gyro_bias_walk: float = 0.0  # [rad/s/√s]

@@ -144,6 +144,8 @@ class LoopMetric:
     scenario file: ``[[metric]] type = "my_metrics.py:Class"`` (or a built-in ``TYPE``), its other
     keys its constructor's arguments."""
 
+    SLOT = "metrics"  # a plugin's entry-point group: so3control.metrics
+
     TYPE = ""
     law = None
 

@@ -722,5 +722,5 @@ def load(path_or_name) -> Scenario:
 
 def read_raw(path_or_name) -> tuple[dict, str]:
     """The parsed TOML of a scenario file or built-in name, not yet checked, and its source."""
-    text, source, _ = _files.read(path_or_name, "so3control.scenarios", "scenario")
-    return _files.parse_toml(text, source), source
+    text, source, folder = _files.read(path_or_name, "so3control.scenarios", "scenario")
+    return _files.parse_toml(text, source, folder), source

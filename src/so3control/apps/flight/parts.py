@@ -29,6 +29,8 @@ class Trajectory:
     a trajectory class of RotorPy's own ``rotorpy.trajectories`` package: nothing else is called.
     """
 
+    SLOT = "trajectories"  # a plugin's entry-point group: so3control.trajectories
+
     def update(self, t: float) -> dict:
         raise NotImplementedError
 
@@ -47,6 +49,10 @@ def trajectory_class(kind: str) -> type:
         return load_class(kind, Trajectory, "trajectory")
     if not all(p.isidentifier() for p in module.split(".")) or not cls.isidentifier():
         raise InputError(f"`trajectory.type` {kind!r} must be 'package.module:Class'")
+    listed = _rotorpy_trajectory_modules()
+    if module[len(ROTORPY_TRAJECTORIES):] not in listed:  # nothing is imported that RotorPy does not list
+        raise InputError(f"`trajectory.type` {kind!r}: {module!r} is not a module of rotorpy.trajectories "
+                         f"(it has {', '.join(sorted(listed))}); nothing was imported")
     try:
         obj = getattr(importlib.import_module(module), cls, None)
     except ImportError as e:
@@ -60,6 +66,19 @@ def trajectory_class(kind: str) -> type:
         raise InputError(f"`trajectory.type`: {kind!r} is not a trajectory class of rotorpy.trajectories (a class "
                          "with update(t)); name one, or a subclass of so3control.apps.flight.Trajectory")
     return obj
+
+
+def _rotorpy_trajectory_modules() -> set[str]:
+    """The modules of RotorPy's ``rotorpy.trajectories`` package, by name (listed, none imported)."""
+    import pkgutil
+
+    try:
+        package = importlib.import_module(ROTORPY_TRAJECTORIES.rstrip("."))
+    except ImportError as e:
+        raise InputError(f"`trajectory.type`: RotorPy's trajectories cannot be loaded ({e}); "
+                         "pip install 'so3control[rotorpy]'") from None
+    return {info.name for info in pkgutil.iter_modules(package.__path__)}
+
 
 def make_trajectory(spec: dict):
     """A fresh RotorPy trajectory object (some hold state, e.g. ForwardYaw)."""

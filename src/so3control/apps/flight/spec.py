@@ -408,13 +408,15 @@ def builtin_text(name: str) -> str:
     return _files.builtin_text(PACKAGE, name, "flight")
 
 
-def loads(text: str, source: str = "<string>") -> Flight:
-    raw = _files.parse_toml(text, source)
+def loads(text: str, source: str = "<string>", folder: Path | None = None) -> Flight:
+    """A flight from TOML text; ``folder``, the folder of the file it was read from (its ``.py`` files
+    are resolved against it and must lie in its tree, ``_files.parse_toml``)."""
+    raw = _files.parse_toml(text, source, folder)
     return from_dict(raw, source)
 
 
 def load(path_or_name) -> Flight:
     """A flight from a TOML file, or a built-in flight by name (``builtin_names()``)."""
-    text, source, _ = _files.read(path_or_name, PACKAGE, "flight")
-    return loads(text, source)
+    text, source, folder = _files.read(path_or_name, PACKAGE, "flight")
+    return loads(text, source, folder)
 

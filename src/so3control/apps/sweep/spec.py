@@ -636,7 +636,7 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -
 
 
 def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> Sweep:
-    raw = _files.parse_toml(text, source)
+    raw = _files.parse_toml(text, source, base_dir)
     return from_dict(raw, source, base_dir)
 
 

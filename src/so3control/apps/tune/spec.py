@@ -340,7 +340,7 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None, c
 
 
 def loads(text: str, source: str = "<string>", base_dir: Path | None = None) -> Tune:
-    return from_dict(_files.parse_toml(text, source), source, base_dir)
+    return from_dict(_files.parse_toml(text, source, base_dir), source, base_dir)
 
 
 def builtin_names() -> list[str]:

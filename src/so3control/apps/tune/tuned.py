@@ -23,7 +23,7 @@ def read_tuned(tuned_dir) -> list[dict]:
     if not path.is_file():
         raise InputError(f"--tuned {str(tuned_dir)!r} has no best.toml; give the --out directory of a finished "
                          "`so3control tune` run")
-    raw = _files.parse_toml(_files.read_file(path, "--tuned", hint=""), f"--tuned {str(path)!r}")
+    raw = _files.parse_toml(_files.read_file(path, "--tuned", hint=""), f"--tuned {str(path)!r}", path.parent)
     ctrl = raw.get("controller")
     if isinstance(ctrl, dict):
         tables = [{k: v for k, v in ctrl.items() if k in ("type", "preset", "gains")}]

@@ -108,6 +108,8 @@ class Controller:
     Pass ``J_ref=J`` to use the gains as absolute values.
     """
 
+    SLOT = "controllers"  # a plugin's entry-point group: so3control.controllers
+
     name: ClassVar[str]
     law: ClassVar[object]  # the compiled law (module docstring)
     state_size: ClassVar[int] = 0
