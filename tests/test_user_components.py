@@ -103,6 +103,20 @@ class BiasedGyro(Sensors):
         return out
 
 
+class ForgetfulGyro(Sensors):
+    """BiasedGyro without its `ideal`: the base's (no noise, bias or delay in its fields) must not
+    hide this class's own table."""
+
+    def __init__(self, bias_x):
+        super().__init__()
+        object.__setattr__(self, "bias_x", float(bias_x))
+
+    def noise_table(self, n_samples, T, seed):
+        out = np.zeros((n_samples, 6))
+        out[:, 3] = self.bias_x
+        return out
+
+
 class BadTable(BiasedGyro):
     def noise_table(self, n_samples, T, seed):
         return np.zeros((n_samples, 5))
@@ -305,3 +319,23 @@ def test_a_sweep_a_tuning_and_a_comparison_report_a_scenarios_own_metric(metric_
     assert rows[0]["time_above_5_deg"] > 0.2
     header = (tmp_path / "cmp" / "results.csv").read_text().splitlines()[0]
     assert header.endswith(",time_above_5_deg")
+
+
+def test_a_sensor_model_that_does_not_say_ideal_still_runs_and_metrics_name_it(parts, tmp_path, quiet):
+    """A subclass that overrides `noise_table` and not `ideal` was silently the ideal sensor (the
+    base's `ideal` read the base's zero fields): its table now applies, as the built-in bias it
+    mirrors, and metrics.json names every component that ran."""
+    mine = paper(**SAMPLED, sensors={"type": f"{parts}:ForgetfulGyro", "bias_x": 0.02})
+    theirs = paper(**SAMPLED, sensors={"gyro_bias": [0.02, 0.0, 0.0]})
+    ideal = paper(**SAMPLED)
+    a, b, c = mine.run(duration=1.0), theirs.run(duration=1.0), ideal.run(duration=1.0)
+    np.testing.assert_array_equal(a.data, b.data)
+    assert not np.array_equal(a.data, c.data)
+    a.write_metrics(tmp_path / "metrics.json")
+    import json
+
+    ran = json.loads((tmp_path / "metrics.json").read_text())["components"]
+    assert ran["sensors"] == f"{parts}:ForgetfulGyro"
+    assert c.info["components"]["sensors"] == "Sensors (ideal)"
+    assert ran["controller"] == "continuous_smc (preset levant)" and ran["disturbance"] == ["Sinusoid"]
+    assert ran["integrator"] == "rk4" and ran["actuator"] == "IdealActuator"

@@ -51,6 +51,11 @@ class Sensors:
 
     @property
     def ideal(self) -> bool:
+        """True when the controller reads the true state: no noise, bias or delay, and the
+        ``noise_table`` this class draws is the base's (a subclass that overrides ``noise_table``
+        and not ``ideal`` is not ideal: its table is drawn and applied)."""
+        if type(self).noise_table is not Sensors.noise_table:
+            return False
         return (self.gyro_noise_std == 0 and self.gyro_bias_walk == 0 and self.attitude_noise_std == 0
                 and not np.any(self.gyro_bias) and self.delay_periods == 0)
 

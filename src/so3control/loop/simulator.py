@@ -33,7 +33,9 @@ full-rate log is needed: a sweep keeps one row per trial.
 
 from __future__ import annotations
 
+import inspect
 import math
+import sys
 
 import numpy as np
 
@@ -357,6 +359,12 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
             "control": settings.control, "kernel": k.__name__}
     if sampled:
         info["control_period"] = T_ctrl
+    info["components"] = {
+        "controller": f"{_component(controller)} (preset {controller.preset})",
+        "reference": _component(reference),
+        "disturbance": [_component(x) for x in builtin + compiled] + ([_component(user_d)] if user_d else []),
+        "actuator": _component(actuator), "sensors": _component(sensors) + (" (ideal)" if sensors.ideal else ""),
+        "integrator": settings.method, "metrics": [_component(x) for x in metrics]}
     if controller.MONITOR:  # the monitor's tolerances and the rate bound's gain, for the report and the figure
         info["monitor"] = {k_: v for k_, v in ms._asdict().items() if k_ not in ("alpha", "onset")}
     m = acc.tolist()
@@ -375,6 +383,18 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
                             final_R=y[:9].reshape(3, 3).copy(), final_Omega=y[9:12].copy(),
                             final_controller_state=y[12:12 + nc].copy(),
                             disturbance_onset=onset if math.isfinite(onset) else None)
+
+
+def _component(obj) -> str:
+    """What ran in a slot, for ``metrics.json``: a built-in's class name (a controller's registry
+    name), a user's as ``file.py:Class`` or ``module:Class`` (a Python function: its own name)."""
+    cls = obj if inspect.isfunction(obj) else type(obj)
+    module, name = cls.__module__ or "", cls.__qualname__
+    if module.split(".")[0] == "so3control":
+        registered = getattr(cls, "name", None)
+        return registered if isinstance(registered, str) else name
+    file = getattr(sys.modules.get(module), "__file__", None)
+    return f"{file}:{name}" if file else f"{module}:{name}"
 
 
 def _check_metrics(metrics) -> tuple:
