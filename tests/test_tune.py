@@ -320,3 +320,20 @@ def test_a_constraint_broken_on_validation_is_named_with_its_value(tmp_path):
     (line,) = broken_constraints(spec, sc)
     assert "peak torque ≤ 20 N·m" in line and "25" in line
     assert broken_constraints(spec, score(spec, runs[:1])) == []
+
+
+def test_a_tune_with_no_feasible_candidate_says_why_exits_1_and_lists_only_what_it_wrote(tmp_path, capsys):
+    """It ended 'no feasible candidate', exit 0, and printed 'wrote .../: best.toml' that it never
+    wrote. Every candidate here breaks a constraint (a peak torque no law meets), and all 4 are the
+    random start-up draws (startup_trials defaults to 2 x 2 gains + 2 = 6 ≥ 4)."""
+    text = SMALL.format(samples=2, metric="rms_error_deg", statistic="mean", trials=4)
+    p = write_spec(tmp_path, text=text.replace("max_peak_torque = 20.0", "max_peak_torque = 1e-6"))
+    out = tmp_path / "out"
+    assert main(["tune", str(p), "--out", str(out), "--no-plots"]) == 1
+    got = capsys.readouterr()
+    assert not (out / "best.toml").exists()
+    line = next(x for x in got.out.splitlines() if x.startswith("wrote "))
+    assert "best.toml" not in line and "trials.parquet" in line
+    assert "no feasible candidate in 4: 4 infeasible (e.g. violates" in got.out
+    assert "All 4 were random start-up draws (search.startup_trials = 6" in got.out
+    assert got.err.splitlines()[-1] == "so3control tune: no feasible candidate, so no tuned gains (see the line above)"

@@ -203,8 +203,14 @@ def cmd_tune(args) -> int:
     rate = s.get("runs_per_s", math.nan)
     speed = (f"{rate:.1f} candidate-runs/s on {s['workers']} worker(s)" if math.isfinite(rate)
              else "every candidate already evaluated")  # a warm resume runs none
-    print(f"wrote {s['out']}/: best.toml, trials.parquet, report.md" + (", report.html" if not args.no_plots else "")
-          + f" ({s['seconds']:.1f} s, {speed})")
+    out = Path(s["out"])
+    wrote = [n for n in ("best.toml", "pareto.toml", "trials.parquet", "validation.json", "report.md", "report.html")
+             if (out / n).is_file()]
+    print(f"wrote {s['out']}/: {', '.join(wrote)} ({s['seconds']:.1f} s, {speed})")
+    if not s.get("feasible", True):
+        print("so3control tune: no feasible candidate" + (" for some controllers" if len(s.get("results", ())) > 1
+              else "") + ", so no tuned gains (see the line above)", file=sys.stderr)
+        return EXIT_DIVERGED
     return 0
 
 

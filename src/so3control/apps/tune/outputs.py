@@ -173,6 +173,23 @@ def claims(tune: Tune, st: StudySpec, controller: dict, stream=None) -> dict:
             for c in rows if c.number in (2, 4)}
 
 
+def why_none(tune: Tune, cands: list[dict]) -> str:
+    """Why a study found no feasible candidate: its candidates' statuses, counted, and the budget
+    when the sampler never got to search (every candidate a random start-up draw)."""
+    counts: dict[str, list] = {}
+    for c in cands:
+        counts.setdefault(c["status"], []).append(c.get("message") or "")
+    text = "; ".join(f"{len(m)} {status}" + (f" (e.g. {m[0]})" if m[0] else "")
+                     for status, m in sorted(counts.items(), key=lambda x: -len(x[1])))
+    if len(cands) <= tune.startup_trials:
+        text += (f". All {len(cands)} were random start-up draws (search.startup_trials = {tune.startup_trials} "
+                 f"≥ the budget of {tune.trials}): give more candidates (--trials {max(4 * tune.startup_trials, 32)}) "
+                 "so the sampler searches")
+    else:
+        text += ". Widen the search ranges, loosen the constraints or give more candidates (--trials)"
+    return text
+
+
 def write_all(tune: Tune, rd, studies, evaluate, spec_arg: str, plots: bool = True, stream=None) -> dict:
     from so3control.apps.tune.report import write_report
 
@@ -205,7 +222,7 @@ def write_all(tune: Tune, rd, studies, evaluate, spec_arg: str, plots: bool = Tr
                                                 for k, c in entry["claims"]["tuned"].items())
             lines.append(msg)
         else:
-            lines.append(f"{st.label}: no feasible candidate in {len(cands)}")
+            lines.append(f"{st.label}: no feasible candidate in {len(cands)}: {why_none(tune, cands)}")
         results.append(entry)
     atomic_write_table(out / "trials.parquet", table(tune, per_study))
     _write_best(tune, out, results)
@@ -213,7 +230,8 @@ def write_all(tune: Tune, rd, studies, evaluate, spec_arg: str, plots: bool = Tr
            for r in results if r["best"] is not None}
     atomic_write_bytes(out / "validation.json", (json.dumps(_jsonable(val), indent=1) + "\n").encode())
     report = write_report(tune, out, results, spec_arg, plots=plots)
-    return {"lines": lines, "report": str(report), "results": results}
+    return {"lines": lines, "report": str(report), "results": results,
+            "feasible": all(r["best"] is not None for r in results)}
 
 
 def _write_best(tune: Tune, out, results) -> None:
