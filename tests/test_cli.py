@@ -32,6 +32,27 @@ def test_scenarios_lists_and_show_prints_loadable_toml(capsys):
     assert "paper" in sc.builtin_names()
 
 
+def test_show_prints_every_kind_of_built_in_file_as_its_loader_reads_it(capsys):
+    """`show` printed only scenarios and flights; a tune spec, a sweep or a suite was 'not found'."""
+    from pathlib import Path
+
+    from so3control import _files
+    from so3control.apps import compare, flight, sweep, tune
+    from so3control.cli import BUILTIN_KINDS
+
+    loaders = {"flight": flight.loads, "sweep spec": sweep.loads, "tuning spec": tune.loads,
+               "comparison suite": lambda text, source: compare.suite_from_dict(
+                   _files.parse_toml(text, source), Path("."), source)}
+    for package, what in BUILTIN_KINDS[1:]:
+        names = _files.builtin_names(package)
+        assert names, package
+        for name in names:
+            assert main(["show", name]) == 0
+            text = capsys.readouterr().out
+            assert tomllib.loads(text)["name"] == name
+            loaders[what](text, source=name)
+
+
 def test_show_unknown_name_suggests(capsys):
     assert main(["show", "papr"]) == 2
     assert "did you mean 'paper'" in capsys.readouterr().err

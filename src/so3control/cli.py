@@ -29,7 +29,7 @@ import warnings
 from pathlib import Path
 
 from so3control._files import Output
-from so3control.exceptions import InputError
+from so3control.exceptions import InputError, suggest
 
 PROG = "so3control"
 EXIT_DIVERGED, EXIT_INPUT, EXIT_IO = 1, 2, 3
@@ -52,16 +52,26 @@ def cmd_scenarios(args) -> int:
     return 0
 
 
+# every kind of file the package ships, in the order `show` looks a name up
+BUILTIN_KINDS = (("so3control.scenarios", "scenario"), ("so3control.flights", "flight"),
+                 ("so3control.sweeps", "sweep spec"), ("so3control.tunes", "tuning spec"),
+                 ("so3control.suites", "comparison suite"))
+
+
 def cmd_show(args) -> int:
-    from so3control.loop import scenario as sc
+    from so3control import _files
 
-    if args.name not in sc.builtin_names():
-        from so3control.apps import flight
-
-        if args.name in flight.builtin_names():
-            sys.stdout.write(flight.builtin_text(args.name))
-            return 0
-    sys.stdout.write(sc.builtin_text(args.name))
+    kinds = [(package, what, _files.builtin_names(package)) for package, what in BUILTIN_KINDS]
+    found = [(package, what) for package, what, names in kinds if args.name in names]
+    if not found:
+        every = [n for _, _, names in kinds for n in names]
+        listing = "; ".join(f"{what}s: {', '.join(names)}" for _, what, names in kinds)
+        raise InputError(f"no built-in file {args.name!r}" + suggest(args.name, every) + f" (built-in {listing})")
+    package, what = found[0]
+    if len(found) > 1:
+        print(f"so3control show: {args.name!r} is also a built-in " + ", ".join(w for _, w in found[1:])
+              + f"; this is the {what}", file=sys.stderr)
+    sys.stdout.write(_files.builtin_text(package, args.name, what))
     return 0
 
 
@@ -335,7 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=cmd_scenarios)
 
-    s = sub.add_parser("show", help="print a built-in scenario (or flight) as TOML")
+    s = sub.add_parser("show", help="print a built-in file as TOML: a scenario, flight, sweep, tuning spec or suite")
     s.add_argument("name")
     s.set_defaults(func=cmd_show)
 
