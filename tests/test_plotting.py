@@ -96,3 +96,47 @@ def test_overlay_legends_stand_beside_the_axes(result):
     x0 = legend.get_bbox_to_anchor().transformed(ax.transAxes.inverted()).x0
     assert x0 > 1.0  # in axes coordinates: beside the axes, on the right
     assert [line.get_linestyle() for line in ax.lines[9:12]] == ["-", "--", "--"]  # colours repeat from the 11th
+
+
+def _turning(result):
+    """``result`` with an attitude turning about z, so R and the quaternion have curves to draw."""
+    data = result.data.copy()
+    t = data[:, 0]
+    for prefix in ("q", "qd"):
+        data[:, COLUMNS.index(f"{prefix}_w")] = np.cos(0.3 * t)
+        data[:, COLUMNS.index(f"{prefix}_z")] = np.sin(0.3 * t)
+    return SimulationResult(COLUMNS, data)
+
+
+def test_result_plot_labels_every_curve_names_the_quantities_and_keeps_its_labels_when_saved(result, tmp_path):
+    """plot("R") drew nine curves under three labels; a wrong name was an AttributeError; a figure
+    saved from plot() kept its axis labels only if they happened to fit."""
+    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+
+    from so3control.apps.plotting import QUANTITIES
+    from so3control.exceptions import InputError
+
+    res = _turning(result)
+    for name in QUANTITIES:
+        ax = res.plot(name, ax=Figure().subplots())
+        labels = [line.get_label() for line in ax.lines]
+        assert len(set(labels)) == len(labels) and not any(x.startswith("_") for x in labels[1:]), name
+    ax = res.plot("R", ax=Figure().subplots())
+    assert len(ax.lines) == 9 and ax.lines[5].get_label() == "$R_{23}$"
+    np.testing.assert_allclose(ax.lines[1].get_ydata(), -np.sin(0.6 * res.t), atol=1e-12)  # R_12 = -sin(θ)
+    assert [x.get_label() for x in res.plot("quat_wxyz", ax=Figure().subplots()).lines] == \
+        ["$q_w$", "$q_x$", "$q_y$", "$q_z$"]
+    with pytest.raises(InputError, match=r"cannot plot 'torque'; the quantities: error_angle_deg, e_R, .*R_d$"):
+        res.plot("torque")
+    with pytest.raises(InputError, match=r"did you mean 'tau'"):
+        res.plot("taus")
+    for name in ("tau", "error_angle_deg", "R"):
+        ax = res.plot(name)
+        fig = ax.figure
+        fig.savefig(tmp_path / f"{name}.png")
+        box, renderer = fig.bbox, fig.canvas.get_renderer()
+        for text in (ax.xaxis.label, ax.yaxis.label):
+            e = text.get_window_extent(renderer)
+            assert box.x0 <= e.x0 and e.x1 <= box.x1 and box.y0 <= e.y0 and e.y1 <= box.y1, (name, text.get_text())
+        plt.close(fig)

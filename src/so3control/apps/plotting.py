@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from so3control.exceptions import InputError, suggest
+
 AXIS_LABELS = ("x", "y", "z")
 COLORS = ("tab:blue", "tab:orange", "tab:green")
 FIGSIZE = (7, 3.6)
@@ -32,7 +34,61 @@ def _axes(ax):
         return ax
     import matplotlib.pyplot as plt
 
-    return plt.subplots(figsize=FIGSIZE)[1]
+    # constrained layout: the axis labels stay inside the figure when it is saved
+    return plt.subplots(figsize=FIGSIZE, layout="constrained")[1]
+
+
+# what SimulationResult.plot draws: name -> (label, unit, what it is); the names are its attributes
+QUANTITIES = {
+    "error_angle_deg": ("attitude error angle", "deg", "the angle of R_d^T R, on a log scale"),
+    "e_R": ("$e_R$", "", "the attitude error (10)"),
+    "e_Omega": (r"$e_\Omega$", "rad/s", "the angular-velocity error (10)"),
+    "tau": (r"$\tau$", "N·m", "the commanded torque"),
+    "tau_applied": (r"$\tau_{applied}$", "N·m", "the torque the actuator applied"),
+    "dtau": (r"$\dot\tau$", "N·m/s", "the torque's derivative"),
+    "d": ("$d$", "N·m", "the disturbance applied"),
+    "dhat": (r"$\bar d$", "N·m", "the differentiator's estimate of the disturbance"),
+    "Omega": (r"$\Omega$", "rad/s", "the body's angular velocity, body frame"),
+    "Omega_d": (r"$\Omega_d$", "rad/s", "the desired angular velocity"),
+    "s": ("$s$", "", "the sliding variable (16), NaN for laws without it"),
+    "x1": ("$x_1$", "N·m·s", "x1 of (9), NaN for laws without it"),
+    "psi": (r"$\Psi$", "", "the attitude error function Ψ = tr(I - R_d^T R)/2"),
+    "quat_wxyz": ("$q$", "", "the attitude quaternion (w, x, y, z)"),
+    "R": ("$R$", "", "the attitude matrix, body to inertial (its nine entries)"),
+    "R_d": ("$R_d$", "", "the desired attitude matrix (its nine entries)"),
+}
+
+
+def plot_quantity(result, quantity: str = "error_angle_deg", ax=None):
+    """Any quantity of ``QUANTITIES`` against t [s], every curve labelled: a scalar as one curve, a
+    vector by its components (x, y, z; w, x, y, z for the quaternion), a matrix by its nine entries
+    (colour: the column, line style: the row). Returns the axes."""
+    if quantity not in QUANTITIES:
+        hint = suggest(quantity, list(QUANTITIES))
+        raise InputError(f"cannot plot {quantity!r}" + (hint if "did you mean" in hint else "")
+                         + f"; the quantities: {', '.join(QUANTITIES)}")
+    if quantity == "error_angle_deg":
+        return plot_error_angle(result, ax=ax)
+    label, unit, _ = QUANTITIES[quantity]
+    x = np.asarray(getattr(result, quantity))
+    ax = _axes(ax)
+    base = label[:-1] if label.endswith("$") else label
+    if x.ndim == 1:
+        ax.plot(result.t, x, lw=1.0, label=label)
+    elif x.ndim == 2:
+        names = "wxyz" if x.shape[1] == 4 else AXIS_LABELS
+        for i in range(x.shape[1]):
+            ax.plot(result.t, x[:, i], lw=1.0, color=f"C{i}", label=f"{base}_{names[i]}$")
+    else:
+        for i in range(3):
+            for j in range(3):
+                ax.plot(result.t, x[:, i, j], lw=1.0, color=COLORS[j], ls=("-", "--", ":")[i],
+                        label=f"{base}_{{{i + 1}{j + 1}}}$")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"{label} [{unit}]" if unit else label)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8, ncol=3 if x.ndim == 3 else 1)
+    return ax
 
 
 def plot_components(result, quantity: str, ax=None, label: str | None = None, unit: str = "",
@@ -190,7 +246,8 @@ def _save(ax, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     fig = (ax if np.ndim(ax) == 0 else np.ravel(ax)[0]).figure
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:  # a constrained figure (``_axes``) keeps its own layout
+        fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

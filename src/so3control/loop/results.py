@@ -188,14 +188,15 @@ class SimulationResult:
         return self.write_log(path, "parquet")
 
     def plot(self, quantity: str = "error_angle_deg", ax=None):
-        """Draw ``quantity`` against t into ``ax`` (a new figure when None) and return the axes: the
-        error angle on a log scale, or the x, y, z components of a vector quantity ("e_R", "tau",
-        "tau_applied", "dtau", "d", "dhat", "Omega", ...)."""
+        """Draw ``quantity`` against t [s] into ``ax`` (a new figure when None) and return the axes,
+        every curve labelled: "error_angle_deg" (the default, on a log scale [deg]), the vectors
+        "e_R", "e_Omega" [rad/s], "tau", "tau_applied" [N·m], "dtau" [N·m/s], "d", "dhat" [N·m],
+        "Omega", "Omega_d" [rad/s], "s", "x1" by their x, y, z components, "psi", the quaternion
+        "quat_wxyz", and "R", "R_d" by their nine entries (``so3control.apps.plotting.QUANTITIES``).
+        Another name is an InputError listing these."""
         from so3control.apps import plotting
 
-        if quantity == "error_angle_deg":
-            return plotting.plot_error_angle(self, ax=ax)
-        return plotting.plot_components(self, quantity, ax=ax)
+        return plotting.plot_quantity(self, quantity, ax=ax)
 
     def _repr_html_(self) -> str:
         """In a notebook, the result shows itself: the figures of its ``report.html`` (time series on
