@@ -476,6 +476,13 @@ def test_reproduce_single_precision_section():
     assert floor[cf][0] > 2.0 * floor[py][0]  # at T = 0.5 ms float's own floor dominates
     text = "\n".join(rp._single_precision_section(sp))
     assert "## In single precision at 500 Hz" in text and "float / double" in text
+    # the headline says what the sampled law loses: claim 1 with the printed gains, in every build
+    continuous = {p: {"claims": {1: True, 2: p == "levant", 3: True, 4: p == "levant"}} for p in rp.PRESETS}
+    lost = {c.number for c in sp["claims"]["paper", py] if not c.holds}
+    assert 1 in lost
+    line = rp.headline(continuous, sp)
+    assert "hold in continuous time. Sampled at 500 Hz" in line
+    assert f"with the printed gains claims {rp._list(sorted(lost))} fail in every build" in line
 
 
 # -- the Crazyflie app ----------------------------------------------------------------------------

@@ -182,6 +182,7 @@ def reproduce(out_dir="results/reproduce", dt=None, progress=None, single=True) 
                  f"{_f(lm['proof_t2_after_onset'], 4)}, {_f(lm['proof_t3_after_onset'], 4)} s")
     progress(f"Levant's order of |d̄ − d|: {accuracy.sampled_order_mid:.2f} sampled (against d at mid-period), "
              f"{accuracy.continuous_order:.2f} continuous; theory {accuracy.theory:g}")
+    progress(headline(summary, sp))
     return summary
 
 
@@ -191,9 +192,9 @@ SP_PERIODS = (5e-4, 1e-3, 2e-3)  # d̄'s accuracy floor against the control peri
 # claim 1's fit stops at the round-off floor of |e_R|: 1e-8 in double; the law in float resolves e_R to
 # about 1e-7 (float's 6e-8 relative on R's entries), so its fit is also shown stopped at 1e-6
 SP_FLOAT_CRITERIA = dataclasses.replace(CRITERIA, fit_floor=1e-6)
-SP_IMPLEMENTATIONS = (("Python, double", {}),
-                      ("C, double", {"controller.implementation": "c", "controller.precision": "double"}),
-                      ("C, float", {"controller.implementation": "c", "controller.precision": "float"}))
+SP_IMPLEMENTATIONS = (("Python double", {}),
+                      ("C double", {"controller.implementation": "c", "controller.precision": "double"}),
+                      ("C float", {"controller.implementation": "c", "controller.precision": "float"}))
 
 
 def single_precision(base, progress=lambda line: None) -> dict:
@@ -227,6 +228,39 @@ def single_precision(base, progress=lambda line: None) -> dict:
             errs.append(proof._steady_error(res, scen.disturbance, 0.5 * T))
         floor[label] = errs
     return {"claims": claims, "status": status, "floor": floor, "claim1_float_floor": relaxed}
+
+
+def headline(summary, sp) -> str:
+    """The report's verdict in one sentence: which claims hold with each preset in continuous time,
+    and which the law sampled at 500 Hz loses."""
+    held = {p: [n for n, h in summary[p]["claims"].items() if h] for p in PRESETS}
+    return (f"With the printed gains claims {_list(held['paper'])} hold; with Levant's gains claims "
+            f"{_list(held['levant'])} hold{_sampled_headline(sp)}.")
+
+
+def _sampled_headline(sp) -> str:
+    """The headline's second half: which claims the law sampled at 500 Hz (as on a flight
+    controller) loses, per preset and build, from the single-precision section's runs."""
+    if sp is None:
+        return " in continuous time (this run skipped the sampled, single-precision section)"
+    labels = [label for label, _ in SP_IMPLEMENTATIONS]
+    parts = []
+    for p in PRESETS:
+        lost = {label: [c.number for c in sp["claims"][p, label] if not c.holds] for label in labels}
+        gains = "the printed gains" if p == "paper" else "Levant's gains"
+        if not any(lost.values()):
+            parts.append(f"with {gains} all four hold")
+        elif all(v == lost[labels[0]] for v in lost.values()):
+            parts.append(f"with {gains} {_claims(lost[labels[0]])} in every build ({', '.join(labels)})")
+        else:
+            parts.append(f"with {gains} " + ", ".join(f"{_claims(v)} in {label}" for label, v in lost.items() if v)
+                         + ", the others hold")
+    return (f" in continuous time. Sampled at {SP_RATE_HZ:g} Hz (\"In single precision at 500 Hz\" below), "
+            + "; ".join(parts))
+
+
+def _claims(nums) -> str:
+    return f"claim{'s' if len(nums) > 1 else ''} {_list(nums)} fail{'' if len(nums) > 1 else 's'}"
 
 
 def _single_precision_section(sp) -> list[str]:
@@ -435,11 +469,9 @@ def _report(rows, summary, base, dt, steps, tolerances, accuracy, grid, sp=None)
         a, b = rows["paper"][i], rows["levant"][i]
         mark = lambda c: f"{c.value} — **{'holds' if c.holds else 'does not hold'}**"  # noqa: E731
         lines.append(f"| {a.number} | {a.statement} | {a.measure} | {mark(a)} | {mark(b)} |")
-    held = {p: [n for n, h in summary[p]["claims"].items() if h] for p in PRESETS}
     lines += [
         "",
-        f"With the printed gains claims {_list(held['paper'])} hold; with Levant's gains claims "
-        f"{_list(held['levant'])} hold.",
+        headline(summary, sp),
         "",
         "Criteria (fixed before the runs; see `so3control.apps.reproduce`):",
         "1. max |e_R| on [9, 10] s < 1e-4·|e_R(0)|, and a log-linear fit of |e_R| from the first time it is",
