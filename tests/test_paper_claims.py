@@ -64,6 +64,40 @@ def test_claim3_tau_and_dtau_continuous(runs, preset):
     assert fine["max_tau_jump"] / coarse["max_tau_jump"] <= C.tau_jump_ratio
     # dtau/dt has cusps (sig(z, 3/7)) but no jumps: its largest per-step change shrinks, ~4^(-3/7)
     assert fine["max_dtau_jump"] / coarse["max_dtau_jump"] <= C.dtau_jump_ratio
+    # reproduce measures it after the onset, where the start-up transient no longer sets it
+    assert fine["max_tau_jump_after_onset"] / coarse["max_tau_jump_after_onset"] <= C.tau_jump_ratio
+    assert fine["max_dtau_jump_after_onset"] / coarse["max_dtau_jump_after_onset"] <= C.dtau_jump_ratio
+
+
+def test_claim3_after_the_onset_tells_the_presets_apart_where_the_whole_run_cannot(runs):
+    """Over the whole run the largest dτ/dt step is the start-up transient's, the same for either
+    preset (the differentiator's gains do not act there); after the onset the printed gains' is
+    about twice Levant's (their estimate lags d, so the law works harder)."""
+    whole = {p: r.loop_metrics["max_dtau_jump"] for p, (r, _) in runs.items()}
+    after = {p: r.loop_metrics["max_dtau_jump_after_onset"] for p, (r, _) in runs.items()}
+    assert whole["paper"] == pytest.approx(whole["levant"], rel=1e-3)
+    assert 1.5 < after["paper"] / after["levant"] < 2.5
+
+
+def test_the_jumps_after_the_onset_are_those_of_a_full_rate_log():
+    """max_tau_jump_after_onset and max_dtau_jump_after_onset, accumulated in the compiled loop,
+    against the step-to-step changes of a log written at every step (a short run: onset at 0.3 s)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = sc.load("paper").with_overrides({"controller.preset": "levant", "disturbance.0.onset": 0.3,
+                                             "simulation.duration": 0.6, "simulation.dt": 1e-3})
+        r = s.run(log_interval=1e-3)
+    t, after = r.t, r.t >= 0.3
+    k = np.nonzero(after)[0]
+    k = k[k > 0]  # the change into each step at or after the onset
+    jt = np.max(np.abs(r.tau[k] - r.tau[k - 1]))
+    jd = np.max(np.abs(r.dtau[k] - r.dtau[k - 1]))
+    lm = r.loop_metrics
+    assert lm["max_tau_jump_after_onset"] == pytest.approx(jt, rel=1e-9)
+    assert lm["max_dtau_jump_after_onset"] == pytest.approx(jd, rel=1e-9)
+    assert lm["max_tau_jump_after_onset"] < lm["max_tau_jump"] and len(t) == 601
 
 
 def test_claim4_estimate_tracks_only_with_levant_gains(runs):

@@ -10,8 +10,10 @@ The claims, as measurable statements (EQUATIONS.md), with the criteria fixed bef
 2. "hardly any performance degradation" after the disturbance starts (Fig. 1): the peak |e_R| over
    [10, 20] s is at most 1 % of |e_R(0)| (invisible on the paper's Fig. 1 scale).
 3. tau and dtau/dt are continuous, no chattering (Figs. 2, 3): halving the step twice (dt/4), the
-   largest step-to-step change of tau shrinks like dt (ratio ≤ 0.35) and that of dtau/dt shrinks too
-   (ratio ≤ 0.8; a jump would keep it constant, the cusps of sig(z, 3/7) give about 4^(-3/7) = 0.55).
+   largest step-to-step change of tau after the onset (t ≥ 10 s) shrinks like dt (ratio ≤ 0.35) and
+   that of dtau/dt shrinks too (ratio ≤ 0.8; a jump would keep it constant, the cusps of
+   sig(z, 3/7) give about 4^(-3/7) = 0.55). Over the whole run the start-up transient sets both
+   changes, the same for either preset; after the onset the law answers the disturbance.
 4. The differentiator's d̄ tracks d (Fig. 4): RMS(d̄ − d) over [12, 20] s (after the re-convergence
    transient of the onset) is at most 10 % of RMS(d).
 """
@@ -88,8 +90,10 @@ def evaluate_claims(res, fine_runs, dt, criteria: Criteria = CRITERIA) -> list[C
     c2 = peak <= c.peak_ratio * e0
     # 3. continuity under step refinement
     coarse, fine = fine_runs[0].loop_metrics, fine_runs[-1].loop_metrics
-    r_tau = fine["max_tau_jump"] / coarse["max_tau_jump"]
-    r_dtau = fine["max_dtau_jump"] / coarse["max_dtau_jump"]
+    # after the onset: over the whole run the start-up transient sets both jumps, the same for any
+    # differentiator gains; after it the disturbance is what the law answers (and where it chatters)
+    r_tau = fine["max_tau_jump_after_onset"] / coarse["max_tau_jump_after_onset"]
+    r_dtau = fine["max_dtau_jump_after_onset"] / coarse["max_dtau_jump_after_onset"]
     c3 = r_tau <= c.tau_jump_ratio and r_dtau <= c.dtau_jump_ratio
     # 4. estimation
     d_rms = M.rms(t, res.d, (c.estimate_from, None))
@@ -104,9 +108,9 @@ def evaluate_claims(res, fine_runs, dt, criteria: Criteria = CRITERIA) -> list[C
                     "peak ‖e_R‖ on [10,20] s / ‖e_R(0)‖ (angle)",
                     f"{peak / e0:.2e} ({math.degrees(math.asin(min(peak, 1.0))):.3g}°)", c2),
         ClaimResult(3, "tau and dtau/dt continuous, no chattering (Figs. 2, 3)",
-                    f"max step change of tau, dtau/dt: dt = {fine_dt:g} s vs {dt:g} s",
-                    f"tau ×{r_tau:.3f}, dtau/dt ×{r_dtau:.3f} "
-                    f"(max ‖Δdtau/dt‖ {coarse['max_dtau_jump']:.3g} → {fine['max_dtau_jump']:.3g} N·m/s)", c3),
+                    f"max step change of tau, dtau/dt after the onset: dt = {fine_dt:g} s vs {dt:g} s",
+                    f"tau ×{r_tau:.3f}, dtau/dt ×{r_dtau:.3f} (max |Δdtau/dt| "
+                    f"{coarse['max_dtau_jump_after_onset']:.3g} → {fine['max_dtau_jump_after_onset']:.3g} N·m/s)", c3),
         ClaimResult(4, "d̄ tracks d (Fig. 4)", "RMS(d̄ − d) on [12,20] s / RMS(d)",
                     f"{err / d_rms:.3g} ({err:.2e} N·m)", c4),
     ]
@@ -477,8 +481,10 @@ def _report(rows, summary, base, dt, steps, tolerances, accuracy, grid, sp=None)
         "1. max |e_R| on [9, 10] s < 1e-4·|e_R(0)|, and a log-linear fit of |e_R| from the first time it is",
         "   below ½|e_R(0)| until 1e-8 has R² ≥ 0.9 and a negative slope;",
         "2. peak |e_R| on [10, 20] s ≤ 1 % of |e_R(0)|;",
-        "3. over a 4× step refinement the largest step-to-step change of τ shrinks by ≤ 0.35 (τ is",
-        "   Lipschitz) and that of dτ/dt by ≤ 0.8 (no jumps; cusps of sig(z, 3/7) are expected);",
+        "3. over a 4× step refinement the largest step-to-step change of τ after the onset shrinks by",
+        "   ≤ 0.35 (τ is Lipschitz) and that of dτ/dt by ≤ 0.8 (no jumps; cusps of sig(z, 3/7) are",
+        "   expected); after the onset, because over the whole run the start-up transient sets both",
+        "   changes whatever the differentiator's gains;",
         "4. RMS(d̄ − d) on [12, 20] s ≤ 10 % of RMS(d).",
         "",
         "Results after the transient depend on round-off through the differentiator's sign function:",

@@ -135,6 +135,9 @@ def accumulate(metrics, prev, tau, aux, h, t, theta, cfg, Omega):
         metrics[0] = max(metrics[0], jd)  # NaN-free: max(x, NaN) keeps x
         metrics[1] = max(metrics[1], jt)
         metrics[2] += math.sqrt(tv)
+        if t >= cfg.onset:  # the same after the onset, where the start-up transient is over
+            metrics[11] = max(metrics[11], jd)
+            metrics[12] = max(metrics[12], jt)
     metrics[3] += h * _la.dot(tau, tau)
     for i in range(3):
         prev[i] = tau[i]

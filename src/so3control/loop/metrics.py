@@ -87,6 +87,10 @@ _METRICS = (
        "end of the last step with θ above the settling threshold, after the onset", LOOP),
     _M("max_abs_tau", "N·m", "max |τ_i|", "largest component of the commanded torque", LOOP),
     _M("max_rate", "rad/s", "max ‖Ω‖", "largest body rate", LOOP),
+    _M("max_dtau_jump_after_onset", "N·m/s", "max step change of dτ/dt after the onset",
+       "max_dtau_jump over the steps after the disturbance onset (NaN: no step after it)", LOOP),
+    _M("max_tau_jump_after_onset", "N·m", "max step change of τ after the onset",
+       "max_tau_jump over the steps after the disturbance onset (NaN: no step after it)", LOOP),
     # RUN: from the accumulators, at the end of a run
     _M("final_error_deg", "°", "final error", "error angle at the end", RUN),
     _M("rms_error_deg", "°", "RMS error", "RMS error angle over the run (over the time reached if it diverged)", RUN),

@@ -304,7 +304,7 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     log = np.full((n_steps // log_every + 1, len(COLUMNS) + na), np.nan)
     tau_hold, aux = np.zeros(3), np.full(AUX_SIZE, np.nan)
     acc, prev = np.zeros(len(LOOP_METRICS)), np.zeros(7)
-    acc[6] = -1.0  # no step after the onset yet
+    acc[6] = acc[11] = acc[12] = -1.0  # no step after the onset yet
     n_samples = n_steps // sample_every + 1
     noise = np.zeros((0, 6)) if sensors.ideal else np.asarray(sensors.noise_table(n_samples, T_ctrl, seed), float)
     if not sensors.ideal and (noise.shape != (n_samples, 6) or not np.all(np.isfinite(noise))):
@@ -371,6 +371,9 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     loop = dict(zip(LOOP_METRICS, m))
     loop["max_error_deg"] = math.degrees(m[4])
     loop["peak_error_after_onset_deg"] = math.degrees(m[6]) if m[6] >= 0.0 else math.nan
+    for i in (11, 12):
+        if m[i] < 0.0:
+            loop[LOOP_METRICS[i]] = math.nan
     loop["error_sq_integral"] = m[5] * (180.0 / math.pi) ** 2
     loop.update(_derived_metrics(m, y, reference, t_end, t_end if diverged else n_steps * dt, onset, threshold,
                                  dt, diverged))
