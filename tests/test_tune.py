@@ -337,3 +337,23 @@ def test_a_tune_with_no_feasible_candidate_says_why_exits_1_and_lists_only_what_
     assert "no feasible candidate in 4: 4 infeasible (e.g. violates" in got.out
     assert "All 4 were random start-up draws (search.startup_trials = 6" in got.out
     assert got.err.splitlines()[-1] == "so3control tune: no feasible candidate, so no tuned gains (see the line above)"
+
+
+def test_best_toml_is_named_as_tuned_writes_matrices_as_rows_and_run_says_which_gains_are_set(tmp_path, capsys):
+    """best.toml kept the scenario's own name ('paper'), wrote J one number a line, and `run` on it
+    said 'geometric_pd (lee2010)' as if the preset's gains ran."""
+    import tomllib
+
+    p = write_spec(tmp_path, trials=4, samples=2)
+    out = tmp_path / "out"
+    assert main(["tune", str(p), "--out", str(out), "--no-plots"]) == 0
+    text = (out / "best.toml").read_text()
+    raw = tomllib.loads(text)
+    assert raw["name"] == "paper_tuned"
+    assert "    [0.1, 0.0, 0.0],\n    [0.0, 0.1, 0.0],\n    [0.0, 0.0, 0.15],\n" in text
+    assert raw["plant"]["J"] == [[0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.15]]
+    capsys.readouterr()
+    assert main(["run", str(out / "best.toml"), "--out", str(tmp_path / "run"), "--no-plots", "--duration", "0.1"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    k_R = raw["controller"]["gains"]["k_R"]
+    assert first.startswith(f"running paper_tuned: geometric_pd (preset lee2010; gains set: k_R = {k_R:.4g}, k_Omega = ")

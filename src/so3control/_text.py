@@ -1,11 +1,17 @@
-"""How the package writes a number for a reader, and a value for JSON: one function each, used by
-every report (markdown and HTML) and every ``*.json`` it writes."""
+"""How the package writes a number for a reader, a value for JSON and a table as TOML: one function
+each, used by every report (markdown and HTML), every ``*.json`` and every TOML file it writes."""
 
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
+import tomli_w
+
+# an array of numbers or booleans as tomli_w writes it, one entry a line
+_SCALAR = r"(?:[-+]?(?:[0-9][0-9_.eE+-]*|inf|nan)|true|false)"
+_FLAT_ARRAY = re.compile(r"\[\n(?:[ ]+" + _SCALAR + r",\n)+[ ]*\]")
 
 
 def fmt(v, digits: int = 3) -> str:
@@ -39,3 +45,13 @@ def jsonable(x):
     if isinstance(x, float) and not math.isfinite(x):
         return None
     return x
+
+
+def toml(obj: dict) -> str:
+    """``obj`` as TOML by tomli_w, with every array of numbers on one line, so a matrix reads as its
+    rows (``J = [\n    [0.1, 0.0, 0.0],\n    ...``); only the whitespace between tokens changes."""
+    def one_line(m) -> str:
+        items = [x.strip().rstrip(",") for x in m.group(0)[1:-1].strip().splitlines()]
+        return "[" + ", ".join(items) + "]"
+
+    return _FLAT_ARRAY.sub(one_line, tomli_w.dumps(obj))

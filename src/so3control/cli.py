@@ -108,6 +108,17 @@ def writable_out(path, flag: str = "--out") -> Path:
     return out
 
 
+def _controller_line(ctrl) -> str:
+    """'continuous_smc (paper)', or with the gains that differ from the preset's named (a tuned
+    best.toml, a scenario's own gains): 'continuous_smc (preset levant; gains set: L = 20)'."""
+    preset = type(ctrl).PRESETS.get(ctrl.preset, {})
+    own = {k: v for k, v in ctrl.gains.as_dict().items() if k in preset and v != preset[k]}
+    if not own:
+        return f"{ctrl.name} ({ctrl.preset})"
+    return (f"{ctrl.name} (preset {ctrl.preset}; gains set: "
+            + ", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v!r}" for k, v in own.items()) + ")")
+
+
 def cmd_run(args) -> int:
     from so3control.loop import scenario as sc
 
@@ -120,8 +131,7 @@ def cmd_run(args) -> int:
         over["simulation.dt"] = _float_arg("--dt", args.dt)
     if over:  # validated, and the run's budget checked, like the file's own values
         scen = scen.with_overrides(over)
-    print(f"running {scen.name}: {scen.controller.name} ({scen.controller.preset}), "
-          f"{scen.duration:g} s at dt = {scen.dt:g} s ...")
+    print(f"running {scen.name}: {_controller_line(scen.controller)}, {scen.duration:g} s at dt = {scen.dt:g} s ...")
     output = Output(out, "run")  # checked before the run
     log = f"timeseries.{args.format}"
     from so3control.loop.results import LogWriter

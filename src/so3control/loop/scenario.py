@@ -70,9 +70,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import tomli_w
 
 from so3control import _files
+from so3control._text import toml
 from so3control.components import disturbances as dist
 from so3control.components._component import build as build_component
 from so3control.components._component import builtin as builtin_component
@@ -193,7 +193,7 @@ class Scenario:
 
     def to_toml(self) -> str:
         """The spec as TOML; ``loads(s.to_toml()) == s``."""
-        return tomli_w.dumps(self._spec)
+        return toml(self._spec)
 
     def with_overrides(self, changes: Mapping) -> Scenario:
         """A new scenario with dotted keys replaced, e.g. {"controller.preset": "paper"}; list items by

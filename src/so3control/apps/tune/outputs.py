@@ -20,9 +20,9 @@ import math
 import warnings
 
 import numpy as np
-import tomli_w
 
 from so3control._text import jsonable as _jsonable
+from so3control._text import toml as _toml
 from so3control.apps.sweep.storage import atomic_write_bytes, atomic_write_table
 from so3control.apps.tune import evaluate as ev
 from so3control.apps.tune.spec import StudySpec, Tune
@@ -122,6 +122,12 @@ def scenario_with(st: StudySpec, controller: dict) -> dict:
     keep = {k: v for k, v in raw.get("controller", {}).items() if k in ("J", "J_scale")}
     rest = {k: v for k, v in raw.items() if k != "controller"}
     return {"controller": {**keep, **controller}, **rest}  # the tuned table first, where a reader looks
+
+
+def _tuned(raw: dict, label: str, spec: str) -> dict:
+    """A study's scenario named and described as tuned, for DIR/LABEL/best.toml."""
+    return {**raw, "name": f"{raw.get('name', 'scenario')}_tuned_{label}",
+            "description": f"{raw.get('description', '')} Gains of {label} tuned by so3control tune ({spec})."}
 
 
 def _header(lines: list[str]) -> bytes:
@@ -246,10 +252,11 @@ def _write_best(tune: Tune, out, results) -> None:
         if done:
             r = done[0]
             raw = scenario_with(r["study"], r["controller"])
+            raw["name"] = f"{raw.get('name', 'scenario')}_tuned"  # run's first line says so
             raw["description"] = f"{raw.get('description', '')} Gains tuned by so3control tune ({tune.name})."
             head.append("A whole scenario: `so3control run best.toml`, a sweep's `scenario = \"best.toml\"`, "
                         "`Scenario.load`, or its [controller] table in your own scenario.")
-            atomic_write_bytes(out / "best.toml", _header(head) + tomli_w.dumps(raw).encode())
+            atomic_write_bytes(out / "best.toml", _header(head) + _toml(raw).encode())
     else:
         tables = []
         for r in done:
@@ -258,10 +265,11 @@ def _write_best(tune: Tune, out, results) -> None:
             sub = out / r["study"].slug
             sub.mkdir(exist_ok=True)
             atomic_write_bytes(sub / "best.toml", _header(head[:1] + [f"{r['study'].label}: {r['rule']}"])
-                               + tomli_w.dumps(scenario_with(r["study"], r["controller"])).encode())
+                               + _toml(_tuned(scenario_with(r["study"], r["controller"]), r["study"].slug,
+                                                      tune.name)).encode())
         head.append("[[controller]] tables as in a comparison suite: `so3control compare SUITE --tuned DIR` uses them "
                     "by label; DIR/LABEL/best.toml is each as a whole scenario.")
-        atomic_write_bytes(out / "best.toml", _header(head) + tomli_w.dumps({"controller": tables}).encode())
+        atomic_write_bytes(out / "best.toml", _header(head) + _toml({"controller": tables}).encode())
     fronts = [r for r in done if r["front"]]
     if fronts:
         doc = {"point": []}
@@ -272,7 +280,7 @@ def _write_best(tune: Tune, out, results) -> None:
                                      **{o.label: c["objective"][i] for i, o in enumerate(tune.objectives)},
                                      "gains": r["study"].space.controller_table(c["gains"])["gains"]})
         atomic_write_bytes(out / "pareto.toml", _header([f"Pareto front of {tune.name}; chosen: {fronts[0]['rule']}"])
-                           + tomli_w.dumps(doc).encode())
+                           + _toml(doc).encode())
 
 
 def _num(v) -> str:
