@@ -161,30 +161,47 @@ class _Uninterrupted:
         return False
 
 
+def _create_new(path: Path) -> int:
+    """A descriptor of a new, empty file at ``path``, created by this call: ``O_EXCL`` never opens a
+    file that is there, ``O_NOFOLLOW`` never goes through a link. An entry already of that name (a
+    leftover of an earlier process with this pid, or a link planted there) is unlinked first: the
+    entry itself, never what a link points to."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        return os.open(path, flags, 0o666)
+    except FileExistsError:
+        os.unlink(path)
+        return os.open(path, flags, 0o666)
+
+
 def atomic_write(path: Path, write, durable: bool = True) -> None:
     """write(file) into a temporary file beside ``path``, flushed to disk (``durable``: whole after a
-    power loss too, as a sweep's chunks must be), then renamed over it."""
+    power loss too, as a sweep's chunks must be), then renamed over it. A symbolic link at ``path``
+    is replaced by the file (its target is not touched); the temporary file is created new
+    (``_create_new``), never written through a link."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
     with _Uninterrupted():
         try:
-            with open(tmp, "wb") as f:
+            with os.fdopen(_create_new(tmp), "wb") as f:
                 write(f)
                 if durable:
                     f.flush()
                     os.fsync(f.fileno())
-            os.replace(tmp, path)
+            os.replace(tmp, path)  # rename(2) replaces a link at ``path``, not its target
         finally:
             tmp.unlink(missing_ok=True)
 
 
 def atomic_write_to(path: Path, write_path) -> None:
     """write_path(tmp) writes a temporary file beside ``path`` by its name (a library's own fast
-    writer), then it is renamed over ``path``; removed when the write fails. Not flushed to disk:
-    whole or absent after a kill of the process, not after a power loss (what a one-shot result
-    needs; the sweeps' chunks use ``atomic_write``)."""
+    writer), then it is renamed over ``path``; removed when the write fails. The temporary file is
+    created first (``_create_new``), so the library opens a new regular file, not a link. Not
+    flushed to disk: whole or absent after a kill of the process, not after a power loss (what a
+    one-shot result needs; the sweeps' chunks use ``atomic_write``)."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
     with _Uninterrupted():
         try:
+            os.close(_create_new(tmp))
             write_path(str(tmp))
             os.replace(tmp, path)
         finally:
@@ -201,15 +218,109 @@ def atomic_write_table(path: Path, table) -> None:
     atomic_write(path, lambda f: pq.write_table(table, f))
 
 
+def save_figure(fig, path, dpi: int = 110) -> Path:
+    """``fig.savefig`` into ``path`` atomically (``atomic_write``: never through a link), in the
+    format its suffix names."""
+    path = Path(path)
+    atomic_write(path, lambda f: fig.savefig(f, format=path.suffix.lstrip(".") or "png", dpi=dpi), durable=False)
+    return path
+
+
+# -- no link followed inside a results folder ----------------------------------------------------
+
+
+def _link_message(root: Path, link: Path) -> str:
+    try:
+        target = f" → {os.readlink(link)}"
+    except OSError:
+        target = ""
+    return (f"`--out` {root} holds a symbolic link, {link.relative_to(root)}{target}; so3control never writes "
+            "through a link in its results folder: remove the link (or choose another folder)")
+
+
+def real_dir(root, rel="") -> Path:
+    """``root/rel`` as a real folder: every folder below ``root`` made when missing, and one that
+    is a symbolic link (even a dangling one) or a file refused in one line (InputError), so nothing
+    is written through a link inside a results folder. ``root`` itself (the user's --out) may be a link."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    p = root
+    for part in Path(rel).parts:
+        if part in ("..", os.sep) or Path(part).is_absolute():
+            raise InputError(f"{rel!r} leaves the results folder {root}")
+        p = p / part
+        try:
+            os.mkdir(p)
+        except FileExistsError:
+            mode = os.lstat(p).st_mode
+            if stat.S_ISLNK(mode):
+                raise InputError(_link_message(root, p)) from None
+            if not stat.S_ISDIR(mode):
+                raise InputError(f"`--out` {root}: {p.relative_to(root)} is a file where so3control writes a "
+                                 "folder; remove it (or choose another folder)") from None
+    return p
+
+
+def links_below(root) -> list[Path]:
+    """Every symbolic link inside ``root`` (at any depth; links are not followed)."""
+    found, stack = [], [Path(root)]
+    while stack:
+        with os.scandir(stack.pop()) as it:
+            for entry in it:
+                if entry.is_symlink():
+                    found.append(Path(entry.path))
+                elif entry.is_dir(follow_symlinks=False):
+                    stack.append(Path(entry.path))
+    return sorted(found)
+
+
+def refuse_links(root) -> None:
+    """An InputError in one line naming the first symbolic link inside ``root``, if there is one: a
+    results folder is so3control's alone, and a link in it (planted, or left by a user) would send a
+    write, a figure or a rerun's clean-up outside it."""
+    root = Path(root)
+    if root.is_dir():
+        links = links_below(root)
+        if links:
+            raise InputError(_link_message(root, links[0]))
+
+
+def _remove_entry(root: Path, name: str) -> None:
+    """Remove the file ``root/name`` an earlier run listed, or the link that replaced it (the link
+    itself, never its target); nothing when a folder on the way is a link or not a folder (then
+    ``refuse_links`` names it)."""
+    parts = Path(name).parts
+    if not parts or any(part in ("..", os.sep) for part in parts) or Path(name).is_absolute():
+        return
+    p = root
+    for part in parts[:-1]:
+        p = p / part
+        try:
+            if not stat.S_ISDIR(os.lstat(p).st_mode):
+                return
+        except OSError:
+            return
+    p = p / parts[-1]
+    try:
+        mode = os.lstat(p).st_mode
+    except OSError:
+        return
+    if stat.S_ISREG(mode) or stat.S_ISLNK(mode):
+        p.unlink()
+
+
 class Output:
     """The results folder of a one-shot command (run, compare, reproduce, fly), marked complete
     only when everything in it is: ``manifest.json`` says ``"complete": false`` from the start and
     lists each file as it is added; ``done()`` writes it last with ``"complete": true``.
 
     Opening a folder that holds an earlier run of the same command removes the files that run
-    listed (no stale figure beside new results) and, when that run was not complete, says so. A
-    folder that holds something else (another command's results, a sweep's or a tuning's, files
-    without a manifest) is refused: nothing of the user's is overwritten."""
+    listed (no stale figure beside new results; a link that took a listed file's place is removed
+    as a link) and, when that run was not complete, says so. A folder that holds something else
+    (another command's results, a sweep's or a tuning's, files without a manifest) is refused:
+    nothing of the user's is overwritten. Nothing is written through a link: a link left in the
+    folder is refused in one line (``refuse_links``), files replace links (``atomic_write``) and
+    subfolders are real folders (``real_dir``)."""
 
     MANIFEST = "manifest.json"
 
@@ -236,16 +347,16 @@ class Output:
                 warn(f"{self.out} holds an incomplete `{command}` (interrupted, or a write failed); "
                      "replacing its files")
             for name in old.get("files", []):
-                p = self.out / str(name)
-                if p.is_file() and self.out.resolve() in p.resolve().parents:
-                    p.unlink()
+                _remove_entry(self.out, str(name))
+        refuse_links(self.out)
         self.out.mkdir(parents=True, exist_ok=True)
         self._write_manifest(False)
 
     def path(self, name: str) -> Path:
-        """The path of file ``name`` in the folder (subfolders made), listed in the manifest."""
+        """The path of file ``name`` in the folder (subfolders made, real folders: ``real_dir``),
+        listed in the manifest."""
+        real_dir(self.out, Path(name).parent)
         p = self.out / name
-        p.parent.mkdir(parents=True, exist_ok=True)
         if name not in self.files:
             self.files.append(name)
             self._write_manifest(False)
@@ -254,7 +365,8 @@ class Output:
     def add(self, paths) -> None:
         """List files already written into the folder (by matplotlib, a library)."""
         for p in paths:
-            name = str(Path(p).resolve().relative_to(self.out.resolve()))
+            p = Path(p)  # the folder resolved, not the file: it is a file of ours, not a link
+            name = str((p.parent.resolve() / p.name).relative_to(self.out.resolve()))
             if name not in self.files:
                 self.files.append(name)
         self._write_manifest(False)
@@ -327,6 +439,11 @@ class ManifestDir:
                              f"{self.MANIFEST}); give a new or empty directory")
         self.out.mkdir(parents=True, exist_ok=True)
         self._acquire_lock()
+        try:
+            refuse_links(self.out)
+        except InputError:
+            self.close()
+            raise
         if not self.manifest_path.exists():
             manifest = {"format": self.format, "digest": digest, "version": __version__,
                         "source_hash": _SOURCE_HASH.hex(), **extra, "spec": spec}

@@ -191,7 +191,9 @@ def _save(ax, path: Path) -> Path:
 
     fig = (ax if np.ndim(ax) == 0 else np.ravel(ax)[0]).figure
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    from so3control._files import save_figure
+
+    save_figure(fig, path)  # atomically, and never through a link at ``path``
     plt.close(fig)
     return path
 

@@ -245,7 +245,12 @@ class LogWriter:
 
             raise InputError(f"log format {self.format!r} is not one of {', '.join(LOG_FORMATS)}")
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        from so3control._files import _create_new
+
+        # created here, new (never an existing file or a link), before pyarrow opens it by name
         self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        os.close(_create_new(self._tmp))
+        self._rows = False
         self._queue: queue.Queue = queue.Queue()
         self._error: BaseException | None = None
         self._writer = None
@@ -283,6 +288,7 @@ class LogWriter:
                         self._writer = pacsv.CSVWriter(self._tmp, text.schema,
                                                        write_options=pacsv.WriteOptions(quoting_style="none"))
                     self._writer.write_table(text)
+                self._rows = True
             except BaseException as e:  # kept, raised by close() in the caller's thread
                 self._error = e
 
@@ -299,9 +305,10 @@ class LogWriter:
         if self._error is not None:
             self.abort()
             raise self._error
-        if not self._tmp.exists():
+        if not self._rows:
+            self.abort()
             raise RuntimeError("LogWriter.close(): no rows were written")
-        os.replace(self._tmp, self.path)
+        os.replace(self._tmp, self.path)  # a link at ``path`` is replaced, its target not touched
         return self.path
 
     def abort(self) -> None:

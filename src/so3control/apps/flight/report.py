@@ -28,7 +28,7 @@ def _figure(w=7.0, h=3.6):
 
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _files.save_figure(fig, path)
     return path
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from so3control._files import real_dir, save_figure
 from so3control._text import fmt as _fmt
 from so3control.apps.sweep.sampling import grid_point
 from so3control.apps.sweep.storage import atomic_write_bytes
@@ -265,7 +266,7 @@ def _figures(table, sweep, fig_dir: Path, peak_name: str) -> list[Path]:
     # selects Agg; a notebook or an application keeps its own).
     import matplotlib.pyplot as plt
 
-    fig_dir.mkdir(parents=True, exist_ok=True)
+    real_dir(fig_dir.parent, fig_dir.name)
     angle = _col(table, "initial_error_deg")
     success = _col(table, "success").astype(bool)
     final = _col(table, "final_error_deg")
@@ -275,7 +276,7 @@ def _figures(table, sweep, fig_dir: Path, peak_name: str) -> list[Path]:
     def save(fig, name):
         fig.tight_layout()
         p = fig_dir / name
-        fig.savefig(p, dpi=110)
+        save_figure(fig, p)
         plt.close(fig)
         out.append(p)
 

@@ -23,6 +23,7 @@ from so3control._files import (  # noqa: F401 (public here too)
     atomic_write_bytes,
     atomic_write_table,
     first_difference,
+    real_dir,
 )
 from so3control.apps.sweep.spec import FORMAT, Sweep
 from so3control.exceptions import warn
@@ -45,7 +46,7 @@ class ResultsDir(ManifestDir):
         """Create or check DIR (refusing another spec's results) and lock it for this process."""
         self.open_manifest(self.sweep.digest, self.sweep.normalized(), name=self.sweep.name, spec_arg=spec_arg,
                            n_trials=self.sweep.n_trials)
-        self.chunks.mkdir(exist_ok=True)
+        real_dir(self.out, "chunks")  # a real folder: a link named chunks is refused
         for p in list(self.chunks.glob(".*.part")) + list(self.out.glob(".*.part")):
             p.unlink(missing_ok=True)  # left by a killed run; we hold the lock
 

@@ -23,7 +23,7 @@ import numpy as np
 import tomli_w
 
 from so3control._text import jsonable as _jsonable
-from so3control.apps.sweep.storage import atomic_write_bytes, atomic_write_table
+from so3control.apps.sweep.storage import atomic_write_bytes, atomic_write_table, real_dir
 from so3control.apps.tune import evaluate as ev
 from so3control.apps.tune.spec import StudySpec, Tune
 from so3control.apps.tune.study import told
@@ -237,8 +237,7 @@ def _write_best(tune: Tune, out, results) -> None:
         for r in done:
             t = {"label": r["study"].label, **r["controller"]}
             tables.append(t)
-            sub = out / r["study"].slug
-            sub.mkdir(exist_ok=True)
+            sub = real_dir(out, r["study"].slug)  # a real folder, not a link
             atomic_write_bytes(sub / "best.toml", _header(head[:1] + [f"{r['study'].label}: {r['rule']}"])
                                + tomli_w.dumps(scenario_with(r["study"], r["controller"])).encode())
         head.append("[[controller]] tables as in a comparison suite: `so3control compare SUITE --tuned DIR` uses them "

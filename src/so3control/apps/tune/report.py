@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from so3control._files import atomic_write_bytes, save_figure
 from so3control._text import fmt
 from so3control.apps.tune.spec import Tune
 
@@ -76,7 +77,7 @@ def _figures(tune: Tune, out: Path, r: dict, imp: dict) -> list[str]:
     ax.legend(fontsize=8)
     ax.set_title(f"{st.label}: best value against candidates")
     fig.tight_layout()
-    fig.savefig(out / f"{slug}_history.png", dpi=110)
+    save_figure(fig, out / f"{slug}_history.png")
     plt.close(fig)
     names.append(f"{slug}_history.png")
     if r["front"] and len(tune.objectives) >= 2:
@@ -90,7 +91,7 @@ def _figures(tune: Tune, out: Path, r: dict, imp: dict) -> list[str]:
         ax.set_ylabel(tune.objectives[1].label)
         ax.legend(fontsize=8)
         fig.tight_layout()
-        fig.savefig(out / f"{slug}_pareto.png", dpi=110)
+        save_figure(fig, out / f"{slug}_pareto.png")
         plt.close(fig)
         names.append(f"{slug}_pareto.png")
     if imp:
@@ -99,7 +100,7 @@ def _figures(tune: Tune, out: Path, r: dict, imp: dict) -> list[str]:
         ax.barh(keys, [imp[k] for k in keys], color="C0")
         ax.set_xlabel(f"PED-ANOVA importance for {o.label}")
         fig.tight_layout()
-        fig.savefig(out / f"{slug}_importance.png", dpi=110)
+        save_figure(fig, out / f"{slug}_importance.png")
         plt.close(fig)
         names.append(f"{slug}_importance.png")
     v = r.get("validation") or {}
@@ -114,7 +115,7 @@ def _figures(tune: Tune, out: Path, r: dict, imp: dict) -> list[str]:
             ax.set_yscale("log")
         ax.set_title(f"validation: {v['samples']} fresh sample(s) per scenario")
         fig.tight_layout()
-        fig.savefig(out / f"{slug}_validation.png", dpi=110)
+        save_figure(fig, out / f"{slug}_validation.png")
         plt.close(fig)
         names.append(f"{slug}_validation.png")
     return names
@@ -203,7 +204,7 @@ def write_report(tune: Tune, out, results: list[dict], spec_arg: str, plots: boo
     lines += ["Files: `best.toml` (the tuned controller), `trials.parquet` (every candidate), `validation.json`, "
               "`study.db` (the Optuna study; the same command resumes it)."]
     path = out / "report.md"
-    path.write_text("\n".join(lines) + "\n")
+    atomic_write_bytes(path, ("\n".join(lines) + "\n").encode(), durable=False)
     if plots:
         from so3control.apps import html
 
