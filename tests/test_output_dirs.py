@@ -33,7 +33,8 @@ def test_a_folder_is_complete_only_at_the_end_and_a_rerun_replaces_its_files(tmp
     o = Output(out, "compare")
     o.write_text("a_error.png", "old figure")
     assert manifest(out) == {**manifest(out), "complete": False, "files": ["a_error.png"]}
-    # killed here: the rerun says the folder was incomplete and removes what the earlier run wrote
+    o.close()  # killed here (its lock goes with the process): the rerun says the folder was incomplete
+    # and removes what the earlier run wrote
     with pytest.warns(UserWarning, match="incomplete `compare`"):
         o2 = Output(out, "compare")
     assert not (out / "a_error.png").exists()

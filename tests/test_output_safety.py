@@ -5,16 +5,20 @@ so3control is refused at once."""
 
 import json
 import os
+import subprocess
+import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
 
-from so3control._files import Output, atomic_write_bytes
+from so3control._files import FolderLock, Output, atomic_write_bytes
 from so3control.cli import main
 from so3control.loop.results import LogWriter
 
 FAST = ["--duration", "0.05", "--dt", "1e-3"]
+CLI = [sys.executable, "-c", "import sys; from so3control.cli import main; sys.exit(main(sys.argv[1:]))"]
 
 SWEEP = """
 name = "tiny"
@@ -30,6 +34,17 @@ seed = 1
 key = "initial.attitude"
 dist = "uniform_so3"
 """
+
+
+def wait_for(condition, proc, timeout=300):
+    """Poll until ``condition()`` is true while ``proc`` runs (its output in the failure)."""
+    t0 = time.monotonic()
+    while not condition():
+        if proc.poll() is not None:
+            raise AssertionError(f"the command ended ({proc.returncode}): {proc.communicate()}")
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError("timed out")
+        time.sleep(0.05)
 
 
 @pytest.fixture
@@ -123,3 +138,68 @@ def test_the_log_writer_never_writes_through_a_link_at_its_temporary_name(tmp_pa
     assert (outside / "mine.png").read_bytes() == b"the user's own file"
     assert (out / "timeseries.csv").read_text().splitlines()[0] == '"t","x"'
     assert sorted(os.listdir(out)) == ["timeseries.csv"]
+
+
+# -- one command at a time in a folder -------------------------------------------------------------
+
+SUITE = """
+[[controller]]
+type = "geometric_pd"
+[[scenario]]
+name = "paper"
+overrides = { "simulation.duration" = 0.02, "simulation.dt" = 1e-3 }
+"""
+
+
+@pytest.mark.parametrize("command", ["run", "compare", "sweep", "sweep --trial", "report"])
+def test_a_folder_in_use_is_refused_at_once_in_one_line(tmp_path, command, quiet, capsys):
+    out = tmp_path / "o"
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(textwrap.dedent(SWEEP))
+    suite = tmp_path / "suite.toml"
+    suite.write_text(SUITE)
+    argv = {"run": ["run", "paper", "--out", str(out), *FAST, "--no-plots"],
+            "compare": ["compare", str(suite), "--out", str(out), "--no-progress", "--workers", "1"],
+            "sweep": ["sweep", str(spec), "--out", str(out), "--workers", "1", "--no-plots"],
+            "sweep --trial": ["sweep", str(spec), "--trial", "1", "--out", str(out), "--no-plots"],
+            "report": ["report", str(out)]}[command]
+    if command == "report":
+        assert main(["run", "paper", "--out", str(out), *FAST, "--no-plots"]) == 0
+    out.mkdir(exist_ok=True)
+    before = sorted(os.listdir(out))
+    with FolderLock(out):  # as another so3control holds it
+        capsys.readouterr()
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+    assert err.count("error:") == 1 and "Traceback" not in err
+    assert f"`--out {out}` is in use by another so3control (pid {os.getpid()}); wait for it" in err
+    assert sorted(os.listdir(out)) == sorted(set(before) | {".lock"})  # nothing else written
+    assert main(argv) == 0  # once it is free
+
+
+def test_two_runs_on_one_out_the_second_is_refused_naming_the_first(tmp_path, quiet, capsys):
+    out = tmp_path / "o"
+    proc = subprocess.Popen(CLI + ["run", "paper", "--out", str(out), "--duration", "60", "--no-plots"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: list(out.glob(".timeseries.csv.*.tmp")), proc)
+        capsys.readouterr()
+        assert main(["run", "paper", "--out", str(out), *FAST, "--no-plots"]) == 2
+        err = capsys.readouterr().err
+        assert f"is in use by another so3control (pid {proc.pid})" in err
+        assert proc.poll() is None  # the first goes on
+    finally:
+        proc.kill()
+        proc.communicate()
+    assert main(["run", "paper", "--out", str(out), *FAST, "--no-plots"]) == 0  # kill -9 released the lock
+
+
+def test_the_lock_file_does_not_make_a_folder_foreign(tmp_path, quiet):
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(textwrap.dedent(SWEEP))
+    for name in ("run", "sweep"):
+        out = tmp_path / name
+        out.mkdir()
+        (out / ".lock").write_text("12345\n")  # left by a command that stopped before its first file
+    assert main(["run", "paper", "--out", str(tmp_path / "run"), *FAST, "--no-plots"]) == 0
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "sweep"), "--workers", "1", "--no-plots"]) == 0

@@ -5,6 +5,7 @@ the package; safe file names from labels; atomic writes; the results folder of a
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import signal
@@ -309,6 +310,59 @@ def _remove_entry(root: Path, name: str) -> None:
         p.unlink()
 
 
+# -- one command at a time in a results folder ------------------------------------------------------
+
+LOCK = ".lock"  # in every results folder; not a result (a manifest ignores it)
+
+
+class FolderLock:
+    """An exclusive lock on a results folder for one command's whole run: ``fcntl.flock`` on
+    ``DIR/.lock`` (non-blocking), which holds the pid of the holder. A second so3control on the
+    same folder is refused at once in one line; the lock goes with the process (a kill -9
+    included), and forked workers share it."""
+
+    def __init__(self, out):
+        self.out = Path(out)
+        self._fd = None
+
+    def acquire(self) -> FolderLock:
+        import fcntl
+
+        path = self.out / LOCK
+        flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+        try:
+            fd = os.open(path, flags, 0o644)
+        except OSError as e:
+            if e.errno == errno.ELOOP:
+                raise InputError(_link_message(self.out, path)) from None
+            raise
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise InputError(f"`--out {self.out}` is in use by another so3control (pid {pid}); wait for it or "
+                             "choose another folder") from None
+        except OSError as e:  # a file system without locks (some network ones): the run goes on, unlocked
+            warn(f"cannot lock {path} ({e.strerror or e}); two commands on {self.out} at once would mix their files")
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self):
+        return self.acquire()
+
+    def __exit__(self, *exc):
+        self.release()
+        return False
+
+
 class Output:
     """The results folder of a one-shot command (run, compare, reproduce, fly), marked complete
     only when everything in it is: ``manifest.json`` says ``"complete": false`` from the start and
@@ -325,10 +379,28 @@ class Output:
     MANIFEST = "manifest.json"
 
     def __init__(self, out, command: str):
-        from so3control.exceptions import InputError, warn
-
         self.out, self.command, self.files = Path(out), command, []
-        old = None
+        self._check()  # before anything is created: a folder of the user's gets no .lock
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._lock = FolderLock(self.out).acquire()  # held until done() (or the process ends)
+        try:
+            old = self._check()  # again, now that no other so3control can change it
+            if old is not None:
+                if not old.get("complete"):
+                    warn(f"{self.out} holds an incomplete `{command}` (interrupted, or a write failed); "
+                         "replacing its files")
+                for name in old.get("files", []):
+                    _remove_entry(self.out, str(name))
+            refuse_links(self.out)
+            self._write_manifest(False)
+        except BaseException:
+            self.close()
+            raise
+
+    def _check(self) -> dict | None:
+        """The earlier run's manifest (None: a new or empty folder), or an InputError for a folder
+        that holds something else."""
+        command, old = self.command, None
         if self.out.is_dir():
             path = self.out / self.MANIFEST
             if path.exists():
@@ -339,18 +411,10 @@ class Output:
                 if not isinstance(old, dict) or old.get("command") != command:
                     raise InputError(f"`--out` {self.out} holds other results than a `{command}` "
                                      f"({self.MANIFEST} is not one of `{command}`'s); give another directory")
-            elif any(p.name != ".lock" for p in self.out.iterdir()):
+            elif any(p.name != LOCK for p in self.out.iterdir()):
                 raise InputError(f"`--out` {self.out} is not empty and holds no results of so3control "
                                  f"(no {self.MANIFEST}); give a new or empty directory")
-        if old is not None:
-            if not old.get("complete"):
-                warn(f"{self.out} holds an incomplete `{command}` (interrupted, or a write failed); "
-                     "replacing its files")
-            for name in old.get("files", []):
-                _remove_entry(self.out, str(name))
-        refuse_links(self.out)
-        self.out.mkdir(parents=True, exist_ok=True)
-        self._write_manifest(False)
+        return old
 
     def path(self, name: str) -> Path:
         """The path of file ``name`` in the folder (subfolders made, real folders: ``real_dir``),
@@ -377,7 +441,13 @@ class Output:
         return path
 
     def done(self) -> None:
+        """Mark the folder complete and let another command have it."""
         self._write_manifest(True)
+        self.close()
+
+    def close(self) -> None:
+        """Release the folder's lock (``done`` does; a failed run's is released with the process)."""
+        self._lock.release()
 
     def _write_manifest(self, complete: bool) -> None:
         from so3control import __version__
@@ -434,7 +504,7 @@ class ManifestDir:
 
         if self.out.exists() and not self.out.is_dir():
             raise InputError(f"--out {str(self.out)!r} is a file; give a directory")
-        if self.out.is_dir() and any(self.out.iterdir()) and not self.manifest_path.exists():
+        if self.out.is_dir() and any(p.name != LOCK for p in self.out.iterdir()) and not self.manifest_path.exists():
             raise InputError(f"--out {str(self.out)!r} exists and is not a {self.WHAT} directory (no "
                              f"{self.MANIFEST}); give a new or empty directory")
         self.out.mkdir(parents=True, exist_ok=True)
@@ -473,18 +543,9 @@ class ManifestDir:
         return True
 
     def _acquire_lock(self) -> None:
-        import fcntl
-
-        f = open(self.out / ".lock", "a+")
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.close()
-            raise InputError(f"{self.out} is in use by another running {self.WHAT}; wait for it or use another "
-                             "--out") from None
-        self._lock = f
+        self._lock = FolderLock(self.out).acquire()
 
     def close(self) -> None:
         if self._lock is not None:
-            self._lock.close()
+            self._lock.release()
             self._lock = None

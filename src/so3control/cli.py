@@ -237,9 +237,12 @@ def _html_report(out) -> Path:
 
 
 def cmd_report(args) -> int:
+    from so3control._files import FolderLock
     from so3control.apps import html
 
-    path = html.build(args.dir)
+    html.kind_of(args.dir)  # a folder of results, before its .lock is made
+    with FolderLock(args.dir):  # not while another command writes it
+        path = html.build(args.dir)
     print(f"wrote {path} ({html.kind_of(args.dir)}, {path.stat().st_size / 1e6:.1f} MB; opens offline)")
     return 0
 

@@ -19,6 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from so3control._files import FolderLock, refuse_links
 from so3control.apps import executors
 from so3control.apps.progress import Progress
 from so3control.apps.sweep.report import write_report
@@ -257,10 +258,17 @@ def _with_saved(e: Exception, rd: ResultsDir) -> executors.ClusterError:
 
 
 def run_single(sweep: Sweep, k: int, out, plots: bool = True) -> tuple[dict, object]:
-    """Rerun trial k alone with a full log: timeseries.csv, metrics.json, trial.parquet (the row)."""
+    """Rerun trial k alone with a full log: timeseries.csv, metrics.json, trial.parquet (the row).
+    The folder is locked meanwhile (``FolderLock``) and a link in it is refused (``refuse_links``)."""
     out = Path(out)
-    row, res, scen = run_trial(sweep, k, log_interval=sweep.base.log_interval)
     out.mkdir(parents=True, exist_ok=True)
+    with FolderLock(out):
+        refuse_links(out)
+        return _run_single(sweep, k, out, plots)
+
+
+def _run_single(sweep: Sweep, k: int, out: Path, plots: bool) -> tuple[dict, object]:
+    row, res, scen = run_trial(sweep, k, log_interval=sweep.base.log_interval)
     rd = ResultsDir(out, sweep)
     atomic_write_table(out / "trial.parquet", rd.to_table({n: [row.get(n)] for n, _ in sweep.schema()}))
     if res is not None:
