@@ -8,6 +8,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import signal
 import stat
 import threading
@@ -146,20 +147,64 @@ def distinct_names(labels, what: str) -> dict:
 # -- writing ------------------------------------------------------------------------------------
 
 
+_HELD_BACK = {getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)}
+
+
 class _Uninterrupted:
-    """Hold back Ctrl-C (SIGINT) while a file is written, so that an interrupt never leaves half a
-    chunk behind; the KeyboardInterrupt is raised as soon as the write is done."""
+    """Hold back Ctrl-C (SIGINT), SIGTERM and SIGHUP while a file is written, so that a signal never
+    leaves half a chunk or a temporary file behind: each is recorded meanwhile and raised again,
+    to the handler it had, as soon as the write is done (the CLI's raise KeyboardInterrupt; a
+    default SIGTERM ends the process then). Python runs signal handlers in the main thread
+    whichever thread the system delivers a signal to, so a handler is what holds it back, not a
+    thread's signal mask (which misses a signal delivered to the log's or pyarrow's threads)."""
 
     def __enter__(self):
-        self.masked = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
-        if self.masked:
-            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        self.pending, self.replaced = [], {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in _HELD_BACK:
+                old = signal.getsignal(sig)
+                if old is None or old is signal.SIG_IGN:  # a handler not set from Python, or ignored
+                    continue
+                self.replaced[sig] = old
+                signal.signal(sig, self._hold)
         return self
 
+    def _hold(self, signum, frame):
+        self.pending.append(signum)
+
     def __exit__(self, *exc):
-        if self.masked:
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        for sig, old in self.replaced.items():
+            signal.signal(sig, old)
+        for sig in dict.fromkeys(self.pending):
+            signal.raise_signal(sig)
         return False
+
+
+# The temporary files of so3control's writers: .NAME.PID.part (``atomic_write``) and .NAME.PID.tmp
+# (a run's log as it is written, ``loop.results.LogWriter``).
+TEMPORARY = re.compile(r"^\.(.+)\.[0-9]+\.(?:part|tmp)$")
+
+
+def clear_temporaries(root, names=None) -> list[Path]:
+    """Remove the temporary files an earlier so3control left in the results folder ``root`` (a
+    kill -9, a power loss), at any depth, links not followed (a link of that name is removed as a
+    link). Called with the folder's lock held, so none of them is being written. Returns them.
+
+    ``names`` (a predicate on the file a temporary one was for): only those, and only in ``root``
+    itself, for a folder that need not be so3control's alone (``sweep --trial``'s)."""
+    root, gone, stack = Path(root), [], [Path(root)]
+    if not root.is_dir():
+        return gone
+    while stack:
+        with os.scandir(stack.pop()) as it:
+            for entry in it:
+                if entry.is_dir(follow_symlinks=False):
+                    if names is None:
+                        stack.append(Path(entry.path))
+                elif (m := TEMPORARY.match(entry.name)) and (names is None or names(m.group(1))):
+                    os.unlink(entry.path)
+                    gone.append(Path(entry.path))
+    return gone
 
 
 def _create_new(path: Path) -> int:
@@ -391,6 +436,7 @@ class Output:
                          "replacing its files")
                 for name in old.get("files", []):
                     _remove_entry(self.out, str(name))
+            clear_temporaries(self.out)  # of a run killed before it could remove them
             refuse_links(self.out)
             self._write_manifest(False)
         except BaseException:
@@ -510,6 +556,7 @@ class ManifestDir:
         self.out.mkdir(parents=True, exist_ok=True)
         self._acquire_lock()
         try:
+            clear_temporaries(self.out)  # of a run killed before it could remove them
             refuse_links(self.out)
         except InputError:
             self.close()

@@ -16,15 +16,20 @@
 
 Exit codes: 0 done; 1 a simulation diverged (what it computed is written); 2 bad input (one line,
 before any work); 3 a file could not be read or written (out of space, permissions: one line, no
-partial file left, the results folder not marked complete); 130 interrupted. Anything else keeps
-its traceback.
+partial file left, the results folder not marked complete); 130 interrupted (Ctrl-C), 143 terminated
+(SIGTERM), 129 hung up (SIGHUP): each handled as Ctrl-C is, no temporary file left, the folder not
+marked complete. Anything else keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import signal
 import sys
 import tempfile
+import threading
 import warnings
 from pathlib import Path
 
@@ -392,6 +397,59 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised where Ctrl-C's KeyboardInterrupt is, so that the same clean-up runs
+    (the log's temporary file removed, finished chunks saved, the folder not marked complete);
+    the command exits 128 + ``signum``."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signum)
+
+
+_HANDLED = (signal.SIGTERM, signal.SIGHUP)
+_replaced: dict = {}  # signal -> the handler main() replaced, while it runs
+_fork_hook = []
+
+
+def _restore_in_child() -> None:
+    """A process forked while main() runs (a pool's worker) gets the signals' earlier handlers
+    back: the parent stops it with SIGTERM, which must end it, not raise in it."""
+    for sig, handler in _replaced.items():
+        with contextlib.suppress(ValueError, OSError):  # forked from a thread: not settable there
+            signal.signal(sig, handler)
+
+
+@contextlib.contextmanager
+def _signals_as_interrupts():
+    """SIGTERM and SIGHUP raise ``Interrupted`` meanwhile (in the main thread; one that the process
+    inherited as ignored, e.g. under nohup, stays ignored); the earlier handlers come back after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    if not _fork_hook and hasattr(os, "register_at_fork"):
+        os.register_at_fork(after_in_child=_restore_in_child)
+        _fork_hook.append(True)
+    replaced = {}
+    for sig in _HANDLED:
+        old = signal.getsignal(sig)
+        if old is signal.SIG_IGN:
+            continue
+        replaced[sig] = signal.SIG_DFL if old is None else old
+        signal.signal(sig, _raise_interrupted)
+    _replaced.update(replaced)
+    try:
+        yield
+    finally:
+        for sig, old in replaced.items():
+            signal.signal(sig, old)
+            _replaced.pop(sig, None)
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     warnings.showwarning = _warning_line
@@ -399,7 +457,8 @@ def main(argv=None) -> int:
 
     matplotlib.use("Agg")  # the CLI only writes files; the library leaves the backend to the user
     try:
-        return args.func(args)
+        with _signals_as_interrupts():
+            return args.func(args)
     except InputError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
@@ -408,9 +467,11 @@ def main(argv=None) -> int:
         print(f"{PROG}: error: cannot read or write files{where}: {e.strerror or e}; free space or fix the "
               "permissions, then run the same command again", file=sys.stderr)
         return EXIT_IO
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        signum = getattr(e, "signum", signal.SIGINT)
+        what = "interrupted" if signum == signal.SIGINT else f"stopped by {signal.Signals(signum).name}"
+        print(f"{PROG}: {what}", file=sys.stderr)
+        return 128 + signum
 
 
 if __name__ == "__main__":

@@ -312,10 +312,13 @@ class LogWriter:
         return self.path
 
     def abort(self) -> None:
-        """Stop and remove the partial file."""
-        if self._thread.is_alive():
-            self._finish()
-        self._tmp.unlink(missing_ok=True)
+        """Stop and remove the partial file (a second Ctrl-C or SIGTERM meanwhile waits until it is gone)."""
+        from so3control._files import _Uninterrupted
+
+        with _Uninterrupted():
+            if self._thread.is_alive():
+                self._finish()
+            self._tmp.unlink(missing_ok=True)
 
 
 def _rotations(q: np.ndarray) -> np.ndarray:

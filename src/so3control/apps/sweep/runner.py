@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import sys
 import time
 import warnings
@@ -19,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from so3control._files import FolderLock, refuse_links
+from so3control._files import FolderLock, clear_temporaries, refuse_links
 from so3control.apps import executors
 from so3control.apps.progress import Progress
 from so3control.apps.sweep.report import write_report
@@ -143,6 +144,33 @@ def load_kernels(sweep: Sweep) -> None:
         base.run(duration=base.dt, log_interval=base.dt)
 
 
+def interruptible(fn, *args):
+    """fn(*args) in a thread of its own while this one waits, so that Ctrl-C (or SIGTERM, SIGHUP) is
+    handled at once: a compile spends seconds in LLVM, and a signal waits for the thread that
+    receives it to come back to Python (measured: 3.4 to 4.3 s on a cold cache), whereas a
+    wait on a thread returns to it within 50 ms. Interrupted, the thread is left to end with the
+    process (a daemon: a compile only writes numba's own cache)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return fn(*args)
+    box = {}
+
+    def target():
+        try:
+            box["value"] = fn(*args)
+        except BaseException as e:  # noqa: BLE001 - raised again in the caller's thread
+            box["error"] = e
+
+    thread = threading.Thread(target=target, name="so3control-load", daemon=True)
+    thread.start()
+    while thread.is_alive():
+        thread.join(0.05)
+    if "error" in box:
+        raise box["error"]
+    return box.get("value")
+
+
 def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None = None,
         chunk_size: int | None = None, spec_arg: str | None = None, report: bool = True,
         plots: bool = True, stream=None,
@@ -188,7 +216,7 @@ def run(sweep: Sweep, out, *, workers: int | None = None, scheduler: str | None 
             print(f"sweep {sweep.name}: {sweep.n_trials:,} trials, {len(missing):,} to compute "
                   f"in {len(pieces)} chunks on {where}", file=stream, flush=True)
             if client is None:
-                load_kernels(sweep)  # here, once, before any fork
+                interruptible(load_kernels, sweep)  # here, once, before any fork
         progress = Progress(sweep.n_trials, sweep.n_trials - len(missing), stream) if missing else None
         stats = {"steps": 0, "computed": 0}
         own_hash = _SOURCE_HASH.hex()
@@ -257,12 +285,16 @@ def _with_saved(e: Exception, rd: ResultsDir) -> executors.ClusterError:
                                   "resume (once the cluster works, or without --scheduler to run here)")
 
 
+_TRIAL_FILE = re.compile(r"^(?:trial\.parquet|timeseries\.csv|metrics\.json|[^/]+\.png|report\.html)$")
+
+
 def run_single(sweep: Sweep, k: int, out, plots: bool = True) -> tuple[dict, object]:
     """Rerun trial k alone with a full log: timeseries.csv, metrics.json, trial.parquet (the row).
     The folder is locked meanwhile (``FolderLock``) and a link in it is refused (``refuse_links``)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with FolderLock(out):
+        clear_temporaries(out, _TRIAL_FILE.match)  # the folder may hold the user's files: ours only
         refuse_links(out)
         return _run_single(sweep, k, out, plots)
 

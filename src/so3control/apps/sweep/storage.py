@@ -47,8 +47,7 @@ class ResultsDir(ManifestDir):
         self.open_manifest(self.sweep.digest, self.sweep.normalized(), name=self.sweep.name, spec_arg=spec_arg,
                            n_trials=self.sweep.n_trials)
         real_dir(self.out, "chunks")  # a real folder: a link named chunks is refused
-        for p in list(self.chunks.glob(".*.part")) + list(self.out.glob(".*.part")):
-            p.unlink(missing_ok=True)  # left by a killed run; we hold the lock
+        # (a killed run's .part files are gone: open_manifest clears them, with the lock held)
 
     def done_ranges(self) -> list[tuple[int, int]]:
         out = []
