@@ -107,6 +107,65 @@ def test_a_sweeps_linked_subfolder_sends_nothing_outside(tmp_path, outside, fold
     assert {p.name: p.read_bytes() for p in outside.iterdir()} == before
 
 
+TUNE = """
+name = "small"
+seed = 1
+samples = 1
+scenario = "paper"
+[scenario_overrides]
+"simulation.dt" = 2e-3
+"simulation.duration" = 0.05
+[controller]
+type = "geometric_pd"
+[[gain]]
+name = "k_R"
+low = 1.0
+high = 40.0
+[[param]]
+key = "plant.J"
+dist = "scale_per_axis"
+low = 0.9
+high = 1.1
+[[objective]]
+metric = "rms_error_deg"
+statistic = "mean"
+[search]
+trials = 2
+batch = 2
+[validation]
+samples = 1
+"""
+
+
+@pytest.mark.parametrize("command, victim", [("compare", "results.csv"), ("tune", "best.toml"),
+                                             ("sweep", "trials.parquet"), ("sweep --trial", "metrics.json"),
+                                             ("sweep --trial", "error_angle.png")])
+def test_a_rerun_of_each_command_never_writes_through_a_link_to_one_of_its_files(
+        tmp_path, outside, command, victim, quiet, capsys):
+    # run's case is above; every other command's folder: a file it wrote replaced by a link outside,
+    # then the same command again. Either the link is replaced by a file of ours (Output: compare) or
+    # the rerun is refused in one line (sweep, tune, sweep --trial); the user's file is never touched.
+    spec = {"compare": SUITE, "tune": TUNE, "sweep": SWEEP, "sweep --trial": SWEEP}[command]
+    (tmp_path / "spec.toml").write_text(textwrap.dedent(spec))
+    out, spec = tmp_path / "o", str(tmp_path / "spec.toml")
+    argv = {"compare": ["compare", spec, "--no-progress", "--workers", "1"],
+            "tune": ["tune", spec, "--workers", "1", "--no-plots"],
+            "sweep": ["sweep", spec, "--workers", "1", "--no-plots"],
+            "sweep --trial": ["sweep", spec, "--trial", "1"]}[command] + ["--out", str(out)]
+    assert main(argv) == 0
+    (out / victim).unlink()
+    (out / victim).symlink_to(outside / "mine.png")
+    capsys.readouterr()
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert (outside / "mine.png").read_bytes() == b"the user's own file"
+    assert sorted(os.listdir(outside)) == ["mine.png"]
+    if code == 0:
+        assert not (out / victim).is_symlink() and (out / victim).stat().st_size > 0
+    else:
+        assert code == 2 and err.count("error:") == 1 and f"symbolic link, {victim}" in err, err
+
+
 def test_a_linked_subfolder_of_an_output_is_refused(tmp_path, outside):
     out = tmp_path / "o"
     o = Output(out, "fly --compare")
