@@ -208,8 +208,7 @@ def cmd_tune(args) -> int:
     rate = s.get("runs_per_s", math.nan)
     speed = (f"{rate:.1f} candidate-runs/s on {s['workers']} worker(s)" if math.isfinite(rate)
              else "every candidate already evaluated")  # a warm resume runs none
-    print(f"wrote {s['out']}/: best.toml, trials.parquet, report.md" + (", report.html" if not args.no_plots else "")
-          + f" ({s['seconds']:.1f} s, {speed})")
+    print(f"wrote {s['out']}/: {', '.join(s['files'])} ({s['seconds']:.1f} s, {speed})")
     return 0
 
 

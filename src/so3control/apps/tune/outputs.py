@@ -208,19 +208,22 @@ def write_all(tune: Tune, rd, studies, evaluate, spec_arg: str, plots: bool = Tr
             lines.append(f"{st.label}: no feasible candidate in {len(cands)}")
         results.append(entry)
     atomic_write_table(out / "trials.parquet", table(tune, per_study))
-    _write_best(tune, out, results)
+    best_files = _write_best(tune, out, results)
     val = {r["study"].label: {k: r.get(k) for k in ("validation", "claims", "controller", "rule")}
            for r in results if r["best"] is not None}
     atomic_write_bytes(out / "validation.json", (json.dumps(_jsonable(val), indent=1) + "\n").encode())
     report = write_report(tune, out, results, spec_arg, plots=plots)
-    return {"lines": lines, "report": str(report), "results": results}
+    files = ["trials.parquet", *best_files, "validation.json", "report.md"] + (["report.html"] if plots else [])
+    return {"lines": lines, "report": str(report), "results": results, "files": files}
 
 
-def _write_best(tune: Tune, out, results) -> None:
+def _write_best(tune: Tune, out, results) -> list[str]:
+    """Write best.toml (and each controller's LABEL/best.toml, pareto.toml) for the studies that
+    found a feasible candidate; returns the names written (none when no study found one)."""
     head = [f"Tuned by `so3control tune` (spec {tune.name!r}): objective "
             + ", ".join(f"{o.direction} {o.label}" for o in tune.objectives)
             + f" over {tune.samples} sample(s) of each scenario, {tune.trials} candidates, sampler {tune.sampler}."]
-    done = [r for r in results if r["best"] is not None]
+    done, written = [r for r in results if r["best"] is not None], []
     for r in done:
         head.append(f"{r['study'].label}: chosen: {r['rule']}; candidate {r['best']['number']}, "
                     + ", ".join(f"{o.label} = {v:.4g}" for o, v in zip(tune.objectives, r["best"]["objective"])))
@@ -232,6 +235,7 @@ def _write_best(tune: Tune, out, results) -> None:
             head.append("A whole scenario: `so3control run best.toml`, a sweep's `scenario = \"best.toml\"`, "
                         "`Scenario.load`, or its [controller] table in your own scenario.")
             atomic_write_bytes(out / "best.toml", _header(head) + tomli_w.dumps(raw).encode())
+            written.append("best.toml")
     else:
         tables = []
         for r in done:
@@ -240,9 +244,11 @@ def _write_best(tune: Tune, out, results) -> None:
             sub = real_dir(out, r["study"].slug)  # a real folder, not a link
             atomic_write_bytes(sub / "best.toml", _header(head[:1] + [f"{r['study'].label}: {r['rule']}"])
                                + tomli_w.dumps(scenario_with(r["study"], r["controller"])).encode())
+            written.append(f"{r['study'].slug}/best.toml")
         head.append("[[controller]] tables as in a comparison suite: `so3control compare SUITE --tuned DIR` uses them "
                     "by label; DIR/LABEL/best.toml is each as a whole scenario.")
         atomic_write_bytes(out / "best.toml", _header(head) + tomli_w.dumps({"controller": tables}).encode())
+        written.append("best.toml")
     fronts = [r for r in done if r["front"]]
     if fronts:
         doc = {"point": []}
@@ -254,6 +260,8 @@ def _write_best(tune: Tune, out, results) -> None:
                                      "gains": r["study"].space.controller_table(c["gains"])["gains"]})
         atomic_write_bytes(out / "pareto.toml", _header([f"Pareto front of {tune.name}; chosen: {fronts[0]['rule']}"])
                            + tomli_w.dumps(doc).encode())
+        written.append("pareto.toml")
+    return written
 
 
 def _num(v) -> str:

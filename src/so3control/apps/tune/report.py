@@ -201,7 +201,9 @@ def write_report(tune: Tune, out, results: list[dict], spec_arg: str, plots: boo
         if plots:
             lines += [""] + [f"![{n}]({n})" for n in _figures(tune, out, r, imp)]
         lines.append("")
-    lines += ["Files: `best.toml` (the tuned controller), `trials.parquet` (every candidate), `validation.json`, "
+    best = ("`best.toml` (the tuned controller), " if any(r["best"] is not None for r in results)
+            else "no `best.toml` (no feasible candidate), ")
+    lines += [f"Files: {best}`trials.parquet` (every candidate), `validation.json`, "
               "`study.db` (the Optuna study; the same command resumes it)."]
     path = out / "report.md"
     atomic_write_bytes(path, ("\n".join(lines) + "\n").encode(), durable=False)
