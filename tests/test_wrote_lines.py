@@ -115,3 +115,14 @@ def test_every_file_a_command_says_it_wrote_is_there(tmp_path, command, quiet, c
     assert not missing, f"said written, not there: {missing}\n{stdout}"
     if command == "tune":
         assert "no feasible candidate" in stdout and not (out / "best.toml").exists()
+
+
+def test_sweep_trial_with_no_plots_names_no_earlier_figure(tmp_path, quiet, capsys):
+    (tmp_path / "spec.toml").write_text(textwrap.dedent(SWEEP))
+    out = tmp_path / "o"
+    argv = ["sweep", str(tmp_path / "spec.toml"), "--trial", "1", "--out", str(out)]
+    assert main(argv) == 0
+    assert any(p.suffix == ".png" for p in listed(capsys.readouterr().out, out))
+    assert main([*argv, "--no-plots"]) == 0
+    stdout = capsys.readouterr().out
+    assert [p.name for p in listed(stdout, out)] == ["trial.parquet", "metrics.json", "timeseries.csv"], stdout

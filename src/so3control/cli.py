@@ -178,7 +178,7 @@ def cmd_sweep(args) -> int:
               f"{'success' if row['success'] else 'failure'}; final error {row.get('final_error_deg', math.nan):.3g}°, "
               f"settling time {row.get('settling_time', math.nan):.3g} s; {row['message']}")
         shown = (sorted(p.name for p in Path(args.out).iterdir() if p.suffix in (".png", ".html"))
-                 if res is not None else [])
+                 if res is not None and not args.no_plots else [])  # with --no-plots, any there are older
         print(f"wrote {args.out}/: trial.parquet, metrics.json" + (", timeseries.csv" if res is not None else "")
               + "".join(f", {name}" for name in shown))
         return EXIT_DIVERGED if row["status"] == "diverged" else 0  # as `so3control run` does
