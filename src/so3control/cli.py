@@ -16,15 +16,20 @@
 
 Exit codes: 0 done; 1 a simulation diverged (what it computed is written); 2 bad input (one line,
 before any work); 3 a file could not be read or written (out of space, permissions: one line, no
-partial file left, the results folder not marked complete); 130 interrupted. Anything else keeps
-its traceback.
+partial file left, the results folder not marked complete); 130 interrupted (Ctrl-C), 143 terminated
+(SIGTERM), 129 hung up (SIGHUP): each handled as Ctrl-C is, no temporary file left, the folder not
+marked complete. Anything else keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import signal
 import sys
 import tempfile
+import threading
 import warnings
 from pathlib import Path
 
@@ -193,7 +198,7 @@ def cmd_sweep(args) -> int:
               f"{'success' if row['success'] else 'failure'}; final error {row.get('final_error_deg', math.nan):.3g}°, "
               f"settling time {row.get('settling_time', math.nan):.3g} s; {row['message']}")
         shown = (sorted(p.name for p in Path(args.out).iterdir() if p.suffix in (".png", ".html"))
-                 if res is not None else [])
+                 if res is not None and not args.no_plots else [])  # with --no-plots, any there are older
         print(f"wrote {args.out}/: trial.parquet, metrics.json" + (", timeseries.csv" if res is not None else "")
               + "".join(f", {name}" for name in shown))
         return EXIT_DIVERGED if row["status"] == "diverged" else 0  # as `so3control run` does
@@ -223,10 +228,7 @@ def cmd_tune(args) -> int:
     rate = s.get("runs_per_s", math.nan)
     speed = (f"{rate:.1f} candidate-runs/s on {s['workers']} worker(s)" if math.isfinite(rate)
              else "every candidate already evaluated")  # a warm resume runs none
-    out = Path(s["out"])
-    wrote = [n for n in ("best.toml", "pareto.toml", "trials.parquet", "validation.json", "report.md", "report.html")
-             if (out / n).is_file()]
-    print(f"wrote {s['out']}/: {', '.join(wrote)} ({s['seconds']:.1f} s, {speed})")
+    print(f"wrote {s['out']}/: {', '.join(s['files'])} ({s['seconds']:.1f} s, {speed})")
     if not s.get("feasible", True):
         print("so3control tune: no feasible candidate" + (" for some controllers" if len(s.get("results", ())) > 1
               else "") + ", so no tuned gains (see the line above)", file=sys.stderr)
@@ -264,9 +266,12 @@ def _html_report(out) -> Path:
 
 def cmd_report(args) -> int:
     from so3control import _trust
+    from so3control._files import FolderLock
     from so3control.apps import html
 
-    with _trust.no_code("`so3control report`"):  # a folder from someone else is drawn, none of its code run
+    html.kind_of(args.dir)  # a folder of results, before its .lock is made
+    # not while another command writes it; a folder from someone else is drawn, none of its code run
+    with FolderLock(args.dir), _trust.no_code("`so3control report`"):
         path = html.build(args.dir)
     print(f"wrote {path} ({html.kind_of(args.dir)}, {path.stat().st_size / 1e6:.1f} MB; opens offline)")
     return 0
@@ -421,6 +426,59 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised where Ctrl-C's KeyboardInterrupt is, so that the same clean-up runs
+    (the log's temporary file removed, finished chunks saved, the folder not marked complete);
+    the command exits 128 + ``signum``."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signum)
+
+
+_HANDLED = (signal.SIGTERM, signal.SIGHUP)
+_replaced: dict = {}  # signal -> the handler main() replaced, while it runs
+_fork_hook = []
+
+
+def _restore_in_child() -> None:
+    """A process forked while main() runs (a pool's worker) gets the signals' earlier handlers
+    back: the parent stops it with SIGTERM, which must end it, not raise in it."""
+    for sig, handler in _replaced.items():
+        with contextlib.suppress(ValueError, OSError):  # forked from a thread: not settable there
+            signal.signal(sig, handler)
+
+
+@contextlib.contextmanager
+def _signals_as_interrupts():
+    """SIGTERM and SIGHUP raise ``Interrupted`` meanwhile (in the main thread; one that the process
+    inherited as ignored, e.g. under nohup, stays ignored); the earlier handlers come back after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    if not _fork_hook and hasattr(os, "register_at_fork"):
+        os.register_at_fork(after_in_child=_restore_in_child)
+        _fork_hook.append(True)
+    replaced = {}
+    for sig in _HANDLED:
+        old = signal.getsignal(sig)
+        if old is signal.SIG_IGN:
+            continue
+        replaced[sig] = signal.SIG_DFL if old is None else old
+        signal.signal(sig, _raise_interrupted)
+    _replaced.update(replaced)
+    try:
+        yield
+    finally:
+        for sig, old in replaced.items():
+            signal.signal(sig, old)
+            _replaced.pop(sig, None)
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     warnings.showwarning = _warning_line
@@ -433,7 +491,8 @@ def main(argv=None) -> int:
     try:
         _trust.reset_allowed()  # the command's own --allow-code, nothing a caller allowed before
         _trust.allow_code(*args.allow_code)
-        return args.func(args)
+        with _signals_as_interrupts():
+            return args.func(args)
     except InputError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
@@ -442,9 +501,11 @@ def main(argv=None) -> int:
         print(f"{PROG}: error: cannot read or write files{where}: {e.strerror or e}; free space or fix the "
               "permissions, then run the same command again", file=sys.stderr)
         return EXIT_IO
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        signum = getattr(e, "signum", signal.SIGINT)
+        what = "interrupted" if signum == signal.SIGINT else f"stopped by {signal.Signals(signum).name}"
+        print(f"{PROG}: {what}", file=sys.stderr)
+        return 128 + signum
     finally:
         _trust.reset_allowed()
         _trust.allow_code(*before)
