@@ -30,6 +30,7 @@ import re
 
 import numpy as np
 
+from so3control.apps.export import emit
 from so3control.apps.export.translate import CPTR, PARAMS, PTR, REAL, T, TranslationError, Translator, arr
 from so3control.components.controllers.base import AUX_SIZE, Controller
 from so3control.exceptions import InputError
@@ -40,16 +41,37 @@ LAW_ARGS = (REAL, arr(9), arr(3), arr(9), arr(3), arr(3), arr(3), arr(3), CPTR, 
 INIT_ARGS = (REAL, arr(9), arr(3), arr(9), arr(3), arr(3), arr(3), PARAMS, PTR)
 
 
+# law names whose files or prefix ``so3_<law>`` would be the export's own: so3_la.h, example.c, the
+# shared algebra's so3_la_*, the Crazyflie glue's so3_cf_* and src/so3_cf_controller.c, bench/
+OWN_NAMES = frozenset({"la", "so3_la", "example", "cf", "so3_cf_controller", "so3_cf_host", "host_test", "bench"})
+MAX_NAME = 64  # characters of a law's C name (it names files too)
+
+
 def c_name(controller) -> str:
-    """The C identifier of a controller's law: its ``name``, non-identifier characters as '_'."""
-    name = re.sub(r"\W", "_", str(controller.name))
-    return name if not name[0].isdigit() else f"law_{name}"
+    """The C identifier of a controller's law: its ``name`` with every character outside ASCII
+    letters, digits and '_' as '_'; prefixed ``law_`` when it would start with a digit or take one
+    of the export's own names (``OWN_NAMES``); cut to ``MAX_NAME`` characters with a hash of the
+    rest. The result is the prefix ``so3_<law>`` of every API name, and the stem of the law's files."""
+    raw = str(controller.name)
+    name = re.sub(r"[^A-Za-z0-9_]", "_", raw) or "law"
+    if name[0].isdigit() or name in OWN_NAMES:
+        name = f"law_{name}"
+    if len(name) > MAX_NAME:
+        name = f"{name[:MAX_NAME - 9]}_{hashlib.sha256(raw.encode('utf-8', 'replace')).hexdigest()[:8]}"
+    return name
 
 
-def params_fields(params) -> dict[str, T]:
-    """The C type of each field of a ``Params`` value (a number or a flat tuple of numbers)."""
+# the API's names, after the prefix so3_<law>_: none of the translated helpers may take one
+API_NAMES = ("init", "step", "eval", "law", "init_law", "params", "state", "input", "output", "params_exported",
+             "params_from_array", "R_from_quat_wxyz", "R_from_quat_xyzw", "R_of_quat_wxyz")
+
+
+def params_fields(params, gains=()) -> dict[str, T]:
+    """The C type of each field of a ``Params`` value (a number or a flat tuple of numbers); each
+    field's name is checked as a C identifier (``gains``: the names that are gains, for the message)."""
     out = {}
     for name, v in zip(params._fields, params):
+        _field_name(name, gains)
         if isinstance(v, tuple) and all(isinstance(x, (int, float)) for x in v):
             out[name] = arr(len(v))
         elif isinstance(v, (int, float)) and not isinstance(v, bool):
@@ -61,6 +83,17 @@ def params_fields(params) -> dict[str, T]:
         raise TranslationError("a law's Params field is named `alpha`, the name the export gives the J "
                                "normalisation; rename the field")
     return out
+
+
+def _field_name(name: str, gains) -> str:
+    """A field of the law's Params as a C struct field (``params.<name>`` of the API), checked:
+    a gain's name is the user's and the Python law reads it (``p.<name>``), so it is refused in
+    one line rather than renamed in C, where the API, the README and the TOML would then disagree."""
+    if name in gains:
+        field, fix = f"controller.gains.{name}", "rename the gain"
+    else:
+        field, fix = f"controller.params.{name}", "rename that field of the controller's Params (DERIVED)"
+    return emit.c_identifier(name, field, fix)
 
 
 def _flat(params) -> list[float]:
@@ -130,7 +163,8 @@ def generate(controller, precision: str = "double", rate_hz: float = 500.0, scen
     name = c_name(controller)
     P = f"so3_{name}"
     tr = Translator(precision, params_type=f"{P}_params")
-    tr.params_fields = params_fields(controller.params)
+    tr.reserve(f"{P}_{api}" for api in API_NAMES)
+    tr.params_fields = params_fields(controller.params, controller.gains.as_dict())
     law = tr.function(type(controller).law, LAW_ARGS, c_name=f"{P}_law")
     if law.ret != arr(3):
         raise TranslationError(f"the law of {controller.name!r} returns a {law.ret!r}, not a 3-tuple torque")
@@ -162,14 +196,21 @@ def generate(controller, precision: str = "double", rate_hz: float = 500.0, scen
     return lib
 
 
+def origin(ctx) -> str:
+    """"preset 'levant', scenario 'paper'": where the exported values come from (raw text: pass it
+    through ``emit``)."""
+    c = ctx["controller"]
+    return f"preset {c.preset!r}" + (f", scenario {ctx['scenario']!r}" if ctx["scenario"] else "")
+
+
 def _banner(ctx, what: str, values: bool = False) -> str:
     """The head comment of a file; only the files that hold values (``values``) name the preset and
-    scenario, so that the code files, and the digest of software in the loop, depend on the law alone."""
+    scenario, so that the code files, and the digest of software in the loop, depend on the law alone.
+    Every name in it is ``emit.c_comment`` text."""
     c = ctx["controller"]
-    origin = (f" (preset {c.preset!r}{', scenario ' + repr(ctx['scenario']) if ctx['scenario'] else ''})"
-              if values else "")
-    return (f"/* {what}\n * Generated by so3control from the Python law of `{c.name}`{origin}; precision: "
-            f"{ctx['precision']}.\n * Do not edit: change the Python law and export again. */\n")
+    where = f" ({emit.c_comment(origin(ctx))})" if values else ""
+    return (f"/* {what}\n * Generated by so3control from the Python law of `{emit.c_comment(c.name)}`{where}; "
+            f"precision: {ctx['precision']}.\n * Do not edit: change the Python law and export again. */\n")
 
 
 def _la_h(tr: Translator, ctx) -> str:
@@ -195,7 +236,7 @@ def _law_h(tr, ctx) -> str:
     P, n = ctx["P"], ctx["n"]
     c = ctx["controller"]
     guard = f"{P.upper()}_H"
-    return _banner(ctx, f"{ctx['name']}.h: the API of the law `{c.name}`.") + f"""#ifndef {guard}
+    return _banner(ctx, f"{ctx['name']}.h: the API of the law `{emit.c_comment(c.name)}`.") + f"""#ifndef {guard}
 #define {guard}
 
 #include "so3_la.h"
@@ -388,8 +429,8 @@ def _params_c(tr, ctx) -> str:
             for i, x in enumerate(v):
                 lines.append(f"    params->{name}.v[{i}] = {lit(float(x))};")
     lines.append(f"    params->alpha = {lit(float(c.alpha))};")
-    gains = ", ".join(f"{k} = {v:.17g}" for k, v in c.gains.as_dict().items())
-    return _banner(ctx, f"{ctx['name']}_params.c: the exported parameters.", values=True) + f"""/* Gains ({c.preset!r}): {gains}.
+    gains = emit.c_comment(", ".join(f"{k} = {v:.17g}" for k, v in c.gains.as_dict().items()), limit=1 << 16)
+    return _banner(ctx, f"{ctx['name']}_params.c: the exported parameters.", values=True) + f"""/* Gains ({emit.c_comment(repr(c.preset))}): {gains}.
  * J/alpha and its inverse: the controller's model of the vehicle, normalised (alpha = {c.alpha:.17g}). */
 #include "{ctx['name']}.h"
 

@@ -27,10 +27,12 @@ from __future__ import annotations
 import ast
 import inspect
 import math
+import re
 import textwrap
 import types
 from dataclasses import dataclass
 
+from so3control.apps.export import emit
 from so3control.exceptions import InputError
 
 C_RESERVED = frozenset("""auto break case char const continue default do double else enum extern float for goto if
@@ -42,8 +44,19 @@ volatile while _Bool _Complex _Imaginary real_t NAN INFINITY main""".split()) | 
 
 def c_ident(name: str) -> str:
     """The C name of a Python local: itself, or with '_' appended where it would clash with a C
-    keyword, a libm function or a generated name (so3_...)."""
-    return f"{name}_" if name in C_RESERVED or name.startswith("so3_") else name
+    keyword, a library name (``emit.reserved``), a libm function or a generated name (so3_...). A
+    name beyond ASCII (Python allows ``α``) or one C reserves (``__x``, ``_X``) is ``so3_x`` and
+    the hex of its UTF-8: no Python local takes that name (one starting with so3_ gets a '_')."""
+    if not name.isascii() or name.startswith("__") or re.match(r"_[A-Z]", name):
+        return "so3_x" + name.encode("utf-8").hex()
+    if name in C_RESERVED or name.startswith("so3_") or emit.reserved(name) is not None:
+        return f"{name}_"
+    return name
+
+
+def _c_part(text: str) -> str:
+    """A module's or function's name as part of a generated C name: ASCII letters, digits, '_'."""
+    return re.sub(r"[^A-Za-z0-9_]", "_", str(text)) or "f"
 
 
 class TranslationError(InputError):
@@ -216,7 +229,7 @@ class Translator:
             return fn
         module = pyfunc.__module__
         if c_name is None:
-            base = f"so3_{module.rsplit('.', 1)[-1].lstrip('_')}_{pyfunc.__name__}"
+            base = f"so3_{_c_part(str(module).rsplit('.', 1)[-1].lstrip('_'))}_{_c_part(pyfunc.__name__)}"
             c_name, k = base, 2
             while c_name in self._names:
                 c_name, k = f"{base}_{k}", k + 1
@@ -226,6 +239,10 @@ class Translator:
         _Body(self, fn).translate()
         self._order.append(fn)
         return fn
+
+    def reserve(self, names) -> None:
+        """Names the translated functions must not take (the API's, written beside them)."""
+        self._names.update(names)
 
     def functions(self, shared: bool | None = None) -> list[_Fn]:
         return [f for f in self._order if shared is None or f.shared == shared]
@@ -314,8 +331,8 @@ class _Body:
         unused = [f"    (void){c_ident(n)};" for n in names if not self._uses(n)]
         storage = "static inline" if self.fn.shared else "static"
         doc = (ast.get_docstring(self.node) or "").strip().splitlines()
-        summary = (": " + doc[0].replace("*/", "* /").replace("/*", "/ *")) if doc else ""
-        head = f"/* {self.py.__module__}.{self.py.__name__}{summary} */"
+        summary = (": " + doc[0]) if doc else ""
+        head = f"/* {emit.c_comment(f'{self.py.__module__}.{self.py.__name__}{summary}', limit=1000)} */"
         body = "\n".join(unused + decls + lines)
         self.fn.text = f"{head}\n{storage} {tr.c_type(ret)} {self.fn.name}({params or 'void'})\n{{\n{body}\n}}\n"
 
@@ -502,7 +519,7 @@ class _Body:
                     valid = ", ".join(fields or ())
                     raise TranslationError(f"{_where(self.py, node)}: `{ast.unparse(node)}` is not a field of the "
                                            f"law's Params (fields: {valid})")
-                return _Val(f"{base.id}->{node.attr}", fields[node.attr])
+                return _Val(f"{c_ident(base.id)}->{node.attr}", fields[node.attr])
             return self.global_value(node, self.resolve(node))
         if isinstance(node, ast.BinOp):
             return self.binop(node)

@@ -1,0 +1,250 @@
+"""What a shared scenario (or a controller's name) can do to an export: nothing but be text.
+
+Every name that reaches the generated C is a checked identifier, an escaped string literal, or
+inert comment text; the Makefile and README take names only as comments and code spans. Checked
+by compiling (gcc, clang, arm-none-eabi-gcc, all with -Werror, as ``test_export`` does), by running
+the example, and by reading the preprocessed C (comments gone, after trigraphs and line splices)
+for the injected marker outside string literals.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+import shutil
+import subprocess
+import warnings
+from pathlib import Path
+
+import pytest
+
+from so3control.apps.export import c as ec
+from so3control.apps.export import emit, export
+from so3control.components.controllers.base import J_REF
+from so3control.exceptions import InputError
+
+HAVE_CLANG = shutil.which("clang") is not None
+HAVE_ARM = shutil.which("arm-none-eabi-gcc") is not None
+MARK = "so3INJ"  # in every injected text: it must never be a token of the code
+
+# a scenario's name (a TOML string): closes the banner's comment and adds a constructor that runs
+# `touch M` when the example starts (it did, before names were escaped)
+SCENARIO_NAMES = [
+    f'x */ int system(const char *); __attribute__((constructor)) static void {MARK}(void) '
+    '{ system("touch M"); } /*',
+    f"x */ int {MARK}; /* ??/\n */ \\\n \u202e $(shell touch M) \\u002a/",
+]
+
+# a controller's name (the class's, or set on the object): a newline, a line splice, a trigraph,
+# a bidirectional override, make syntax, Python's quotes
+CONTROLLER_NAMES = {
+    "newline-make": "x\nCC = touch M; cc\n#",
+    "splice": f"x *\\\n/ int {MARK}; /*",
+    "trigraph": f"x *??/\n/ int {MARK}; /*",
+    "bidi": "x \u202e y",
+    "shell": "$(shell touch M) `x` \\",
+    "python": 'x"""\nopen("M", "w")\n"""',
+}
+
+
+def _sampled(**over):
+    from so3control.loop import scenario as sc
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return sc.load("paper").with_overrides(over)
+
+
+def _code(folder: Path, name: str, cc: str = "gcc") -> str:
+    """The C of ``name`` as the compiler reads it (comments removed after trigraphs and line
+    splices, #defines kept), string and character literals removed."""
+    include = [f"-I{d}" for d in (folder, folder / "src", folder / "bench") if d.is_dir()]
+    r = subprocess.run([cc, "-std=c99", "-E", "-dD", "-P", "-DSO3_CF_HOST", *include, str(folder / name)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return re.sub(r"\"(?:[^\"\\\n]|\\.)*\"|'(?:[^'\\\n]|\\.)*'", '""', r.stdout)
+
+
+def _check_c(out: Path, cc: str = "gcc") -> None:
+    sources = sorted(p.relative_to(out) for p in out.rglob("*") if p.suffix in (".c", ".h"))
+    assert sources
+    for src in sources:
+        code = _code(out, str(src), cc)
+        assert not re.search(rf"(?<!\w){MARK}(?!\w)", code), src  # a token of its own (not inside a checked name)
+
+
+def _make(out: Path, *args) -> None:
+    r = subprocess.run(["make", "-s", *args], cwd=out, capture_output=True, text=True)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+
+
+# -- a scenario's name --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("k", range(len(SCENARIO_NAMES)))
+def test_scenario_name_is_never_code(k, tmp_path):
+    """The name is inert in every file: no code outside literals, the example builds warning-free
+    (-Werror) and runs, and `touch M` never ran; the example prints the name as data."""
+    evil = SCENARIO_NAMES[k]
+    out = tmp_path / "x"
+    export(_sampled(name=evil), out)
+    _check_c(out)
+    _make(out, "example")
+    run = subprocess.run(["./example"], cwd=out, capture_output=True, check=True)
+    assert not (out / "M").exists()
+    if k == 0:
+        assert evil.encode() in run.stdout.splitlines()[0]  # the literal holds the name's bytes exactly
+    readme = (out / "README.md").read_text()
+    assert len(readme.splitlines()) == len(_benign_readme(tmp_path).splitlines())  # the name adds no line
+
+
+def _benign_readme(tmp_path) -> str:
+    out = tmp_path / "benign"
+    if not out.exists():
+        export(_sampled(name="benign"), out)
+    return (out / "README.md").read_text()
+
+
+@pytest.mark.skipif(not HAVE_CLANG, reason="clang not installed")
+def test_scenario_name_is_never_code_for_clang(tmp_path):
+    out = tmp_path / "x"
+    export(_sampled(name=SCENARIO_NAMES[0] + SCENARIO_NAMES[1]), out, precision="float")
+    _check_c(out, "clang")
+    _make(out, "CC=clang", "example")
+    subprocess.run(["./example"], cwd=out, capture_output=True, check=True)
+    assert not (out / "M").exists()
+
+
+# -- a controller's name ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("which", sorted(CONTROLLER_NAMES))
+def test_controller_name_is_never_code(which, tmp_path):
+    """In the C, the Makefile (no command, no variable: make runs only its own recipe), the README
+    (no new line) and the software-in-the-loop module (no statement)."""
+    from so3control.apps.export import sil
+
+    evil = CONTROLLER_NAMES[which]
+    scen = _sampled(name="paper")
+    scen.controller.name = evil  # the object's, as a class attribute would be
+    try:
+        out = tmp_path / "x"
+        export(scen, out)
+        law = ec.c_name(scen.controller)
+        assert re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", law)
+        _check_c(out)
+        _make(out, "example")
+        subprocess.run(["./example"], cwd=out, capture_output=True, check=True)
+        assert not (out / "M").exists()
+        make_db = subprocess.run(["make", "-pn", "example"], cwd=out, capture_output=True, text=True).stdout
+        assert "touch M" not in make_db.replace("# Build", "")  # not a command, not a variable's value
+        assert len((out / "README.md").read_text().splitlines()) == len(_benign_readme(tmp_path).splitlines())
+        lib = ec.generate(scen.controller, "double", rate_hz=500.0)
+        tree = ast.parse(sil._module_text(lib, "0" * 20, tmp_path / 'lib"x.so', scen.controller, 0.002))
+        assert evil in ast.get_docstring(tree)
+        called = {n.func.id for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)}
+        assert "open" not in called
+    finally:
+        del scen.controller.name
+
+
+@pytest.mark.skipif(not HAVE_ARM, reason="arm-none-eabi-gcc not installed")
+def test_names_are_never_code_in_the_crazyflie_app(tmp_path):
+    """Both kinds of name at once, in the Crazyflie app: host test and Cortex-M4F build warning-free."""
+    scen = _sampled(name=SCENARIO_NAMES[0])
+    scen.controller.name = "".join(CONTROLLER_NAMES.values())
+    try:
+        out = tmp_path / "cf"
+        export(scen, out, target="crazyflie", precision="float")
+        _check_c(out)
+        _make(out, "-f", "Makefile.host", "host_test")
+        _make(out, "-f", "Makefile.host", "arm")
+        subprocess.run(["./host_test", "roll10", "20"], cwd=out, capture_output=True, check=True)
+        assert not (out / "M").exists()
+    finally:
+        del scen.controller.name
+
+
+# -- names the C compiler would take for its own -------------------------------------------------
+
+
+def _keyword_law(tmp_path, gain: str, local: str = "x"):
+    src = tmp_path / f"kw_{abs(hash((gain, local)))}.py"
+    src.write_text(f'''
+import dataclasses
+from so3control import jit
+from so3control.components.controllers import Controller, Gains
+
+
+@jit
+def kw_law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, aux):
+    {local} = -p.{gain} * Omega[0]
+    return ({local}, -p.{gain} * Omega[1], -p.{gain} * Omega[2])
+
+
+@dataclasses.dataclass(frozen=True)
+class KWGains(Gains):
+    {gain}: float = 1.5
+
+
+class KW(Controller):
+    name = "kw"
+    law = kw_law
+    GainsType = KWGains
+    PRESETS = {{"default": {{}}}}
+''')
+    from so3control.components.controllers import controller_class
+
+    return controller_class(f"{src}:KW")(J_REF)
+
+
+@pytest.mark.parametrize("gain, why", [("register", "is a C keyword"), ("int", "is a C keyword"),
+                                       ("bool", "is a C keyword"), ("true", "is a C keyword"),
+                                       ("NAN", "is a name of the C library headers")])
+def test_gain_named_like_c_is_refused_in_one_line(gain, why, tmp_path):
+    """(`_Bool` cannot be a gain: the Params named tuple refuses a leading underscore.)"""
+    ctrl = _keyword_law(tmp_path, gain)
+    with pytest.raises(InputError) as e:
+        ec.generate(ctrl, "double")
+    message = str(e.value)
+    assert message == f"`controller.gains.{gain}` {why}" + message.split(why, 1)[1]
+    assert message.endswith("; rename the gain") and "\n" not in message
+
+
+@pytest.mark.parametrize("local", ["HUGE_VAL", "FP_NAN", "math_errhandling"])
+def test_locals_named_like_c_are_renamed_and_build(local, tmp_path):
+    """A Python local that <math.h> defines is renamed; the law compiles (-Werror)."""
+    from so3control.apps.export import build
+
+    ctrl = _keyword_law(tmp_path, "k_R", local)
+    lib = ec.generate(ctrl, "double")
+    build.compile_shared(lib, tmp_path / "build")
+
+
+# -- the emitters ---------------------------------------------------------------------------------
+
+NASTY = ['a"b\\c', "??/", "??=??(??)??'??<??>??!??-", "tab\tnew\nline\rcr", "é1F", "\u00e9F0", "\x7f\x01",
+         "\u202e bidi", "\\x41F", "*/ /* // \\\n", "é" * 600, "\U0001f600 9", "?" * 7, ""]
+
+
+def test_c_string_holds_the_exact_bytes(tmp_path):
+    """Every literal compiles warning-free (-Wpedantic, trigraphs on) and holds the UTF-8 of its text
+    (cut to LIMIT characters): no escape swallows the next digit, no trigraph forms."""
+    body = "\n".join(f"    fputs({emit.c_string(s)}, stdout);\n    fputs(\"\\n--\\n\", stdout);" for s in NASTY)
+    (tmp_path / "s.c").write_text(f"#include <stdio.h>\nint main(void)\n{{\n{body}\n    return 0;\n}}\n")
+    for cc in ["gcc"] + (["clang"] if HAVE_CLANG else []):
+        r = subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wtrigraphs", "-Werror", "s.c", "-o",
+                            f"s_{cc}"], cwd=tmp_path, capture_output=True, text=True)
+        assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+        got = subprocess.run([f"./s_{cc}"], cwd=tmp_path, capture_output=True, check=True).stdout
+        want = b"".join((s if len(s) <= emit.LIMIT else s[:emit.LIMIT] + "...").encode() + b"\n--\n" for s in NASTY)
+        assert got == want
+
+
+def test_c_comment_is_inert():
+    for s in NASTY + list(CONTROLLER_NAMES.values()) + SCENARIO_NAMES:
+        t = emit.c_comment(s)
+        assert "*/" not in t and "/*" not in t and "??" not in t and "\\" not in t
+        assert t.isprintable() and "\u202e" not in t
+        code = emit.md_code(s)
+        assert "\n" not in code and code.startswith("`") and code.endswith("`")
