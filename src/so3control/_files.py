@@ -5,6 +5,7 @@ the package; safe file names from labels; atomic writes; the results folder of a
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import signal
@@ -161,30 +162,47 @@ class _Uninterrupted:
         return False
 
 
+def _create_new(path: Path) -> int:
+    """A descriptor of a new, empty file at ``path``, created by this call: ``O_EXCL`` never opens a
+    file that is there, ``O_NOFOLLOW`` never goes through a link. An entry already of that name (a
+    leftover of an earlier process with this pid, or a link planted there) is unlinked first: the
+    entry itself, never what a link points to."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        return os.open(path, flags, 0o666)
+    except FileExistsError:
+        os.unlink(path)
+        return os.open(path, flags, 0o666)
+
+
 def atomic_write(path: Path, write, durable: bool = True) -> None:
     """write(file) into a temporary file beside ``path``, flushed to disk (``durable``: whole after a
-    power loss too, as a sweep's chunks must be), then renamed over it."""
+    power loss too, as a sweep's chunks must be), then renamed over it. A symbolic link at ``path``
+    is replaced by the file (its target is not touched); the temporary file is created new
+    (``_create_new``), never written through a link."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
     with _Uninterrupted():
         try:
-            with open(tmp, "wb") as f:
+            with os.fdopen(_create_new(tmp), "wb") as f:
                 write(f)
                 if durable:
                     f.flush()
                     os.fsync(f.fileno())
-            os.replace(tmp, path)
+            os.replace(tmp, path)  # rename(2) replaces a link at ``path``, not its target
         finally:
             tmp.unlink(missing_ok=True)
 
 
 def atomic_write_to(path: Path, write_path) -> None:
     """write_path(tmp) writes a temporary file beside ``path`` by its name (a library's own fast
-    writer), then it is renamed over ``path``; removed when the write fails. Not flushed to disk:
-    whole or absent after a kill of the process, not after a power loss (what a one-shot result
-    needs; the sweeps' chunks use ``atomic_write``)."""
+    writer), then it is renamed over ``path``; removed when the write fails. The temporary file is
+    created first (``_create_new``), so the library opens a new regular file, not a link. Not
+    flushed to disk: whole or absent after a kill of the process, not after a power loss (what a
+    one-shot result needs; the sweeps' chunks use ``atomic_write``)."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
     with _Uninterrupted():
         try:
+            os.close(_create_new(tmp))
             write_path(str(tmp))
             os.replace(tmp, path)
         finally:
@@ -201,23 +219,188 @@ def atomic_write_table(path: Path, table) -> None:
     atomic_write(path, lambda f: pq.write_table(table, f))
 
 
+def save_figure(fig, path, dpi: int = 110) -> Path:
+    """``fig.savefig`` into ``path`` atomically (``atomic_write``: never through a link), in the
+    format its suffix names."""
+    path = Path(path)
+    atomic_write(path, lambda f: fig.savefig(f, format=path.suffix.lstrip(".") or "png", dpi=dpi), durable=False)
+    return path
+
+
+# -- no link followed inside a results folder ----------------------------------------------------
+
+
+def _link_message(root: Path, link: Path) -> str:
+    try:
+        target = f" → {os.readlink(link)}"
+    except OSError:
+        target = ""
+    return (f"`--out` {root} holds a symbolic link, {link.relative_to(root)}{target}; so3control never writes "
+            "through a link in its results folder: remove the link (or choose another folder)")
+
+
+def real_dir(root, rel="") -> Path:
+    """``root/rel`` as a real folder: every folder below ``root`` made when missing, and one that
+    is a symbolic link (even a dangling one) or a file refused in one line (InputError), so nothing
+    is written through a link inside a results folder. ``root`` itself (the user's --out) may be a link."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    p = root
+    for part in Path(rel).parts:
+        if part in ("..", os.sep) or Path(part).is_absolute():
+            raise InputError(f"{rel!r} leaves the results folder {root}")
+        p = p / part
+        try:
+            os.mkdir(p)
+        except FileExistsError:
+            mode = os.lstat(p).st_mode
+            if stat.S_ISLNK(mode):
+                raise InputError(_link_message(root, p)) from None
+            if not stat.S_ISDIR(mode):
+                raise InputError(f"`--out` {root}: {p.relative_to(root)} is a file where so3control writes a "
+                                 "folder; remove it (or choose another folder)") from None
+    return p
+
+
+def links_below(root) -> list[Path]:
+    """Every symbolic link inside ``root`` (at any depth; links are not followed)."""
+    found, stack = [], [Path(root)]
+    while stack:
+        with os.scandir(stack.pop()) as it:
+            for entry in it:
+                if entry.is_symlink():
+                    found.append(Path(entry.path))
+                elif entry.is_dir(follow_symlinks=False):
+                    stack.append(Path(entry.path))
+    return sorted(found)
+
+
+def refuse_links(root) -> None:
+    """An InputError in one line naming the first symbolic link inside ``root``, if there is one: a
+    results folder is so3control's alone, and a link in it (planted, or left by a user) would send a
+    write, a figure or a rerun's clean-up outside it."""
+    root = Path(root)
+    if root.is_dir():
+        links = links_below(root)
+        if links:
+            raise InputError(_link_message(root, links[0]))
+
+
+def _remove_entry(root: Path, name: str) -> None:
+    """Remove the file ``root/name`` an earlier run listed, or the link that replaced it (the link
+    itself, never its target); nothing when a folder on the way is a link or not a folder (then
+    ``refuse_links`` names it)."""
+    parts = Path(name).parts
+    if not parts or any(part in ("..", os.sep) for part in parts) or Path(name).is_absolute():
+        return
+    p = root
+    for part in parts[:-1]:
+        p = p / part
+        try:
+            if not stat.S_ISDIR(os.lstat(p).st_mode):
+                return
+        except OSError:
+            return
+    p = p / parts[-1]
+    try:
+        mode = os.lstat(p).st_mode
+    except OSError:
+        return
+    if stat.S_ISREG(mode) or stat.S_ISLNK(mode):
+        p.unlink()
+
+
+# -- one command at a time in a results folder ------------------------------------------------------
+
+LOCK = ".lock"  # in every results folder; not a result (a manifest ignores it)
+
+
+class FolderLock:
+    """An exclusive lock on a results folder for one command's whole run: ``fcntl.flock`` on
+    ``DIR/.lock`` (non-blocking), which holds the pid of the holder. A second so3control on the
+    same folder is refused at once in one line; the lock goes with the process (a kill -9
+    included), and forked workers share it."""
+
+    def __init__(self, out):
+        self.out = Path(out)
+        self._fd = None
+
+    def acquire(self) -> FolderLock:
+        import fcntl
+
+        path = self.out / LOCK
+        flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+        try:
+            fd = os.open(path, flags, 0o644)
+        except OSError as e:
+            if e.errno == errno.ELOOP:
+                raise InputError(_link_message(self.out, path)) from None
+            raise
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise InputError(f"`--out {self.out}` is in use by another so3control (pid {pid}); wait for it or "
+                             "choose another folder") from None
+        except OSError as e:  # a file system without locks (some network ones): the run goes on, unlocked
+            warn(f"cannot lock {path} ({e.strerror or e}); two commands on {self.out} at once would mix their files")
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self):
+        return self.acquire()
+
+    def __exit__(self, *exc):
+        self.release()
+        return False
+
+
 class Output:
     """The results folder of a one-shot command (run, compare, reproduce, fly), marked complete
     only when everything in it is: ``manifest.json`` says ``"complete": false`` from the start and
     lists each file as it is added; ``done()`` writes it last with ``"complete": true``.
 
     Opening a folder that holds an earlier run of the same command removes the files that run
-    listed (no stale figure beside new results) and, when that run was not complete, says so. A
-    folder that holds something else (another command's results, a sweep's or a tuning's, files
-    without a manifest) is refused: nothing of the user's is overwritten."""
+    listed (no stale figure beside new results; a link that took a listed file's place is removed
+    as a link) and, when that run was not complete, says so. A folder that holds something else
+    (another command's results, a sweep's or a tuning's, files without a manifest) is refused:
+    nothing of the user's is overwritten. Nothing is written through a link: a link left in the
+    folder is refused in one line (``refuse_links``), files replace links (``atomic_write``) and
+    subfolders are real folders (``real_dir``)."""
 
     MANIFEST = "manifest.json"
 
     def __init__(self, out, command: str):
-        from so3control.exceptions import InputError, warn
-
         self.out, self.command, self.files = Path(out), command, []
-        old = None
+        self._check()  # before anything is created: a folder of the user's gets no .lock
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._lock = FolderLock(self.out).acquire()  # held until done() (or the process ends)
+        try:
+            old = self._check()  # again, now that no other so3control can change it
+            if old is not None:
+                if not old.get("complete"):
+                    warn(f"{self.out} holds an incomplete `{command}` (interrupted, or a write failed); "
+                         "replacing its files")
+                for name in old.get("files", []):
+                    _remove_entry(self.out, str(name))
+            refuse_links(self.out)
+            self._write_manifest(False)
+        except BaseException:
+            self.close()
+            raise
+
+    def _check(self) -> dict | None:
+        """The earlier run's manifest (None: a new or empty folder), or an InputError for a folder
+        that holds something else."""
+        command, old = self.command, None
         if self.out.is_dir():
             path = self.out / self.MANIFEST
             if path.exists():
@@ -228,24 +411,16 @@ class Output:
                 if not isinstance(old, dict) or old.get("command") != command:
                     raise InputError(f"`--out` {self.out} holds other results than a `{command}` "
                                      f"({self.MANIFEST} is not one of `{command}`'s); give another directory")
-            elif any(p.name != ".lock" for p in self.out.iterdir()):
+            elif any(p.name != LOCK for p in self.out.iterdir()):
                 raise InputError(f"`--out` {self.out} is not empty and holds no results of so3control "
                                  f"(no {self.MANIFEST}); give a new or empty directory")
-        if old is not None:
-            if not old.get("complete"):
-                warn(f"{self.out} holds an incomplete `{command}` (interrupted, or a write failed); "
-                     "replacing its files")
-            for name in old.get("files", []):
-                p = self.out / str(name)
-                if p.is_file() and self.out.resolve() in p.resolve().parents:
-                    p.unlink()
-        self.out.mkdir(parents=True, exist_ok=True)
-        self._write_manifest(False)
+        return old
 
     def path(self, name: str) -> Path:
-        """The path of file ``name`` in the folder (subfolders made), listed in the manifest."""
+        """The path of file ``name`` in the folder (subfolders made, real folders: ``real_dir``),
+        listed in the manifest."""
+        real_dir(self.out, Path(name).parent)
         p = self.out / name
-        p.parent.mkdir(parents=True, exist_ok=True)
         if name not in self.files:
             self.files.append(name)
             self._write_manifest(False)
@@ -254,7 +429,8 @@ class Output:
     def add(self, paths) -> None:
         """List files already written into the folder (by matplotlib, a library)."""
         for p in paths:
-            name = str(Path(p).resolve().relative_to(self.out.resolve()))
+            p = Path(p)  # the folder resolved, not the file: it is a file of ours, not a link
+            name = str((p.parent.resolve() / p.name).relative_to(self.out.resolve()))
             if name not in self.files:
                 self.files.append(name)
         self._write_manifest(False)
@@ -265,7 +441,13 @@ class Output:
         return path
 
     def done(self) -> None:
+        """Mark the folder complete and let another command have it."""
         self._write_manifest(True)
+        self.close()
+
+    def close(self) -> None:
+        """Release the folder's lock (``done`` does; a failed run's is released with the process)."""
+        self._lock.release()
 
     def _write_manifest(self, complete: bool) -> None:
         from so3control import __version__
@@ -322,11 +504,16 @@ class ManifestDir:
 
         if self.out.exists() and not self.out.is_dir():
             raise InputError(f"--out {str(self.out)!r} is a file; give a directory")
-        if self.out.is_dir() and any(self.out.iterdir()) and not self.manifest_path.exists():
+        if self.out.is_dir() and any(p.name != LOCK for p in self.out.iterdir()) and not self.manifest_path.exists():
             raise InputError(f"--out {str(self.out)!r} exists and is not a {self.WHAT} directory (no "
                              f"{self.MANIFEST}); give a new or empty directory")
         self.out.mkdir(parents=True, exist_ok=True)
         self._acquire_lock()
+        try:
+            refuse_links(self.out)
+        except InputError:
+            self.close()
+            raise
         if not self.manifest_path.exists():
             manifest = {"format": self.format, "digest": digest, "version": __version__,
                         "source_hash": _SOURCE_HASH.hex(), **extra, "spec": spec}
@@ -356,18 +543,9 @@ class ManifestDir:
         return True
 
     def _acquire_lock(self) -> None:
-        import fcntl
-
-        f = open(self.out / ".lock", "a+")
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.close()
-            raise InputError(f"{self.out} is in use by another running {self.WHAT}; wait for it or use another "
-                             "--out") from None
-        self._lock = f
+        self._lock = FolderLock(self.out).acquire()
 
     def close(self) -> None:
         if self._lock is not None:
-            self._lock.close()
+            self._lock.release()
             self._lock = None
