@@ -10,6 +10,7 @@ for the injected marker outside string literals.
 from __future__ import annotations
 
 import ast
+import os
 import re
 import shutil
 import subprocess
@@ -248,3 +249,102 @@ def test_c_comment_is_inert():
         assert t.isprintable() and "\u202e" not in t
         code = emit.md_code(s)
         assert "\n" not in code and code.startswith("`") and code.endswith("`")
+
+
+# -- export writes only its own files in --out ----------------------------------------------------
+
+
+def _cli(*args) -> int:
+    from so3control.cli import main
+
+    return main(["export", *map(str, args)])
+
+
+def _one_line_error(capsys) -> str:
+    lines = [x for x in capsys.readouterr().err.splitlines() if not x.startswith("so3control: warning:")]
+    assert len(lines) == 1 and lines[0].startswith("so3control: error:"), lines  # (the scenario's warnings aside)
+    return lines[0]
+
+
+def test_export_refuses_a_folder_of_the_users(tmp_path, capsys):
+    """A user's Makefile and README.md in --out survive byte for byte: export is refused, exit 2, one line."""
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "Makefile").write_bytes(b"all:\n\techo my own build\n")
+    (out / "README.md").write_bytes(b"# my notes\n")
+    assert _cli("paper", "--out", out) == 2
+    assert "--out" in _one_line_error(capsys)
+    assert sorted(p.name for p in out.iterdir()) == ["Makefile", "README.md"]
+    assert (out / "Makefile").read_bytes() == b"all:\n\techo my own build\n"
+    assert (out / "README.md").read_bytes() == b"# my notes\n"
+
+
+@pytest.mark.parametrize("target, link", [("c", "Makefile"), ("c", "continuous_smc.c"), ("crazyflie", "src")])
+def test_export_never_writes_through_a_symlink(target, link, tmp_path, capsys):
+    """A symbolic link in an earlier export's folder (to a file outside, a dangling one, a folder
+    outside) is refused in one line: the file outside keeps its bytes, the dangling target is not
+    created, the folder outside stays empty."""
+    out = tmp_path / "out"
+    assert _cli("paper", "--target", target, "--out", out) == 0
+    capsys.readouterr()
+    victim = tmp_path / "victim.txt"
+    victim.write_bytes(b"keep me\n")
+    dangling = tmp_path / "created_outside"
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    path = out / link
+    shutil.rmtree(path) if path.is_dir() else path.unlink()
+    path.symlink_to(elsewhere if link == "src" else victim)
+    (out / "notes.txt").symlink_to(dangling)
+    assert _cli("paper", "--target", target, "--out", out) == 2
+    assert "symbolic link" in _one_line_error(capsys)
+    assert victim.read_bytes() == b"keep me\n"
+    assert not dangling.exists() and not dangling.is_symlink()
+    assert list(elsewhere.iterdir()) == []
+
+
+def test_export_refuses_a_lone_dangling_symlink(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "Makefile").symlink_to(tmp_path / "made_outside")
+    assert _cli("paper", "--out", out) == 2
+    _one_line_error(capsys)
+    assert not (tmp_path / "made_outside").exists()
+
+
+def test_reexport_into_an_earlier_export_works(tmp_path, capsys):
+    """Again into the same folder (after `make`, whose products stay), and as another target: the
+    earlier export's files are replaced, each by a new file (a hard link to an old one outside
+    --out keeps the old text: no file is rewritten in place)."""
+    import json
+
+    out = tmp_path / "out"
+    assert _cli("paper", "--out", out) == 0
+    _make(out, "example")
+    keep = tmp_path / "old_readme"
+    os.link(out / "README.md", keep)
+    old = keep.read_bytes()
+    (out / "README.md").write_bytes(old + b"edited\n")  # the same inode as keep
+    assert _cli("paper", "--out", out, "--precision", "float") == 0
+    assert keep.read_bytes() == old + b"edited\n"  # the old inode untouched: README.md is a new file
+    assert b"(float)" in (out / "README.md").read_bytes()
+    assert (out / "example").exists()  # make's product is not the export's: left alone
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["command"] == "export" and manifest["complete"] and "Makefile" in manifest["files"]
+    assert _cli("paper", "--target", "crazyflie", "--out", out) == 0
+    assert (out / "src" / "so3_cf_controller.c").exists() and not (out / "continuous_smc.c").exists()
+
+
+def test_export_takes_the_folder_lock(tmp_path, capsys):
+    """While another so3control holds --out, export is refused in one line (exit 2) and writes
+    nothing; once the lock is free it exports."""
+    from so3control._files import FolderLock
+
+    out = tmp_path / "out"
+    out.mkdir()
+    with FolderLock(out):
+        assert _cli("paper", "--out", out) == 2
+        assert "in use by another so3control" in _one_line_error(capsys)
+        assert [p.name for p in out.iterdir()] == [".lock"]
+    assert _cli("paper", "--out", out) == 0
+    assert (out / "Makefile").is_file()

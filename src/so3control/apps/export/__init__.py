@@ -5,12 +5,18 @@ for tests and software in the loop (``build``, ``sil``).
 controller, with its gains for that vehicle (the J normalisation applied) and the scenario's control
 rate (500 Hz when it runs in continuous time), and returns the paths it wrote. The library returns;
 the CLI (``so3control export``) prints.
+
+``out`` is an export's own folder, as a ``run``'s is (``_files.Output``): a new or empty folder, or
+one an earlier export wrote (its ``manifest.json``, whose files it replaces); anything else, a
+user's Makefile or README among other files, is refused, as is a symbolic link anywhere in it.
+Each file is written to a temporary name and renamed into place.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from so3control._files import Output
 from so3control.exceptions import InputError
 
 TARGETS = ("c", "crazyflie")
@@ -39,12 +45,10 @@ def export(scenario, out, target: str = "c", precision: str = "double") -> list[
         from so3control.apps.export import crazyflie
 
         files = crazyflie.files(lib, {"controller": controller, "scenario": scenario.name})
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, text in files.items():
-        path = out / name
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text)
-        written.append(path)
+    output = Output(Path(out), "export")  # an earlier export's folder or a new one, locked; no link in it
+    try:
+        written = [output.write_text(name, text) for name, text in files.items()]  # each a new file, renamed in
+        output.done()
+    finally:
+        output.close()  # the lock, also when a write fails (a library caller's process goes on)
     return written
