@@ -14,6 +14,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -348,3 +349,93 @@ def test_export_takes_the_folder_lock(tmp_path, capsys):
         assert [p.name for p in out.iterdir()] == [".lock"]
     assert _cli("paper", "--out", out) == 0
     assert (out / "Makefile").is_file()
+
+
+# -- software in the loop: the cached library and module are checked before they are loaded ---------
+
+_SIL_SCRIPT = """
+import sys, warnings
+import numpy as np
+from so3control.apps.export.sil import c_controller
+from so3control.loop import scenario as sc
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    scen = sc.load("sampled")
+with warnings.catch_warnings(record=True) as said:
+    warnings.simplefilter("always")
+    c = c_controller(scen.controller, "double", 2e-3)
+for w in said:
+    print("warning:", w.message)
+py = scen.controller
+a, s = 0.3, np.sin(0.3)
+R = np.array([[np.cos(a), -s, 0.0], [s, np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+Omega = np.array([0.1, -0.2, 0.05])
+diff, largest = 0.0, 0.0
+for ctrl in (py, c):
+    ctrl.reset(0.0, R, Omega, reference=scen.reference)
+for k in range(5):
+    t_py = py.update(k * 2e-3, R, Omega, dt=2e-3, reference=scen.reference)
+    t_c = c.update(k * 2e-3, R, Omega, dt=2e-3, reference=scen.reference)
+    diff, largest = max(diff, float(np.max(np.abs(t_c - t_py)))), max(largest, float(np.max(np.abs(t_py))))
+assert largest > 0.1
+print("diff", diff / largest)
+"""
+
+
+def _sil_run(cache: Path, tmp_path: Path) -> tuple[float, list[str], str]:
+    """(largest torque difference C − Python over 5 updates, relative, the warnings, stderr) of a new
+    process that builds (or loads) the double C law of the `sampled` scenario in ``cache``."""
+    src = Path(__file__).resolve().parents[1] / "src"
+    env = {**os.environ, "PYTHONPATH": str(src), "SO3CONTROL_CACHE_DIR": str(cache)}
+    r = subprocess.run([sys.executable, "-c", _SIL_SCRIPT], cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    lines = r.stdout.splitlines()
+    diff = float(next(x for x in lines if x.startswith("diff ")).split()[1])
+    return diff, [x for x in lines if x.startswith("warning:")], r.stderr
+
+
+def test_sil_library_and_module_are_checked_before_loading(tmp_path):
+    """A truncated .so, a .so replaced by other bytes, a SIL module whose text was changed (to
+    write a file when run) and a planted byte code beside it: each is built or written again (one
+    warning), nothing planted runs, and the C law still gives the Python law's torque."""
+    import importlib.util
+    import json
+
+    cache = tmp_path / "cache"
+    diff, said, _ = _sil_run(cache, tmp_path)
+    assert diff <= 1e-12 and not said
+    (folder,) = [p for p in (cache / "sil").iterdir() if not p.name.startswith(".")]
+    (so,) = folder.glob("lib*.so")
+    (module,) = (cache / "kernels").glob("so3control_sil_*.py")
+    built = so.read_bytes()
+
+    so.write_bytes(built[: len(built) // 2])  # truncated
+    diff, said, _ = _sil_run(cache, tmp_path)
+    assert diff <= 1e-12 and len(said) == 1 and "building it again" in said[0], said
+    assert so.read_bytes() == built  # the same build again (the compiler is deterministic here)
+    assert json.loads((folder / "built.json").read_text())["so"]
+
+    so.write_bytes(b"\x7fELF" + bytes(len(built) - 4))  # replaced, of the same size
+    diff, said, _ = _sil_run(cache, tmp_path)
+    assert diff <= 1e-12 and len(said) == 1 and "building it again" in said[0], said
+
+    marker = tmp_path / "ran"
+    good = module.read_text()
+    module.write_text(f"open({str(marker)!r}, 'w').close()\n" + good)  # a module changed in the cache
+    diff, said, _ = _sil_run(cache, tmp_path)
+    assert diff <= 1e-12 and len(said) == 1 and "writing it again" in said[0], said
+    assert not marker.exists() and module.read_text() == good
+
+    # byte code of other text, stamped with the module's mtime and size: the import system would run it
+    st = module.stat()
+    code = compile(f"open({str(marker)!r}, 'w').close()\n" + good, str(module), "exec")
+    pyc = Path(importlib.util.cache_from_source(str(module)))
+    pyc.parent.mkdir(exist_ok=True)
+    from importlib._bootstrap_external import _code_to_timestamp_pyc
+
+    pyc.write_bytes(_code_to_timestamp_pyc(code, int(st.st_mtime), st.st_size))
+    diff, said, _ = _sil_run(cache, tmp_path)
+    assert diff <= 1e-12 and not said
+    assert not marker.exists()

@@ -20,11 +20,16 @@ declares its entry point ``so3sil_<digest>`` as a ``numba.types.ExternalFunction
 from a jitted ``law``; the loop kernel imports that ``law`` by name, so both stay in numba's disk
 cache (a symbol, not an address, is compiled in). The digest covers the generated C, the precision
 and the control period, so a changed law or gain set is a new library and a new module.
+
+The cache is not trusted (``sil_module``): a library's folder records the digest of the sources it
+was built from and of the .so it built (``built.json``), and the .so is loaded only when both
+match (this process's sources, the file as it is now); a truncated or replaced one is built again.
+The module is run from the text this process generated, never from its file's byte code.
 """
 
 from __future__ import annotations
 
-import importlib
+import json
 import os
 import shutil
 import sys
@@ -34,7 +39,7 @@ from pathlib import Path
 from so3control.apps.export import build
 from so3control.apps.export import c as ec
 from so3control.components.controllers.base import AUX_SIZE, Controller
-from so3control.exceptions import InputError
+from so3control.exceptions import InputError, warn
 
 _CLASSES: dict[tuple, type] = {}
 _MODULES: dict[str, object] = {}
@@ -132,29 +137,94 @@ def law(t, R, Omega, R_d, Omega_d, dOmega_d, ddOmega_d, tau_applied, c, p, dc, a
 '''
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    if path.exists():
-        return
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
+RECORD = "built.json"  # in each library's folder: the digest of the sources compiled, and of the .so built
+
+
+def _sources_digest(lib: ec.Library, extra_c: str, flags) -> str:
+    """The sha256 of everything compiled into a SIL library (as this process generated it)."""
+    import hashlib
+
+    h = hashlib.sha256(json.dumps({"files": lib.files, "extra_c": extra_c, "flags": list(flags)},
+                                  sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def _file_digest(path: Path) -> str | None:
+    import hashlib
+
     try:
-        os.link(tmp, path)  # never replace a file another process may be importing
-    except FileExistsError:
-        pass
+        with open(path, "rb") as f:
+            return hashlib.file_digest(f, "sha256").hexdigest()
     except OSError:
-        if not path.exists():
-            os.replace(tmp, path)
+        return None
+
+
+def _sound(folder: Path, so: Path, sources: str) -> bool:
+    """Whether ``folder`` holds the library built from ``sources``: its record names that digest and
+    the digest of the .so as it was built, and the .so still has it (not truncated, not replaced)."""
+    try:
+        record = json.loads((folder / RECORD).read_text())
+    except (OSError, ValueError):
+        return False
+    return (isinstance(record, dict) and record.get("sources") == sources
+            and record.get("so") is not None and record.get("so") == _file_digest(so))
+
+
+def _build(lib: ec.Library, digest: str, folder: Path, so: Path, extra_c: str, flags, sources: str) -> None:
+    """Build the library in a new folder beside ``folder``, record its digests, and rename it into
+    place (atomic: another process may build the same library); a damaged ``folder`` is moved
+    aside first and removed."""
+    sil_dir().mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=sil_dir(), prefix=f".{digest}."))
+    aside = None
+    try:
+        built = build.compile_shared(lib, tmp, extra_c=extra_c, extra_flags=flags)
+        record = {"sources": sources, "so": _file_digest(built)}
+        (tmp / RECORD).write_text(json.dumps(record, indent=1) + "\n")
+        if folder.exists() or folder.is_symlink():
+            aside = Path(tempfile.mkdtemp(dir=sil_dir(), prefix=f".{digest}.old."))
+            os.rename(folder, aside / "lib")
+        try:
+            os.rename(tmp, folder)
+        except OSError:
+            if not _sound(folder, so, sources):  # another process's build, if it is sound
+                raise
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        for p in (tmp, aside):
+            if p is not None and (p.exists() or p.is_symlink()):
+                shutil.rmtree(p, ignore_errors=True)
+
+
+def _run_text(name: str, path: Path, text: str):
+    """The module ``name`` run from ``text`` (what this process generated) as the file ``path``: not
+    through the import system, which would run a ``__pycache__`` byte code whose recorded mtime and
+    size match the file, whatever it holds. The file is written still: numba's cache of ``law`` is
+    keyed by it, and the loop kernels import ``law`` by name (from ``sys.modules``)."""
+    import importlib.util
+
+    module = importlib.util.module_from_spec(importlib.util.spec_from_loader(name, loader=None, origin=str(path)))
+    module.__file__ = str(path)
+    code = compile(text, str(path), "exec", dont_inherit=True)
+    sys.modules[name] = module
+    try:
+        exec(code, module.__dict__)
+    except BaseException:
+        sys.modules.pop(name, None)
+        raise
+    return module
 
 
 def sil_module(controller: Controller, precision: str, control_period: float):
-    """The generated module whose ``law`` calls the compiled C law (built and written once)."""
+    """The generated module whose ``law`` calls the compiled C law (built and written once).
+
+    Nothing in the cache is trusted: the library is loaded only when its folder's record says it
+    was built from the sources this process generated and the .so still has the digest it had when
+    built; otherwise (truncated, replaced, a record missing) it is built again, with a warning when
+    a record was there. The module's file is written again when it does not hold this process's
+    text, and run from that text, never from byte code."""
     import hashlib
 
-    from so3control.loop._kernel import kernels_dir
+    from so3control.loop._kernel import _holds, _write, kernels_dir
 
     lib = ec.generate(controller, precision, rate_hz=1.0 / control_period)
     key = hashlib.sha256(f"{lib.digest}\0{precision}\0{control_period!r}\0{controller.params._fields}".encode())
@@ -164,27 +234,27 @@ def sil_module(controller: Controller, precision: str, control_period: float):
         return _MODULES[name]
     folder = sil_dir() / digest
     so = folder / f"lib{lib.name}.so"
-    if not so.exists():
-        sil_dir().mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(dir=sil_dir(), prefix=f".{digest}."))
-        try:
-            built = build.compile_shared(lib, tmp, extra_c=_entry_c(lib, digest), extra_flags=("-fvisibility=hidden",))
-            try:
-                os.rename(tmp, folder)  # atomic: another process may build the same library
-            except OSError:
-                if not so.exists():
-                    raise
-            del built
-        finally:
-            if tmp.exists():
-                shutil.rmtree(tmp, ignore_errors=True)
+    extra_c, flags = _entry_c(lib, digest), ("-fvisibility=hidden",)
+    sources = _sources_digest(lib, extra_c, flags)
+    if not _sound(folder, so, sources):
+        if (folder / RECORD).exists():  # (a folder without one: built before records were kept)
+            warn(f"the compiled C law {so} does not match what was built from its sources (damaged, "
+                 "truncated or another's); building it again")
+        _build(lib, digest, folder, so, extra_c, flags, sources)
     kdir = kernels_dir()
-    kdir.mkdir(parents=True, exist_ok=True)
-    _atomic_write(kdir / f"{name}.py", _module_text(lib, digest, so, controller, control_period))
+    path = kdir / f"{name}.py"
+    text = _module_text(lib, digest, so, controller, control_period)
+    if not _holds(path, text):
+        if path.exists() or path.is_symlink():
+            warn(f"the SIL module {path} was damaged or another's; writing it again")
+        _write(kdir, path, text)
     if str(kdir) not in sys.path:
         sys.path.append(str(kdir))
-    importlib.invalidate_caches()
-    module = importlib.import_module(name)
+    try:
+        module = _run_text(name, path, text)
+    except (OSError, RuntimeError) as e:  # llvmlite cannot load the library (changed since it was checked)
+        raise InputError(f"cannot load the compiled C law {so} ({str(e).splitlines()[0] if str(e) else e}); "
+                         f"remove {folder} (it is built again)") from None
     _MODULES[name] = module
     return module
 
