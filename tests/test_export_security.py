@@ -439,3 +439,48 @@ def test_sil_library_and_module_are_checked_before_loading(tmp_path):
     diff, said, _ = _sil_run(cache, tmp_path)
     assert diff <= 1e-12 and not said
     assert not marker.exists()
+
+
+# -- a tuning's folder is a scenario for export, as for a flight's `from` ---------------------------
+
+
+def _tuned_folder(tmp_path: Path, k1: float) -> Path:
+    """A folder as `so3control tune` leaves it for one controller: best.toml a whole scenario."""
+    import tomllib
+
+    import tomli_w
+
+    from so3control.loop import scenario as sc
+
+    raw = tomllib.loads(sc.builtin_text("paper"))
+    raw["controller"]["gains"] = {"k1": k1}
+    folder = tmp_path / "tuned"
+    folder.mkdir()
+    (folder / "best.toml").write_text(tomli_w.dumps(raw))
+    return folder
+
+
+def test_export_takes_a_tune_folder(tmp_path, capsys):
+    """`export DIR` with DIR a tuning's --out exports DIR/best.toml (its tuned k1 in the
+    parameters) and says the gains are tuned; a tuning of several controllers names each
+    DIR/LABEL/best.toml in one line; a folder without best.toml is one line too."""
+    folder = _tuned_folder(tmp_path, 1.7)
+    out = tmp_path / "out"
+    assert _cli(folder, "--out", out) == 0
+    said = capsys.readouterr().out
+    assert f"gains tuned in {folder}" in said
+    assert "1.7" in (out / "continuous_smc_params.c").read_text()
+
+    (folder / "best.toml").write_text('[[controller]]\nlabel = "a"\ntype = "continuous_smc"\n'
+                                      '[[controller]]\nlabel = "b"\ntype = "px4_cascade"\n')
+    for label in ("a", "b"):
+        (folder / label).mkdir()
+        (folder / label / "best.toml").write_text("")
+    assert _cli(folder, "--out", tmp_path / "out2") == 2
+    line = _one_line_error(capsys)
+    assert "2 tuned controllers" in line and str(folder / "a" / "best.toml") in line and str(folder / "b") in line
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert _cli(empty, "--out", tmp_path / "out4") == 2
+    assert "without best.toml" in _one_line_error(capsys)

@@ -252,18 +252,40 @@ def cmd_export(args) -> int:
     from so3control.loop import scenario as sc
 
     out = writable_out(args.out)
-    scen = sc.load(args.scenario)
+    scenario, tuned = _tuned_scenario(args.scenario)
+    scen = sc.load(scenario)
     precision = args.precision or ("float" if args.target == "crazyflie" else "double")
     written = export(scen, out, target=args.target, precision=precision)
     c = scen.controller
-    print(f"exported {c.name} ({c.preset}) of {scen.name} as C99, {precision}: "
-          f"{', '.join(str(p.relative_to(out)) for p in written)}")
+    print(f"exported {c.name} ({c.preset}) of {scen.name}" + (f", gains tuned in {tuned}," if tuned else "")
+          + f" as C99, {precision}: {', '.join(str(p.relative_to(out)) for p in written)}")
     if args.target == "crazyflie":
         print(f"wrote {out}/; build with `make -C {out} CRAZYFLIE_BASE=/path/to/crazyflie-firmware`, test on the host "
               f"with `make -C {out} -f Makefile.host host_test` (see {out}/README.md)")
     else:
         print(f"wrote {out}/; build with `make -C {out}` (see {out}/README.md)")
     return 0
+
+
+def _tuned_scenario(name):
+    """(the scenario to load, the tuning folder or None): a `so3control tune` --out folder stands for
+    its best.toml, a whole scenario when one controller was tuned, as a flight's `from` takes it; a
+    tuning of several names each one's DIR/LABEL/best.toml."""
+    from so3control import _files
+
+    folder = Path(name)
+    if not folder.is_dir():
+        return name, None
+    best = folder / "best.toml"
+    if not best.is_file():
+        raise InputError(f"`SCENARIO` {folder} is a folder without best.toml; give a scenario file, a built-in "
+                         "scenario or the --out folder of a finished `so3control tune`")
+    ctrl = _files.parse_toml(_files.read_file(best, "scenario"), str(best)).get("controller")
+    if isinstance(ctrl, list):
+        each = sorted(str(p) for p in folder.glob("*/best.toml"))
+        raise InputError(f"{best} holds {len(ctrl)} tuned controllers; export one of them as a whole scenario: "
+                         + (", ".join(each) if each else "rerun `so3control tune` to write DIR/LABEL/best.toml"))
+    return best, folder
 
 
 # -- RotorPy flights (so3control.apps.flight) --------------------------------------------------------
@@ -382,7 +404,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("export", help="write a scenario's controller as a C99 library (README, Makefile)")
-    s.add_argument("scenario", help="a .toml file or a built-in name (see `so3control scenarios`)")
+    s.add_argument("scenario", help="a .toml file, a built-in name (see `so3control scenarios`) or a "
+                   "`so3control tune` --out folder (its best.toml)")
     s.add_argument("--target", choices=("c", "crazyflie"), default="c",
                    help="c: a C99 library; crazyflie: an out-of-tree controller app for its firmware (float)")
     s.add_argument("--out", required=True, help="output directory")
