@@ -31,9 +31,12 @@ time, never results.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import os
+import stat
 import sys
+import tempfile
 import types
 from pathlib import Path
 
@@ -58,13 +61,85 @@ def _raise_inline_threshold() -> None:
 _raise_inline_threshold()
 
 
+CACHE_ENV = "SO3CONTROL_CACHE_DIR"
+
+
 def cache_dir() -> Path:
     """Where compiled kernels are kept: ``$SO3CONTROL_CACHE_DIR`` or ``~/.cache/so3control``."""
-    env = os.environ.get("SO3CONTROL_CACHE_DIR")
+    env = os.environ.get(CACHE_ENV)
     if env:
         return Path(env)
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "so3control" / f"numba-{numba.__version__}"
+
+
+# -- a private cache ----------------------------------------------------------------------------
+
+class CacheError(OSError):
+    """The compile cache cannot be used: one line naming its folder and ``SO3CONTROL_CACHE_DIR``
+    (an OSError: the CLI's exit 3, the machine's problem, not the input's)."""
+
+    def __init__(self, message: str, errno_: int | None = None):
+        super().__init__(message)
+        self.errno = errno_
+
+    def __str__(self):
+        return self.args[0]
+
+
+_PRIVATE: set[str] = set()  # folders checked private in this process
+
+
+def private_dir(folder) -> Path:
+    """``folder`` (the compile cache or a folder in it), made private to this user.
+
+    What the cache holds is code that runs: a folder another user can write to would let them
+    plant it. Missing folders are created with mode 0700 (the cache's own parents too). An
+    existing folder owned by another user, or a ``SO3CONTROL_CACHE_DIR`` writable by group or
+    others, is refused (``CacheError``, nothing loaded from it): it is the user's folder, and
+    changing its mode (``/tmp`` given as the cache) would be worse than the refusal. A folder the
+    package created (below the cache, or the default cache itself) that is writable by others, as
+    an older release made them under a umask of 002, is made 0700 again: it is this user's, and
+    nothing read from it is trusted without a check (the kernels' text is compared with what the
+    run generates, numba's files are signed)."""
+    folder = Path(folder)
+    if str(folder) in _PRIVATE:
+        return folder
+    root = cache_dir()
+    given = bool(os.environ.get(CACHE_ENV))
+    top = root if given else root.parent  # the highest folder the package creates and owns
+    missing = []
+    p = folder
+    while not os.path.lexists(p) and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    for q in reversed(missing):
+        try:
+            os.mkdir(q, 0o700)
+        except FileExistsError:  # another process made it meanwhile: checked below
+            pass
+    chain = [folder, *folder.parents]
+    mine = chain[:chain.index(top) + 1] if top in chain else [folder]
+    for q in reversed(mine):
+        _check_private(q, fixable=not (given and q == root))
+    _PRIVATE.add(str(folder))
+    return folder
+
+
+def _check_private(folder: Path, fixable: bool) -> None:
+    st = os.stat(folder)
+    if not stat.S_ISDIR(st.st_mode):
+        raise CacheError(f"the compile cache {folder} is not a folder; set {CACHE_ENV} to a folder of your own",
+                         errno.ENOTDIR)
+    if st.st_uid != os.geteuid():
+        raise CacheError(f"the compile cache {folder} belongs to another user (uid {st.st_uid}); nothing is loaded "
+                         f"from it: set {CACHE_ENV} to a folder of your own", errno.EPERM)
+    if st.st_mode & 0o022:
+        if not fixable:
+            raise CacheError(f"the compile cache {folder} can be written by other users (mode "
+                             f"{stat.S_IMODE(st.st_mode):o}); nothing is loaded from it: make it private "
+                             f"(chmod 700 {folder}) or set {CACHE_ENV} to a folder of your own", errno.EPERM)
+        os.chmod(folder, 0o700)
 
 
 # -- dependency digests -------------------------------------------------------------------------
@@ -164,6 +239,10 @@ class _PackageCacheLocator(_BaseLocator):
 
     def get_source_stamp(self):
         return source_digest(self._module)
+
+    def ensure_cache_path(self):
+        private_dir(self._cache_path)
+        tempfile.TemporaryFile(dir=self._cache_path).close()  # as numba's: the folder can be written
 
     @classmethod
     def from_function(cls, py_func, py_file):

@@ -32,7 +32,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from so3control._jit import _is_compiled, cache_dir, source_digest
+from so3control._jit import _is_compiled, cache_dir, private_dir, source_digest
 from so3control.exceptions import InputError
 from so3control.loop import _loop
 
@@ -138,7 +138,8 @@ def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_l
     modules = {m for m, _ in components.values()} | {_loop.__name__}
     digest = hashlib.sha256(text.encode() + source_digest(*modules).encode()).hexdigest()[:24]
     name = f"so3control_kernel_{digest}"
-    folder = kernels_dir()
+    folder = private_dir(kernels_dir())
+    private_dir(folder / "__pycache__")  # numba's cache of the kernels' functions (else numba makes it, 0755)
     path = folder / f"{name}.py"
     if not _holds(path, text):
         if path.exists():
@@ -174,7 +175,6 @@ def _holds(path: Path, text: str) -> bool:
 def _write(folder: Path, path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically: a process that imports it sees the whole file or none.
     Replacing an existing file is safe: every process writes the same text under the same name."""
-    folder.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as f:
