@@ -82,3 +82,30 @@ def test_a_folder_of_the_cache_an_older_release_left_open_is_made_private(cache,
     (cache / "kernels").chmod(0o775)
     a_kernel()
     assert mode(cache / "kernels") == 0o700
+
+
+# -- 2. kernels' byte code ------------------------------------------------------------------------
+
+def test_a_planted_pyc_beside_a_kernel_is_not_run(cache, monkeypatch, quiet):
+    """Byte code in kernels/__pycache__ that matches the kernel file's mtime and size (all the
+    import system checks) but is not its text: the kernel is run from its text."""
+    import importlib._bootstrap_external as bootstrap
+    import importlib.util
+    import sys
+
+    first = a_kernel()
+    path = first.__file__
+    marker = cache.parent / "ran"
+    text = open(path).read().replace("from __future__ import annotations\n", "")
+    planted = compile(f"open({str(marker)!r}, 'w').close()\n" + text, path, "exec")
+    st = os.stat(path)
+    pyc = importlib.util.cache_from_source(path)
+    os.makedirs(os.path.dirname(pyc), exist_ok=True)
+    with open(pyc, "wb") as f:
+        f.write(bootstrap._code_to_timestamp_pyc(planted, int(st.st_mtime), st.st_size))
+    monkeypatch.setattr(_kernel, "_KERNELS", {})  # as a new process: nothing memoised, nothing imported
+    monkeypatch.delitem(sys.modules, first.__name__)
+    importlib.invalidate_caches()
+    again = a_kernel()
+    assert not marker.exists()
+    assert again.__name__ == first.__name__ and again is not first and callable(again.run_chunk)

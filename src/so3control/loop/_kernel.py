@@ -11,11 +11,12 @@ the loop (inlined, as fast as a hand-written loop for that combination) and noth
 Why a generated module (measured in the project's design notes, numba 0.68): a loop that gets its
 components as arguments or from a closure runs as fast but is compiled again in every process; a
 module imported by name is loaded from numba's disk cache in under a second. So each combination
-is a module ``so3control_kernel_<digest>`` under ``<cache dir>/kernels`` (on ``sys.path``), written
-once: the template's text with its components block replaced by imports. The digest covers the
-template, the components' qualified names and the sources of every module their compiled code can
-reach (``_jit.source_digest``): an edit of one controller renames, and so recompiles, only the
-kernels that use it; the old files stay until the cache directory is cleared.
+is a module ``so3control_kernel_<digest>`` under ``<cache dir>/kernels``, written once and run
+from the text this process generated, never from byte code (``_import_text``): the template's
+text with its components block replaced by imports. The digest covers the template, the
+components' qualified names and the sources of every module their compiled code can reach
+(``_jit.source_digest``): an edit of one controller renames, and so recompiles, only the kernels
+that use it; the old files stay until the cache directory is cleared.
 
 A component must be a module-level function of an importable module (a user's file given by path
 is made importable by ``_user.load_class``).
@@ -24,7 +25,6 @@ is made importable by ``_user.load_class``).
 from __future__ import annotations
 
 import hashlib
-import importlib
 import inspect
 import keyword
 import os
@@ -146,21 +146,30 @@ def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_l
             from so3control.exceptions import warn
 
             warn(f"the compiled kernel {path} was damaged or another's; writing it again")
-            for pyc in (folder / "__pycache__").glob(f"{name}.*.pyc"):
-                pyc.unlink(missing_ok=True)  # compiled from the damaged text, maybe within its mtime's second
         _write(folder, path, text)
-    if str(folder) not in sys.path:
-        sys.path.append(str(folder))  # last: its generated names shadow nothing
-    importlib.invalidate_caches()
-    try:
-        module = importlib.import_module(name)
-    except Exception:  # a damaged byte-code cache (__pycache__) beside a sound kernel: drop it, import again
-        for pyc in (folder / "__pycache__").glob(f"{name}.*.pyc"):
-            pyc.unlink(missing_ok=True)
-        sys.modules.pop(name, None)
-        importlib.invalidate_caches()
-        module = importlib.import_module(name)
+    module = _import_text(name, path, text)
     _KERNELS[key] = module
+    return module
+
+
+def _import_text(name: str, path: Path, text: str):
+    """The module ``name`` run from ``text`` (the kernel this process generated) as the file at ``path``.
+
+    Not by the import system: it would run a ``__pycache__/<name>.*.pyc`` whose recorded mtime and
+    size match the file, and nothing checks that the byte code is the text's (a planted one ran).
+    The file is still written (numba's cache of the kernel's functions is keyed by its path, and
+    tracebacks show its lines); compiling the text takes 4 ms."""
+    import importlib.util
+
+    module = importlib.util.module_from_spec(importlib.util.spec_from_loader(name, loader=None, origin=str(path)))
+    module.__file__ = str(path)
+    code = compile(text, str(path), "exec", dont_inherit=True)
+    sys.modules[name] = module  # before running it, as an import does (numba looks its functions up by module)
+    try:
+        exec(code, module.__dict__)
+    except BaseException:
+        sys.modules.pop(name, None)
+        raise
     return module
 
 
