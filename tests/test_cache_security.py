@@ -109,3 +109,81 @@ def test_a_planted_pyc_beside_a_kernel_is_not_run(cache, monkeypatch, quiet):
     again = a_kernel()
     assert not marker.exists()
     assert again.__name__ == first.__name__ and again is not first and callable(again.run_chunk)
+
+
+# -- 3. numba's index and data, signed --------------------------------------------------------------
+
+class Plant:
+    """A pickle whose loading writes ``marker`` (the whole of a planted numba cache file)."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return exec, (f"open({self.marker!r}, 'w').close()",)
+
+
+def a_users_function(folder, name="law_a"):
+    """A user's compiled function in a file of ``folder``: numba caches it in folder/__pycache__."""
+    import importlib.util
+
+    path = folder / f"{name}.py"
+    path.write_text("import so3control\n\n\n@so3control.jit\ndef twice(x):\n    return 2.0 * x\n")
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.twice
+
+
+def test_a_planted_numba_index_beside_a_users_law_is_not_unpickled(tmp_path, cache, recwarn):
+    """A scenario's folder shared with its __pycache__: the index numba would read for the law holds
+    a pickle that runs code. It is refused unread (one warning) and the law compiled again."""
+    import pickle
+
+    marker = tmp_path / "ran"
+    twice = a_users_function(tmp_path)
+    index = twice._cache._cache_file._index_path
+    os.makedirs(os.path.dirname(index), exist_ok=True)
+    with open(index, "wb") as f:
+        pickle.dump(Plant(marker), f)
+    assert twice(1.5) == 3.0
+    assert not marker.exists()
+    ours = [str(w.message) for w in recwarn if "compile cache" in str(w.message)]
+    assert len(ours) == 1 and "not signed by this cache" in ours[0], ours
+    # what it wrote instead is signed, and read back by a fresh dispatcher (a new process)
+    again = a_users_function(tmp_path)
+    assert again(2.0) == 4.0 and again.stats.cache_hits and not again.stats.cache_misses
+
+
+def test_the_signing_key_is_private_and_a_tampered_one_replaced(cache):
+    key = _jit.signing_key()
+    path = cache / "signing.key"
+    assert len(key) == 32 and mode(path) == 0o600 and _jit.signing_key() == key
+    path.chmod(0o644)  # readable by others: whoever read it could sign
+    _jit._KEYS.clear()
+    assert _jit.signing_key() != key and mode(path) == 0o600
+
+
+def test_a_planted_index_or_data_file_of_the_loop_is_not_unpickled(tmp_path):
+    """The compiled loop's own files (kernels/__pycache__): a planted index, then a planted data
+    file under a sound index. Neither runs; each next run warns once, compiles the loop again with
+    the same torque, and a run after both loads from disk without compiling."""
+    import pickle
+    from pathlib import Path
+
+    from tests.test_cache import heal_run
+
+    cache = tmp_path / "cache"
+    marker = tmp_path / "ran"
+    first = heal_run(cache)
+    kernel = Path(first["kernel"])
+    for pattern in ("nbi", "*.nbc"):
+        (path,) = (kernel.parent / "__pycache__").glob(f"{kernel.stem}.run_chunk-*.{pattern}")
+        path.write_bytes(pickle.dumps(Plant(marker)))
+        run = heal_run(cache)
+        assert not marker.exists(), path
+        assert run["tau"] == first["tau"] and run["misses"] >= 1
+        assert len(run["warnings"]) == 1 and "not signed by this cache" in run["warnings"][0], run["warnings"]
+    last = heal_run(cache)
+    assert last["tau"] == first["tau"] and last["warnings"] == []
+    assert last["hits"] >= 1 and last["misses"] == 0

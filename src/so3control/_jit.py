@@ -31,9 +31,13 @@ time, never results.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
+import hmac
+import io
 import os
+import pickle
 import stat
 import sys
 import tempfile
@@ -264,13 +268,153 @@ if _PackageCacheLocator not in _CacheImpl._locator_classes:
     _CacheImpl._locator_classes.insert(0, _PackageCacheLocator)
 
 
+# -- numba's files, signed --------------------------------------------------------------------
+
+_KEY_NAME = "signing.key"
+_KEYS: dict[str, bytes] = {}  # cache folder -> the key that signs the numba files written under it
+_MAGIC = b"so3control signed numba cache 1\n"
+
+
+def signing_key(root=None) -> bytes:
+    """The secret that signs numba's cache files: 32 random bytes in ``<cache>/signing.key`` (0600),
+    made on first use. One that is not a regular file of this user's, mode 0600, of 32 bytes (an
+    older or a tampered one) is replaced: what it signed is then compiled again."""
+    root = Path(root if root is not None else cache_dir())
+    found = _KEYS.get(str(root))
+    if found is not None:
+        return found
+    private_dir(root)
+    path = root / _KEY_NAME
+    key = _read_key(path)
+    if key is None:
+        fd, tmp = tempfile.mkstemp(dir=root, prefix=".key.")  # mode 0600
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(os.urandom(32))
+            try:
+                os.link(tmp, path)  # atomic, and never over another process's key
+            except FileExistsError:
+                if _read_key(path) is None:
+                    os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        key = _read_key(path)
+        if key is None:
+            raise CacheError(f"cannot keep the compile cache's key in {root}; set {CACHE_ENV} to a folder of your own")
+    _KEYS[str(root)] = key
+    return key
+
+
+def _read_key(path: Path) -> bytes | None:
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except FileNotFoundError:
+        return None
+    except OSError as e:
+        if e.errno == errno.ELOOP:  # a symbolic link: not ours
+            return None
+        raise
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(f.fileno())
+        if not stat.S_ISREG(st.st_mode) or st.st_uid != os.geteuid() or st.st_mode & 0o077 or st.st_size != 32:
+            return None
+        return f.read()
+
+
+class NotSigned(Exception):
+    """A numba cache file this package did not write (or that changed since): never unpickled."""
+
+
+class _SignedCacheFile(caching.IndexDataCacheFile):
+    """numba's index (``.nbi``) and data (``.nbc``) files, signed: both are pickles, and unpickling
+    runs whatever code the pickle names, so a file planted in a cache folder (a scenario's
+    ``__pycache__`` shared with it, a cache another user could write to) ran at load.
+
+    Each file is written as ``_MAGIC``, an HMAC-SHA256 of its name and payload keyed with
+    ``signing_key()`` of the cache it belongs to, then numba's own bytes; a file is read whole and
+    its HMAC checked before anything in it is unpickled: one that does not match raises
+    ``NotSigned`` (``_HealingCache`` warns and compiles again). In the file itself rather than in a
+    sidecar: one ``os.replace`` writes both, so two processes of a sweep saving the same function
+    cannot leave a file and a signature of different writes. The files are named ``*.signed.nbi``
+    and ``*.signed.<n>.nbc``: numba's unsigned files of an older release are not read (compiled
+    again once, silently), and numba's own caches never meet these."""
+
+    def __init__(self, cache_path, filename_base, source_stamp, root):
+        super().__init__(cache_path, f"{filename_base}.signed", source_stamp)
+        self._root = root
+
+    def _mac(self, path, payload: bytes) -> bytes:
+        message = os.path.basename(path).encode() + b"\0" + payload
+        return hmac.new(signing_key(self._root), message, hashlib.sha256).digest()
+
+    def _read_signed(self, path) -> bytes:
+        with open(path, "rb") as f:
+            blob = f.read()
+        n = len(_MAGIC)
+        mac, payload = blob[n:n + 32], blob[n + 32:]
+        if not blob.startswith(_MAGIC) or not hmac.compare_digest(mac, self._mac(path, payload)):
+            raise NotSigned(f"{os.path.basename(path)} is not signed by this cache")
+        return payload
+
+    def save(self, key, data):
+        try:
+            return super().save(key, data)
+        except NotSigned:  # an index not ours appeared since the load: replaced by this one
+            Path(self._index_path).unlink(missing_ok=True)
+            return super().save(key, data)
+
+    def _load_index(self):
+        """numba's ``_load_index``, on the checked bytes."""
+        try:
+            payload = self._read_signed(self._index_path)
+        except FileNotFoundError:
+            return {}
+        f = io.BytesIO(payload)
+        if pickle.load(f) != self._version:
+            return {}
+        stamp, overloads = pickle.loads(f.read())
+        return overloads if stamp == self._source_stamp else {}
+
+    def _load_data(self, name):
+        return pickle.loads(self._read_signed(self._data_path(name)))
+
+    @contextlib.contextmanager
+    def _open_for_write(self, filepath):
+        """numba's writer (a temporary file, then ``os.replace``) of the signed bytes, mode 0600."""
+        buffer = io.BytesIO()
+        yield buffer
+        payload = buffer.getvalue()
+        blob = _MAGIC + self._mac(filepath, payload) + payload
+        tmp = f"{filepath}.tmp.{os.urandom(8).hex()}"
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(blob)
+            os.replace(tmp, filepath)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+
+
 class _HealingCache(caching.FunctionCache):
-    """numba's function cache, healing what it cannot read. A damaged or foreign index (``.nbi``)
-    or data file (``.nbc``): empty, truncated, garbage, another function's, raises from numba's
-    unpickling at every later load, for good. Here that is one warning: the index is removed,
-    the function compiled again and its cache written anew (numba writes atomically)."""
+    """numba's function cache on signed files (``_SignedCacheFile``), healing what it cannot read.
+    A damaged, foreign or unsigned index (``.nbi``) or data file (``.nbc``): empty, truncated,
+    garbage, another function's, planted, raises at every later load, for good. Here that is one
+    warning: the index is removed, the function compiled again and its cache written anew
+    (atomically)."""
+
+    def __init__(self, py_func):
+        super().__init__(py_func)
+        plain = self._cache_file
+        self._cache_file = _SignedCacheFile(plain._cache_path, self._impl.filename_base, plain._source_stamp,
+                                            cache_dir())
 
     def load_overload(self, sig, target_context):
+        try:
+            signing_key(self._cache_file._root)
+        except OSError:  # a cache that cannot be used: nothing loaded (kernel() or the save says why)
+            return None
         try:
             return super().load_overload(sig, target_context)
         except Exception as e:  # whatever a damaged file makes pickle or numba raise
@@ -278,7 +422,8 @@ class _HealingCache(caching.FunctionCache):
             from so3control.exceptions import warn
 
             name = f"{self._py_func.__module__}.{self._py_func.__qualname__}"
-            warn(f"the compile cache of {name} was unreadable ({type(e).__name__}); compiling it again "
+            reason = str(e) if isinstance(e, NotSigned) else type(e).__name__
+            warn(f"the compile cache of {name} was unreadable ({reason}); compiling it again "
                  f"and rewriting {index.name} in {index.parent}")
             try:
                 index.unlink()
