@@ -187,3 +187,59 @@ def test_a_planted_index_or_data_file_of_the_loop_is_not_unpickled(tmp_path):
     last = heal_run(cache)
     assert last["tau"] == first["tau"] and last["warnings"] == []
     assert last["hits"] >= 1 and last["misses"] == 0
+
+
+# -- 4. I/O errors under the cache ----------------------------------------------------------------
+
+def test_a_full_disk_under_the_cache_names_the_cache_and_how_to_move_it(cache, monkeypatch, quiet):
+    import errno
+
+    def full(src, dst):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", full)
+    with pytest.raises(OSError) as e:
+        a_kernel()
+    monkeypatch.undo()
+    assert str(e.value) == (f"cannot write the compile cache {cache / 'kernels'} (No space left on device); "
+                            "free space there or set SO3CONTROL_CACHE_DIR to another folder")
+    assert e.value.errno == errno.ENOSPC
+
+
+def test_a_full_disk_when_numba_saves_names_its_folder(tmp_path, cache, monkeypatch):
+    """numba's files of a user's law (beside its file, numba's own choice): the same one line."""
+    import errno
+
+    twice = a_users_function(tmp_path, "law_full")
+
+    def full(src, dst):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", full)
+    with pytest.raises(OSError) as e:
+        twice(1.0)
+    monkeypatch.undo()
+    assert str(e.value) == (f"cannot write numba's compile cache {tmp_path / '__pycache__'} (No space left on "
+                            "device); free space there or set NUMBA_CACHE_DIR to another folder")
+
+
+def test_run_with_a_cache_that_cannot_be_made_exits_3_in_one_line_naming_it(tmp_path, monkeypatch, capsys, quiet):
+    """SO3CONTROL_CACHE_DIR under a regular file: fails for root too. One line, exit 3, naming the
+    cache and SO3CONTROL_CACHE_DIR, not --out (which can be written)."""
+    from so3control.cli import main
+    from so3control.loop import scenario as sc
+
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    cache = blocker / "cache"
+    monkeypatch.setenv("SO3CONTROL_CACHE_DIR", str(cache))
+    monkeypatch.setattr(_kernel, "_KERNELS", {})
+    toml = tmp_path / "s.toml"
+    toml.write_text(sc.load("step_torque").with_overrides({"simulation.duration": 0.01}).to_toml())
+    code = main(["run", str(toml), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if "error" in line]
+    assert code == 3, err
+    assert len(errors) == 1 and "Traceback" not in err, err
+    assert str(cache) in errors[0] and "compile cache" in errors[0] and "SO3CONTROL_CACHE_DIR" in errors[0]
+    assert "--out" not in errors[0] and str(tmp_path / "out") not in errors[0]

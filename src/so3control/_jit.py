@@ -81,14 +81,35 @@ def cache_dir() -> Path:
 
 class CacheError(OSError):
     """The compile cache cannot be used: one line naming its folder and ``SO3CONTROL_CACHE_DIR``
-    (an OSError: the CLI's exit 3, the machine's problem, not the input's)."""
+    (an OSError: the CLI's exit 3, the machine's problem, not the input's). ``str()`` is the whole
+    sentence; ``strerror`` the same facts worded to follow "cannot read or write files: " (the
+    CLI's line for any OSError), with no filename: the folder is in the text."""
 
-    def __init__(self, message: str, errno_: int | None = None):
+    def __init__(self, message: str, errno_: int | None = None, strerror: str | None = None):
         super().__init__(message)
         self.errno = errno_
+        self.strerror = strerror or message
 
     def __str__(self):
         return self.args[0]
+
+
+def cache_write_error(folder, e: OSError) -> CacheError:
+    """The one line for an OSError under the compile cache (full disk, permissions, a file in the
+    way): it names the cache's folder and how to move it, never the command's output folder."""
+    if isinstance(e, CacheError):
+        return e
+    reason = e.strerror or str(e) or type(e).__name__
+    folder = os.path.abspath(folder)
+    root = os.path.abspath(cache_dir())
+    ours = folder == root or folder.startswith(root + os.sep)
+    # numba keeps a user's compiled functions beside their file (its own locators), NUMBA_CACHE_DIR moves them
+    move = f"set {CACHE_ENV} to another folder" if ours else "set NUMBA_CACHE_DIR to another folder"
+    full = e.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC))
+    fix = f"free space there or {move}" if full else f"make it writable or {move}"
+    what = "the compile cache" if ours else "numba's compile cache"
+    return CacheError(f"cannot write {what} {folder} ({reason}); {fix}", e.errno,
+                      f"{reason} in {what} {folder} ({move})")
 
 
 _PRIVATE: set[str] = set()  # folders checked private in this process
@@ -109,6 +130,15 @@ def private_dir(folder) -> Path:
     folder = Path(folder)
     if str(folder) in _PRIVATE:
         return folder
+    try:
+        _make_private(folder)
+    except OSError as e:
+        raise cache_write_error(e.filename if isinstance(e.filename, str) else folder, e) from None
+    _PRIVATE.add(str(folder))
+    return folder
+
+
+def _make_private(folder: Path) -> None:
     root = cache_dir()
     given = bool(os.environ.get(CACHE_ENV))
     top = root if given else root.parent  # the highest folder the package creates and owns
@@ -126,23 +156,26 @@ def private_dir(folder) -> Path:
     mine = chain[:chain.index(top) + 1] if top in chain else [folder]
     for q in reversed(mine):
         _check_private(q, fixable=not (given and q == root))
-    _PRIVATE.add(str(folder))
-    return folder
 
 
 def _check_private(folder: Path, fixable: bool) -> None:
     st = os.stat(folder)
     if not stat.S_ISDIR(st.st_mode):
         raise CacheError(f"the compile cache {folder} is not a folder; set {CACHE_ENV} to a folder of your own",
-                         errno.ENOTDIR)
+                         errno.ENOTDIR, f"the compile cache {folder} is not a folder (set {CACHE_ENV} to a folder)")
     if st.st_uid != os.geteuid():
         raise CacheError(f"the compile cache {folder} belongs to another user (uid {st.st_uid}); nothing is loaded "
-                         f"from it: set {CACHE_ENV} to a folder of your own", errno.EPERM)
+                         f"from it: set {CACHE_ENV} to a folder of your own", errno.EPERM,
+                         f"the compile cache {folder} belongs to another user (uid {st.st_uid}), nothing is loaded "
+                         f"from it (set {CACHE_ENV} to a folder of your own)")
     if st.st_mode & 0o022:
         if not fixable:
-            raise CacheError(f"the compile cache {folder} can be written by other users (mode "
-                             f"{stat.S_IMODE(st.st_mode):o}); nothing is loaded from it: make it private "
-                             f"(chmod 700 {folder}) or set {CACHE_ENV} to a folder of your own", errno.EPERM)
+            mode = f"{stat.S_IMODE(st.st_mode):o}"
+            raise CacheError(f"the compile cache {folder} can be written by other users (mode {mode}); nothing is "
+                             f"loaded from it: make it private (chmod 700 {folder}) or set {CACHE_ENV} to a folder "
+                             "of your own", errno.EPERM,
+                             f"the compile cache {folder} can be written by other users (mode {mode}), nothing is "
+                             f"loaded from it (chmod 700 {folder}, or set {CACHE_ENV} to a folder of your own)")
         os.chmod(folder, 0o700)
 
 
@@ -284,7 +317,16 @@ def signing_key(root=None) -> bytes:
     if found is not None:
         return found
     private_dir(root)
-    path = root / _KEY_NAME
+    try:
+        key = _make_key(root / _KEY_NAME)
+    except OSError as e:
+        raise cache_write_error(root, e) from None
+    _KEYS[str(root)] = key
+    return key
+
+
+def _make_key(path: Path) -> bytes:
+    root = path.parent
     key = _read_key(path)
     if key is None:
         fd, tmp = tempfile.mkstemp(dir=root, prefix=".key.")  # mode 0600
@@ -302,7 +344,6 @@ def signing_key(root=None) -> bytes:
         key = _read_key(path)
         if key is None:
             raise CacheError(f"cannot keep the compile cache's key in {root}; set {CACHE_ENV} to a folder of your own")
-    _KEYS[str(root)] = key
     return key
 
 
@@ -387,14 +428,17 @@ class _SignedCacheFile(caching.IndexDataCacheFile):
         payload = buffer.getvalue()
         blob = _MAGIC + self._mac(filepath, payload) + payload
         tmp = f"{filepath}.tmp.{os.urandom(8).hex()}"
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
         try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(blob)
-            os.replace(tmp, filepath)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            try:
+                with os.fdopen(fd, "wb") as f:
+                    f.write(blob)
+                os.replace(tmp, filepath)
+            finally:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+        except OSError as e:
+            raise cache_write_error(self._cache_path, e) from None
 
 
 class _HealingCache(caching.FunctionCache):
@@ -409,6 +453,12 @@ class _HealingCache(caching.FunctionCache):
         plain = self._cache_file
         self._cache_file = _SignedCacheFile(plain._cache_path, self._impl.filename_base, plain._source_stamp,
                                             cache_dir())
+
+    def save_overload(self, sig, data):
+        try:
+            return super().save_overload(sig, data)
+        except OSError as e:  # the folder made (numba's locators), the key, a file written
+            raise cache_write_error(self._cache_path, e) from None
 
     def load_overload(self, sig, target_context):
         try:

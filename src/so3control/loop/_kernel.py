@@ -32,7 +32,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from so3control._jit import _is_compiled, cache_dir, private_dir, source_digest
+from so3control._jit import _is_compiled, cache_dir, cache_write_error, private_dir, source_digest
 from so3control.exceptions import InputError
 from so3control.loop import _loop
 
@@ -146,7 +146,10 @@ def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_l
             from so3control.exceptions import warn
 
             warn(f"the compiled kernel {path} was damaged or another's; writing it again")
-        _write(folder, path, text)
+        try:
+            _write(folder, path, text)
+        except OSError as e:
+            raise cache_write_error(folder, e) from None
     module = _import_text(name, path, text)
     _KERNELS[key] = module
     return module
