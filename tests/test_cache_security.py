@@ -243,3 +243,40 @@ def test_run_with_a_cache_that_cannot_be_made_exits_3_in_one_line_naming_it(tmp_
     assert len(errors) == 1 and "Traceback" not in err, err
     assert str(cache) in errors[0] and "compile cache" in errors[0] and "SO3CONTROL_CACHE_DIR" in errors[0]
     assert "--out" not in errors[0] and str(tmp_path / "out") not in errors[0]
+
+
+# -- 5. a user's law numba cannot type ---------------------------------------------------------------
+
+@pytest.mark.parametrize("body, said", [("return {'tau': ff}", "returns DictType"),
+                                        ("return undefined_thing(ff)", "name 'undefined_thing' is not defined")])
+def test_a_users_law_numba_cannot_type_is_one_line_naming_its_file_and_line(tmp_path, capsys, quiet, body, said):
+    from pathlib import Path
+
+    from so3control.cli import main
+    from so3control.loop import scenario as sc
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "my_pd.py"
+    text = example.read_text()
+    good = "    return la.add(la.add(la.scale(-p.k_R, e_R), la.scale(-p.k_Omega, e_Omega)), ff)\n"
+    assert text.count(good) == 1
+    law = tmp_path / f"bad_{len(body)}.py"
+    law.write_text(text.replace(good, f"    {body}\n"))
+    line = text[:text.index(good)].count("\n") + 1
+    toml = tmp_path / "s.toml"
+    toml.write_text(sc.load("step_torque").with_overrides({"simulation.duration": 0.01, "controller.preset": None,
+                                                           "controller.type": f"{law}:MyPD"}).to_toml())
+    code = main(["run", str(toml), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    errors = [x for x in err.splitlines() if x.startswith("so3control: error:")]
+    assert code == 2, err
+    assert len(errors) == 1 and "Traceback" not in err, err
+    assert errors[0].startswith(f"so3control: error: {law}:{line}: "), errors[0]
+    assert said in errors[0] and "the controller's law my_pd_law" in errors[0], errors[0]
+
+
+def test_a_compile_error_of_the_packages_own_loop_keeps_numbas_error(quiet):
+    """No user's component in the loop: numba failing is the package's bug, its traceback is kept."""
+    from numba.core.errors import TypingError
+
+    error = TypingError("Failed in nopython mode pipeline (step: nopython frontend)\nUnknown attribute 'x'")
+    assert _kernel.compile_error(a_kernel(), error) is None

@@ -28,6 +28,7 @@ import hashlib
 import inspect
 import keyword
 import os
+import re
 import sys
 import tempfile
 from pathlib import Path
@@ -124,15 +125,14 @@ def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_l
     found = _KERNELS.get(key)
     if found is not None:
         return found
-    components = {"controller_law": _qualified(controller_law, "the controller's law"),
-                  "reference_law": _qualified(reference_law, "the reference's law"),
-                  "applied_law": _qualified(applied_law, "the actuator's applied_law"),
-                  "rates_law": _qualified(rates_law, "the actuator's rates_law"),
-                  "monitor_law": _qualified(monitor_law, "the controller's monitor_law")}
-    for i, law in enumerate(disturbance_laws):
-        components[f"disturbance_law_{i}"] = _qualified(law, "a disturbance's law")
-    for i, law in enumerate(metric_laws):
-        components[f"metric_law_{i}"] = _qualified(law, "an in-loop metric's law")
+    slots = [("controller_law", "the controller's law", controller_law),
+             ("reference_law", "the reference's law", reference_law),
+             ("applied_law", "the actuator's applied_law", applied_law),
+             ("rates_law", "the actuator's rates_law", rates_law),
+             ("monitor_law", "the controller's monitor_law", monitor_law)]
+    slots += [(f"disturbance_law_{i}", "a disturbance's law", law) for i, law in enumerate(disturbance_laws)]
+    slots += [(f"metric_law_{i}", "an in-loop metric's law", law) for i, law in enumerate(metric_laws)]
+    components = {alias: _qualified(law, what) for alias, what, law in slots}
     text = (_source(components, len(disturbance_laws), integrator, len(metric_laws))
             + "".join(f"# parameters: {c}\n" for c in classes))
     modules = {m for m, _ in components.values()} | {_loop.__name__}
@@ -151,8 +151,98 @@ def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_l
         except OSError as e:
             raise cache_write_error(folder, e) from None
     module = _import_text(name, path, text)
+    _SLOTS[name] = tuple((what, law) for _, what, law in slots)
     _KERNELS[key] = module
     return module
+
+
+_SLOTS: dict[str, tuple] = {}  # kernel module name -> (slot, compiled function) of each component
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+_WHERE = re.compile(r'File "(?P<file>[^"]+)", line (?P<line>\d+)|at (?P<at>\S+\.py) \((?P<atline>\d+)\)'
+                    r"|(?P<repr><function \S+ at 0x[0-9a-f]+>)")
+_BOILERPLATE = ("Failed in ", "During:", "File ", "<source elided>", "^")
+
+
+def compile_error(module, error: Exception) -> InputError | None:
+    """numba's failure to compile the loop of the kernel ``module`` as one line when a user's
+    component caused it: ``<file>:<line>: <numba's reason> (<slot> <function>)``; None when no
+    user's component is to blame (the package's own failing is a bug: keep numba's traceback).
+
+    The user's part is the first place numba's message names that is in a user's component's
+    file (numba lists the innermost first), or a compiled function of that file it names; failing
+    both, a user's law that compiled but returns what the loop cannot use (a dict, a string), which
+    numba reports where the loop uses it, in the package's code."""
+    users = [(what, law) for what, law in _SLOTS.get(module.__name__, ()) if not _in_package(law)]
+    if not users:
+        return None
+    text = _ANSI.sub("", str(error))
+    lines = [line.strip() for line in text.splitlines()]
+    reason = next((line for line in lines if line and not line.startswith(_BOILERPLATE)), lines[0] if lines else "")
+    files, functions = {}, {}
+    for what, law in users:
+        files.setdefault(os.path.realpath(law.py_func.__code__.co_filename), (what, law))
+        for value in getattr(sys.modules.get(law.py_func.__module__), "__dict__", {}).values():
+            if _is_compiled(value) and hasattr(value, "py_func"):
+                functions.setdefault(repr(value.py_func), (what, value))
+    for m in _WHERE.finditer(text):
+        if m["repr"]:
+            if m["repr"] in functions:
+                what, func = functions[m["repr"]]
+                return _one_line(func, _line_of(func, reason), reason, what)
+            continue
+        path = os.path.realpath(m["file"] or m["at"])  # numba writes paths relative to the current folder
+        if path in files:
+            what, law = files[path]
+            return _one_line(law, int(m["line"] or m["atline"]), reason, what)
+    for what, law in users:
+        for cres in getattr(law, "overloads", {}).values():
+            returned = cres.signature.return_type
+            if not _numbers(returned):
+                return _one_line(law, _line_of(law, "return"), f"returns {returned}, which the loop cannot use: "
+                                 "return numbers, or tuples of numbers", what)
+    return None
+
+
+def _in_package(law) -> bool:
+    """Whether ``law`` is the package's: in its folder, or generated by it (a SIL module in the cache)."""
+    path = Path(law.py_func.__code__.co_filename).resolve()
+    package = Path(_loop.__file__).resolve().parents[1]
+    return path.is_relative_to(package) or path.is_relative_to(kernels_dir().resolve())
+
+
+def _one_line(func, line: int, reason: str, what: str) -> InputError:
+    py = func.py_func
+    reason = reason if len(reason) <= 300 else reason[:297] + "..."
+    return InputError(f"{py.__code__.co_filename}:{line}: {reason} ({what} {py.__qualname__}, compiled by numba "
+                      "in nopython mode)")
+
+
+def _line_of(func, reason: str) -> int:
+    """The line of ``func`` that an undefined name in ``reason`` first appears on (a "return" for
+    ``reason`` "return"), else its ``def`` line."""
+    py = func.py_func
+    m = re.search(r"name '(\w+)' is not defined", reason)
+    word = m[1] if m else reason if reason == "return" else None
+    try:
+        source, first = inspect.getsourcelines(py)
+    except (OSError, TypeError):
+        return py.__code__.co_firstlineno
+    found = None
+    for i, line in enumerate(source):
+        if found is None and line.lstrip().startswith("def "):
+            found = first + i
+        elif found is not None and word and re.search(rf"\b{word}\b", line.split("#")[0]):
+            return first + i
+    return found or first
+
+
+def _numbers(t) -> bool:
+    """Whether the numba type ``t`` is a number, an array, None, or tuples of those."""
+    from numba.core import types
+
+    if isinstance(t, (types.Number, types.Boolean, types.NoneType, types.Array)):
+        return True
+    return isinstance(t, types.BaseTuple) and all(_numbers(x) for x in t)
 
 
 def _import_text(name: str, path: Path, text: str):

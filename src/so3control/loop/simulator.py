@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba.core.errors import NumbaError
 
 from so3control.components import disturbances as dist_mod
 from so3control.components import integrators, monitor
@@ -44,7 +45,7 @@ from so3control.exceptions import InputError, finite_array, positive
 from so3control.geometry import _la
 from so3control.geometry.so3 import rotation_angle_t
 from so3control.loop import metrics as metrics_mod
-from so3control.loop._kernel import kernel
+from so3control.loop._kernel import compile_error, kernel
 
 COLUMNS = (
     "t", "q_w", "q_x", "q_y", "q_z", "Omega_x", "Omega_y", "Omega_z",  # attitude (quat_wxyz), body rate [rad/s]
@@ -341,9 +342,15 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         if user_d is not None:  # copies: the callable cannot reach the plant's state
             d_extra = tuple(float(v) for v in finite_array(
                 "disturbance(t, R, Omega)", user_d(t0, y[:9].reshape(3, 3).copy(), y[9:12].copy()), (3,)))
-        status, t_end, log_i = k.run_chunk(y, t0, dt, n, step, cfg, controller.params, rp, dp, ap,
-                                           J_t, Jinv_t, d_extra, noise, meas, log, log_i, step + n == n_steps,
-                                           tau_hold, aux, acc, prev, mon, ms, mm, mp, work, wstages)
+        try:
+            status, t_end, log_i = k.run_chunk(y, t0, dt, n, step, cfg, controller.params, rp, dp, ap,
+                                               J_t, Jinv_t, d_extra, noise, meas, log, log_i, step + n == n_steps,
+                                               tau_hold, aux, acc, prev, mon, ms, mm, mp, work, wstages)
+        except NumbaError as e:  # compiling the loop (first call): a user's law numba cannot type is the input's fault
+            error = compile_error(k, e)
+            if error is None:
+                raise
+            raise error from None
         last = status != 0 or step + n == n_steps
         if log_sink is not None and log_i > sent and (last or (log_i - sent) * log_every >= LOG_CHUNK_STEPS):
             log_sink(columns, log[sent:log_i])  # in batches of LOG_CHUNK_STEPS steps, whatever the chunks
