@@ -174,3 +174,38 @@ def test_priming_compiles_what_every_loop_shares(tmp_path):
     assert {"so3control.loop._loop_parts.log_row", "so3control.components.actuators.builtin_applied",
             "so3control.components.references.attitude_law"} <= set(shared(unprimed))
     assert shared(compiled_by_the_run(2)) == []
+
+
+def test_a_cold_compile_says_so_once_and_a_warm_run_says_nothing(tmp_path):
+    """Issue 25: a cold ``reproduce`` said nothing for 43 s while it compiled. The line comes only
+    when the loop is not in the compile cache: a later process that loads it from there prints none."""
+    src = Path(so3control.__file__).resolve().parents[1]
+    env = dict(os.environ, SO3CONTROL_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(src), NUMBA_DISABLE_JIT="0")
+    code = "import sys; from so3control.cli import main; sys.exit(main(sys.argv[1:]))"
+
+    def errors(out):
+        argv = ["run", "step_torque", "--duration", "0.01", "--no-plots", "--out", str(tmp_path / out)]
+        p = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, env=env, timeout=900)
+        assert p.returncode == 0, p.stderr
+        return [x for x in p.stderr.splitlines() if "compiling" in x]
+
+    cold = errors("cold")
+    assert len(cold) == 1 and cold[0].startswith("so3control: compiling the loop of continuous_smc.law"), cold
+    assert "(once" in cold[0], cold
+    assert errors("warm") == []
+
+
+def test_the_time_left_counts_the_runs_not_the_compile():
+    """Issue 25: a cold ``compare`` showed "ETA 1:28:48" while it compiled: the time left is from
+    the runs that ran (seconds given), not from a run that compiled its loop (None)."""
+    import io
+
+    from so3control.apps.progress import Progress
+
+    stream = io.StringIO()
+    bar = Progress(10, stream=stream, line_interval=0.0, unit="runs", workers=2)
+    bar.advance(1, 1000, None)  # compiled: no time left can be said yet
+    assert "ETA" not in stream.getvalue()
+    bar.advance(1, 1000, 4.0)
+    bar.close()
+    assert "ETA 00:16" in stream.getvalue(), stream.getvalue()  # 8 runs left × 4 s / 2 workers

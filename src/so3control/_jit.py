@@ -363,7 +363,7 @@ def _read_key(path: Path) -> bytes | None:
         return f.read()
 
 
-class NotSigned(Exception):
+class NotSignedError(Exception):
     """A numba cache file this package did not write (or that changed since): never unpickled."""
 
 
@@ -375,7 +375,7 @@ class _SignedCacheFile(caching.IndexDataCacheFile):
     Each file is written as ``_MAGIC``, an HMAC-SHA256 of its name and payload keyed with
     ``signing_key()`` of the cache it belongs to, then numba's own bytes; a file is read whole and
     its HMAC checked before anything in it is unpickled: one that does not match raises
-    ``NotSigned`` (``_HealingCache`` warns and compiles again). In the file itself rather than in a
+    ``NotSignedError`` (``_HealingCache`` warns and compiles again). In the file itself rather than in a
     sidecar: one ``os.replace`` writes both, so two processes of a sweep saving the same function
     cannot leave a file and a signature of different writes. The files are named ``*.signed.nbi``
     and ``*.signed.<n>.nbc``: numba's unsigned files of an older release are not read (compiled
@@ -395,13 +395,13 @@ class _SignedCacheFile(caching.IndexDataCacheFile):
         n = len(_MAGIC)
         mac, payload = blob[n:n + 32], blob[n + 32:]
         if not blob.startswith(_MAGIC) or not hmac.compare_digest(mac, self._mac(path, payload)):
-            raise NotSigned(f"{os.path.basename(path)} is not signed by this cache")
+            raise NotSignedError(f"{os.path.basename(path)} is not signed by this cache")
         return payload
 
     def save(self, key, data):
         try:
             return super().save(key, data)
-        except NotSigned:  # an index not ours appeared since the load: replaced by this one
+        except NotSignedError:  # an index not ours appeared since the load: replaced by this one
             Path(self._index_path).unlink(missing_ok=True)
             return super().save(key, data)
 
@@ -441,12 +441,35 @@ class _SignedCacheFile(caching.IndexDataCacheFile):
             raise cache_write_error(self._cache_path, e) from None
 
 
+_COMPILE_LISTENERS: list = []  # called with a loop's label as numba starts compiling it (on_loop_compile)
+
+
+def on_loop_compile(listener):
+    """Call ``listener(label)`` each time a loop (``jit_nogil``: a kernel's ``run_chunk``) is not
+    in the compile cache and numba starts compiling it, which takes tens of seconds; ``label``
+    names the loop. Not called for a loop loaded from the cache. The library prints nothing: the
+    CLI listens. Returns a function that removes the listener."""
+    _COMPILE_LISTENERS.append(listener)
+    return lambda: _COMPILE_LISTENERS.remove(listener)
+
+
+def loop_compiles() -> int:
+    """How many loops this process compiled (not found in the compile cache) so far."""
+    return _compiled_loops[0]
+
+
+_compiled_loops = [0]
+
+
 class _HealingCache(caching.FunctionCache):
     """numba's function cache on signed files (``_SignedCacheFile``), healing what it cannot read.
     A damaged, foreign or unsigned index (``.nbi``) or data file (``.nbc``): empty, truncated,
     garbage, another function's, planted, raises at every later load, for good. Here that is one
     warning: the index is removed, the function compiled again and its cache written anew
-    (atomically)."""
+    (atomically). ``label``: set on a loop's cache (``jit_nogil``), whose misses are announced
+    (``on_loop_compile``)."""
+
+    label = None
 
     def __init__(self, py_func):
         super().__init__(py_func)
@@ -461,6 +484,14 @@ class _HealingCache(caching.FunctionCache):
             raise cache_write_error(self._cache_path, e) from None
 
     def load_overload(self, sig, target_context):
+        found = self._load_or_heal(sig, target_context)
+        if found is None and self.label is not None:  # numba compiles it next
+            _compiled_loops[0] += 1
+            for listener in list(_COMPILE_LISTENERS):
+                listener(self.label)
+        return found
+
+    def _load_or_heal(self, sig, target_context):
         try:
             signing_key(self._cache_file._root)
         except OSError:  # a cache that cannot be used: nothing loaded (kernel() or the save says why)
@@ -472,7 +503,7 @@ class _HealingCache(caching.FunctionCache):
             from so3control.exceptions import warn
 
             name = f"{self._py_func.__module__}.{self._py_func.__qualname__}"
-            reason = str(e) if isinstance(e, NotSigned) else type(e).__name__
+            reason = str(e) if isinstance(e, NotSignedError) else type(e).__name__
             warn(f"the compile cache of {name} was unreadable ({reason}); compiling it again "
                  f"and rewriting {index.name} in {index.parent}")
             try:
@@ -537,7 +568,10 @@ def jit_inline(func):
 def jit_nogil(func):
     """``jit`` that releases the GIL while it runs (the loop's entry, ``_loop.run_chunk``): a thread
     beside it (the log written as the run goes, ``results.LogWriter``) runs on another core."""
-    return _compile(func, nogil=True)
+    compiled = _compile(func, nogil=True)
+    if isinstance(compiled, CPUDispatcher):
+        compiled._cache.label = f"{func.__module__}.{func.__qualname__}"  # a kernel names it by its controller
+    return compiled
 
 
 def jit(func):

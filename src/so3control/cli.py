@@ -395,6 +395,9 @@ def main(argv=None) -> int:
     import matplotlib
 
     matplotlib.use("Agg")  # the CLI only writes files; the library leaves the backend to the user
+    from so3control._jit import on_loop_compile
+
+    stop_listening = on_loop_compile(_compiling_line)
     try:
         return args.func(args)
     except InputError as e:
@@ -408,6 +411,19 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        stop_listening()
+
+
+def _compiling_line(label: str) -> None:
+    """The loop ``label`` is not in the compile cache: say why the next tens of seconds are silent
+    (numbered from the second loop this process compiles)."""
+    from so3control._jit import loop_compiles
+
+    n = loop_compiles()
+    which = f" (loop {n} this command compiles)" if n > 1 else ""
+    print(f"{PROG}: compiling {label}{which} … (once: later runs load it from the compile cache)",
+          file=sys.stderr, flush=True)
 
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from so3control import _files
+from so3control._jit import loop_compiles
 from so3control._text import fmt as _fmt
 from so3control.apps.progress import Progress
 from so3control.components.controllers import controller_class
@@ -223,11 +224,13 @@ def _run_pieces(suite: Suite, order: list[int], start: int, stop: int) -> list[t
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             scen = with_controller(s.scenario, c)
+        compiled, t0 = loop_compiles(), time.perf_counter()
         res = scen.run()
+        seconds = None if loop_compiles() > compiled else time.perf_counter() - t0  # a compile is no run's time
         row = {"controller": c.label, "scenario": s.label, **measure(res, scen)}
         every = max(1, math.ceil(len(res.data) / PLOT_ROWS))
         thin = dataclasses.replace(res, data=res.data[::every].copy())
-        out.append((k, row, thin, res.info["steps"]))
+        out.append((k, row, thin, res.info["steps"], seconds))
     return out
 
 
@@ -284,17 +287,17 @@ def run_suite(suite: Suite, out_dir, progress=True, tuned=None, workers: int | N
     for g in ordered:
         pieces.append((a, a + len(g)))
         a += len(g)
-    bar = Progress(len(runs), unit="runs") if progress else None
+    n = min(workers or executors.cpu_count(), len(pieces))
+    bar = Progress(len(runs), unit="runs", workers=n) if progress else None
     found: dict[int, tuple] = {}
 
     def done(items):
-        for k, row, res, steps in items:
+        for k, row, res, steps, seconds in items:
             found[k] = (row, res)
             if bar:
-                bar.advance(1, steps)
+                bar.advance(1, steps, seconds)
 
     t0 = time.perf_counter()
-    n = min(workers or executors.cpu_count(), len(pieces))
     if n <= 1:
         executors.run_serial(_run_pieces, (suite, order), pieces, done)
     else:

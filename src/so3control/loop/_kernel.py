@@ -151,6 +151,9 @@ def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_l
         except OSError as e:
             raise cache_write_error(folder, e) from None
     module = _import_text(name, path, text)
+    if hasattr(module.run_chunk, "_cache"):  # compiled (not NUMBA_DISABLE_JIT): its compile is announced by this name
+        law_module, law = components["controller_law"]
+        module.run_chunk._cache.label = f"the loop of {law_module.rsplit('.', 1)[-1]}.{law}"
     _SLOTS[name] = tuple((what, law) for _, what, law in slots)
     _KERNELS[key] = module
     return module
