@@ -269,7 +269,7 @@ def test_a_users_law_numba_cannot_type_is_one_line_naming_its_file_and_line(tmp_
     err = capsys.readouterr().err
     errors = [x for x in err.splitlines() if x.startswith("so3control: error:")]
     assert code == 2, err
-    assert len(errors) == 1 and "Traceback" not in err, err
+    assert len(errors) == 1 and "Traceback" not in err and "\x1b[" not in err, err  # numba's colours neither
     assert errors[0].startswith(f"so3control: error: {law}:{line}: "), errors[0]
     assert said in errors[0] and "the controller's law my_pd_law" in errors[0], errors[0]
 

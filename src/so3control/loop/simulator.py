@@ -33,7 +33,9 @@ full-rate log is needed: a sweep keeps one row per trial.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import warnings
 
 import numpy as np
 from numba.core.errors import NumbaError
@@ -342,15 +344,23 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         if user_d is not None:  # copies: the callable cannot reach the plant's state
             d_extra = tuple(float(v) for v in finite_array(
                 "disturbance(t, R, Omega)", user_d(t0, y[:9].reshape(3, 3).copy(), y[9:12].copy()), (3,)))
+        # the call that compiles the loop (or loads it): numba's warnings held until it succeeds
+        compiling = hasattr(k.run_chunk, "overloads") and not k.run_chunk.overloads
+        held = warnings.catch_warnings(record=True) if compiling else contextlib.nullcontext([])
         try:
-            status, t_end, log_i = k.run_chunk(y, t0, dt, n, step, cfg, controller.params, rp, dp, ap,
-                                               J_t, Jinv_t, d_extra, noise, meas, log, log_i, step + n == n_steps,
-                                               tau_hold, aux, acc, prev, mon, ms, mm, mp, work, wstages)
-        except NumbaError as e:  # compiling the loop (first call): a user's law numba cannot type is the input's fault
+            with held as caught:
+                status, t_end, log_i = k.run_chunk(y, t0, dt, n, step, cfg, controller.params, rp, dp, ap,
+                                                   J_t, Jinv_t, d_extra, noise, meas, log, log_i, step + n == n_steps,
+                                                   tau_hold, aux, acc, prev, mon, ms, mm, mp, work, wstages)
+        except NumbaError as e:  # a user's law numba cannot type is the input's fault: one line, its warnings dropped
             error = compile_error(k, e)
             if error is None:
+                for w in caught:
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
                 raise
             raise error from None
+        for w in caught:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
         last = status != 0 or step + n == n_steps
         if log_sink is not None and log_i > sent and (last or (log_i - sent) * log_every >= LOG_CHUNK_STEPS):
             log_sink(columns, log[sent:log_i])  # in batches of LOG_CHUNK_STEPS steps, whatever the chunks
