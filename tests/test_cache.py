@@ -209,3 +209,19 @@ def test_the_time_left_counts_the_runs_not_the_compile():
     bar.advance(1, 1000, 4.0)
     bar.close()
     assert "ETA 00:16" in stream.getvalue(), stream.getvalue()  # 8 runs left × 4 s / 2 workers
+
+
+def test_the_compiling_line_is_a_line_of_its_own_below_a_bar():
+    """A loop compiled while compare's bar is drawn: its line starts a line, not the bar's tail."""
+    import io
+
+    from so3control.apps.progress import Progress, note
+
+    stream = io.StringIO()
+    note("alone", stream)
+    bar = Progress(2, stream=stream, line_interval=0.0, workers=1)
+    note("compiling", stream)
+    bar.close()
+    note("after", stream)
+    assert stream.getvalue().startswith("alone\n")
+    assert "]\ncompiling\n" in stream.getvalue() and stream.getvalue().endswith("\nafter\n"), stream.getvalue()

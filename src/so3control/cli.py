@@ -419,11 +419,11 @@ def _compiling_line(label: str) -> None:
     """The loop ``label`` is not in the compile cache: say why the next tens of seconds are silent
     (numbered from the second loop this process compiles)."""
     from so3control._jit import loop_compiles
+    from so3control.apps.progress import note
 
     n = loop_compiles()
     which = f" (loop {n} this command compiles)" if n > 1 else ""
-    print(f"{PROG}: compiling {label}{which} … (once: later runs load it from the compile cache)",
-          file=sys.stderr, flush=True)
+    note(f"{PROG}: compiling {label}{which} … (once: later runs load it from the compile cache)")
 
 
 if __name__ == "__main__":

@@ -11,12 +11,21 @@ import sys
 from tqdm import tqdm
 
 
+def note(line: str, stream=None) -> None:
+    """Print ``line`` on ``stream`` (default stderr) on a line of its own, also while a bar is drawn
+    on it (in this process or, forked, in its parent): the bar goes on below it."""
+    stream = sys.stderr if stream is None else stream
+    print(("\n" if Progress.drawn else "") + line, file=stream, flush=True)
+
+
 class Progress:
     """Items done, their rate, steps per second and time left, on ``stream`` (default stderr).
 
     workers: the time left from the runs' own seconds (``advance(..., seconds=)``), run by this many
     workers side by side, instead of tqdm's from the time elapsed, which counts the compiles of the
     first runs (a cold ``compare`` showed 1:28:48 left for a minute's work)."""
+
+    drawn = 0  # bars drawn and not closed (``note``)
 
     def __init__(self, total: int, done: int = 0, stream=None, line_interval: float = 30.0, unit: str = "trials",
                  workers: int | None = None):
@@ -25,6 +34,7 @@ class Progress:
         self.steps = 0
         self._workers, self._runs, self._run_seconds = workers, 0, 0.0
         fmt = None if workers is None else "{l_bar}{bar}| {n_fmt}/{total_fmt}{unit} [{elapsed}{postfix}]"
+        Progress.drawn += 1
         self._bar = tqdm(total=total, initial=done, file=stream, unit=f" {unit}", dynamic_ncols=True,
                          mininterval=0.2 if tty else line_interval, ascii=not tty, smoothing=0.1, bar_format=fmt)
 
@@ -48,4 +58,6 @@ class Progress:
         self._bar.update(items)
 
     def close(self) -> None:
+        if not self._bar.disable:  # once
+            Progress.drawn -= 1
         self._bar.close()
