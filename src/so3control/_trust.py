@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+import sys
 from pathlib import Path
 
 from so3control.exceptions import InputError
@@ -147,3 +148,25 @@ def refusal(spec: str, module: str, slot: str, what: str) -> InputError:
 def user_module(name: str, path: Path) -> None:
     """Record that module ``name`` was loaded from the user's file ``path`` (named by path)."""
     _USER_MODULES[name] = path
+
+
+def run_text(name: str, path: Path, text: str):
+    """The module ``name`` run from ``text`` (code this process generated: a loop kernel, a SIL
+    module) as the file at ``path``, registered in ``sys.modules``.
+
+    Not by the import system: it would run a ``__pycache__/<name>.*.pyc`` whose recorded mtime and
+    size match the file, and nothing checks that the byte code is the text's (a planted one ran).
+    The file is still written by the caller (numba's cache of its functions is keyed by its path,
+    and tracebacks show its lines); compiling the text takes milliseconds."""
+    import importlib.util
+
+    module = importlib.util.module_from_spec(importlib.util.spec_from_loader(name, loader=None, origin=str(path)))
+    module.__file__ = str(path)
+    code = compile(text, str(path), "exec", dont_inherit=True)
+    sys.modules[name] = module  # before running it, as an import does (numba looks its functions up by module)
+    try:
+        exec(code, module.__dict__)
+    except BaseException:
+        sys.modules.pop(name, None)
+        raise
+    return module

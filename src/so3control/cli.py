@@ -509,8 +509,10 @@ def main(argv=None) -> int:
 
     matplotlib.use("Agg")  # the CLI only writes files; the library leaves the backend to the user
     from so3control import _trust
+    from so3control._jit import on_loop_compile
 
     before = _trust.allowed_roots()
+    stop_listening = on_loop_compile(_compiling_line)
     try:
         _trust.reset_allowed()  # the command's own --allow-code, nothing a caller allowed before
         _trust.allow_code(*args.allow_code)
@@ -532,6 +534,18 @@ def main(argv=None) -> int:
     finally:
         _trust.reset_allowed()
         _trust.allow_code(*before)
+        stop_listening()
+
+
+def _compiling_line(label: str) -> None:
+    """The loop ``label`` is not in the compile cache: say why the next tens of seconds are silent
+    (numbered from the second loop this process compiles)."""
+    from so3control._jit import loop_compiles
+    from so3control.apps.progress import note
+
+    n = loop_compiles()
+    which = f" (loop {n} this command compiles)" if n > 1 else ""
+    note(f"{PROG}: compiling {label}{which} … (once: later runs load it from the compile cache)")
 
 
 if __name__ == "__main__":

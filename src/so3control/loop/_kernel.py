@@ -11,28 +11,31 @@ the loop (inlined, as fast as a hand-written loop for that combination) and noth
 Why a generated module (measured in the project's design notes, numba 0.68): a loop that gets its
 components as arguments or from a closure runs as fast but is compiled again in every process; a
 module imported by name is loaded from numba's disk cache in under a second. So each combination
-is a module ``so3control_kernel_<digest>`` under ``<cache dir>/kernels`` (on ``sys.path``), written
-once: the template's text with its components block replaced by imports. The digest covers the
-template, the components' qualified names and the sources of every module their compiled code can
-reach (``_jit.source_digest``): an edit of one controller renames, and so recompiles, only the
-kernels that use it; the old files stay until the cache directory is cleared.
+is a module ``so3control_kernel_<digest>`` under ``<cache dir>/kernels``, written once and run
+from the text this process generated, never from byte code (``_trust.run_text``): the template's
+text with its components block replaced by imports. The digest covers the template, the
+components' qualified names and the sources of every module their compiled code can reach
+(``_jit.source_digest``): an edit of one controller renames, and so recompiles, only the kernels
+that use it; the old files stay until the cache directory is cleared.
 
-A component must be a module-level function of an importable module (a user's file given by path
-is made importable by ``_user.load_class``).
+A component must be a module-level function of a module in ``sys.modules``: so3control's own, an
+installed plugin's, or a user's file run by ``components._user.load_class`` and registered under its
+stem (never by putting its folder on ``sys.path``).
 """
 
 from __future__ import annotations
 
 import hashlib
-import importlib
 import inspect
 import keyword
 import os
+import re
 import sys
 import tempfile
 from pathlib import Path
 
-from so3control._jit import _is_compiled, cache_dir, source_digest
+from so3control import _trust
+from so3control._jit import _is_compiled, cache_dir, cache_write_error, private_dir, source_digest
 from so3control.exceptions import InputError
 from so3control.loop import _loop
 
@@ -124,43 +127,127 @@ def kernel(controller_law, reference_law, disturbance_laws, applied_law, rates_l
     found = _KERNELS.get(key)
     if found is not None:
         return found
-    components = {"controller_law": _qualified(controller_law, "the controller's law"),
-                  "reference_law": _qualified(reference_law, "the reference's law"),
-                  "applied_law": _qualified(applied_law, "the actuator's applied_law"),
-                  "rates_law": _qualified(rates_law, "the actuator's rates_law"),
-                  "monitor_law": _qualified(monitor_law, "the controller's monitor_law")}
-    for i, law in enumerate(disturbance_laws):
-        components[f"disturbance_law_{i}"] = _qualified(law, "a disturbance's law")
-    for i, law in enumerate(metric_laws):
-        components[f"metric_law_{i}"] = _qualified(law, "an in-loop metric's law")
+    slots = [("controller_law", "the controller's law", controller_law),
+             ("reference_law", "the reference's law", reference_law),
+             ("applied_law", "the actuator's applied_law", applied_law),
+             ("rates_law", "the actuator's rates_law", rates_law),
+             ("monitor_law", "the controller's monitor_law", monitor_law)]
+    slots += [(f"disturbance_law_{i}", "a disturbance's law", law) for i, law in enumerate(disturbance_laws)]
+    slots += [(f"metric_law_{i}", "an in-loop metric's law", law) for i, law in enumerate(metric_laws)]
+    components = {alias: _qualified(law, what) for alias, what, law in slots}
     text = (_source(components, len(disturbance_laws), integrator, len(metric_laws))
             + "".join(f"# parameters: {c}\n" for c in classes))
     modules = {m for m, _ in components.values()} | {_loop.__name__}
     digest = hashlib.sha256(text.encode() + source_digest(*modules).encode()).hexdigest()[:24]
     name = f"so3control_kernel_{digest}"
-    folder = kernels_dir()
+    folder = private_dir(kernels_dir())
+    private_dir(folder / "__pycache__")  # numba's cache of the kernels' functions (else numba makes it, 0755)
     path = folder / f"{name}.py"
     if not _holds(path, text):
         if path.exists():
             from so3control.exceptions import warn
 
             warn(f"the compiled kernel {path} was damaged or another's; writing it again")
-            for pyc in (folder / "__pycache__").glob(f"{name}.*.pyc"):
-                pyc.unlink(missing_ok=True)  # compiled from the damaged text, maybe within its mtime's second
-        _write(folder, path, text)
-    if str(folder) not in sys.path:
-        sys.path.append(str(folder))  # last: its generated names shadow nothing
-    importlib.invalidate_caches()
-    try:
-        module = importlib.import_module(name)
-    except Exception:  # a damaged byte-code cache (__pycache__) beside a sound kernel: drop it, import again
-        for pyc in (folder / "__pycache__").glob(f"{name}.*.pyc"):
-            pyc.unlink(missing_ok=True)
-        sys.modules.pop(name, None)
-        importlib.invalidate_caches()
-        module = importlib.import_module(name)
+        try:
+            _write(folder, path, text)
+        except OSError as e:
+            raise cache_write_error(folder, e) from None
+    module = _trust.run_text(name, path, text)
+    if hasattr(module.run_chunk, "_cache"):  # compiled (not NUMBA_DISABLE_JIT): its compile is announced by this name
+        law_module, law = components["controller_law"]
+        module.run_chunk._cache.label = f"the loop of {law_module.rsplit('.', 1)[-1]}.{law}"
+    _SLOTS[name] = tuple((what, law) for _, what, law in slots)
     _KERNELS[key] = module
     return module
+
+
+_SLOTS: dict[str, tuple] = {}  # kernel module name -> (slot, compiled function) of each component
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+_WHERE = re.compile(r'File "(?P<file>[^"]+)", line (?P<line>\d+)|at (?P<at>\S+\.py) \((?P<atline>\d+)\)'
+                    r"|(?P<repr><function \S+ at 0x[0-9a-f]+>)")
+_BOILERPLATE = ("Failed in ", "During:", "File ", "<source elided>", "^")
+
+
+def compile_error(module, error: Exception) -> InputError | None:
+    """numba's failure to compile the loop of the kernel ``module`` as one line when a user's
+    component caused it: ``<file>:<line>: <numba's reason> (<slot> <function>)``; None when no
+    user's component is to blame (the package's own failing is a bug: keep numba's traceback).
+
+    The user's part is the first place numba's message names that is in a user's component's
+    file (numba lists the innermost first), or a compiled function of that file it names; failing
+    both, a user's law that compiled but returns what the loop cannot use (a dict, a string), which
+    numba reports where the loop uses it, in the package's code."""
+    users = [(what, law) for what, law in _SLOTS.get(module.__name__, ()) if not _in_package(law)]
+    if not users:
+        return None
+    text = _ANSI.sub("", str(error))
+    lines = [line.strip() for line in text.splitlines()]
+    reason = next((line for line in lines if line and not line.startswith(_BOILERPLATE)), lines[0] if lines else "")
+    files, functions = {}, {}
+    for what, law in users:
+        files.setdefault(os.path.realpath(law.py_func.__code__.co_filename), (what, law))
+        for value in getattr(sys.modules.get(law.py_func.__module__), "__dict__", {}).values():
+            if _is_compiled(value) and hasattr(value, "py_func"):
+                functions.setdefault(repr(value.py_func), (what, value))
+    for m in _WHERE.finditer(text):
+        if m["repr"]:
+            if m["repr"] in functions:
+                what, func = functions[m["repr"]]
+                return _one_line(func, _line_of(func, reason), reason, what)
+            continue
+        path = os.path.realpath(m["file"] or m["at"])  # numba writes paths relative to the current folder
+        if path in files:
+            what, law = files[path]
+            return _one_line(law, int(m["line"] or m["atline"]), reason, what)
+    for what, law in users:
+        for cres in getattr(law, "overloads", {}).values():
+            returned = cres.signature.return_type
+            if not _numbers(returned):
+                return _one_line(law, _line_of(law, "return"), f"returns {returned}, which the loop cannot use: "
+                                 "return numbers, or tuples of numbers", what)
+    return None
+
+
+def _in_package(law) -> bool:
+    """Whether ``law`` is the package's: in its folder, or generated by it (a SIL module in the cache)."""
+    path = Path(law.py_func.__code__.co_filename).resolve()
+    package = Path(_loop.__file__).resolve().parents[1]
+    return path.is_relative_to(package) or path.is_relative_to(kernels_dir().resolve())
+
+
+def _one_line(func, line: int, reason: str, what: str) -> InputError:
+    py = func.py_func
+    reason = reason if len(reason) <= 300 else reason[:297] + "..."
+    return InputError(f"{py.__code__.co_filename}:{line}: {reason} ({what} {py.__qualname__}, compiled by numba "
+                      "in nopython mode)")
+
+
+def _line_of(func, reason: str) -> int:
+    """The line of ``func`` that an undefined name in ``reason`` first appears on (a "return" for
+    ``reason`` "return"), else its ``def`` line."""
+    py = func.py_func
+    m = re.search(r"name '(\w+)' is not defined", reason)
+    word = m[1] if m else reason if reason == "return" else None
+    try:
+        source, first = inspect.getsourcelines(py)
+    except (OSError, TypeError):
+        return py.__code__.co_firstlineno
+    found = None
+    for i, line in enumerate(source):
+        if found is None and line.lstrip().startswith("def "):
+            found = first + i
+        elif found is not None and word and re.search(rf"\b{word}\b", line.split("#")[0]):
+            return first + i
+    return found or first
+
+
+def _numbers(t) -> bool:
+    """Whether the numba type ``t`` is a number, an array, None, or tuples of those."""
+    from numba.core import types
+
+    if isinstance(t, (types.Number, types.Boolean, types.NoneType, types.Array)):
+        return True
+    return isinstance(t, types.BaseTuple) and all(_numbers(x) for x in t)
 
 
 def _holds(path: Path, text: str) -> bool:
@@ -174,7 +261,6 @@ def _holds(path: Path, text: str) -> bool:
 def _write(folder: Path, path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically: a process that imports it sees the whole file or none.
     Replacing an existing file is safe: every process writes the same text under the same name."""
-    folder.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as f:

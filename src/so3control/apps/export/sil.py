@@ -14,8 +14,8 @@ law at the control rate, exactly where a flight controller would run it:
 - the J normalisation stays outside the law, in the loop (``_loop.control``), as for the Python law.
 
 How numba calls the C: each library is compiled once into ``<cache dir>/sil/<digest>/`` and a
-module ``so3control_sil_<digest>`` is written beside the loop kernels (``_kernel.kernels_dir()``,
-on ``sys.path``). It loads the shared object (``llvmlite.binding.load_library_permanently``) and
+module ``so3control_sil_<digest>`` is written beside the loop kernels (``_kernel.kernels_dir()``)
+and run from its text into ``sys.modules`` (``_trust.run_text``). It loads the shared object (``llvmlite.binding.load_library_permanently``) and
 declares its entry point ``so3sil_<digest>`` as a ``numba.types.ExternalFunction``, called by name
 from a jitted ``law``; the loop kernel imports that ``law`` by name, so both stay in numba's disk
 cache (a symbol, not an address, is compiled in). The digest covers the generated C, the precision
@@ -32,10 +32,10 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 
+from so3control import _trust
 from so3control.apps.export import build
 from so3control.apps.export import c as ec
 from so3control.components.controllers.base import AUX_SIZE, Controller
@@ -195,25 +195,6 @@ def _build(lib: ec.Library, digest: str, folder: Path, so: Path, extra_c: str, f
                 shutil.rmtree(p, ignore_errors=True)
 
 
-def _run_text(name: str, path: Path, text: str):
-    """The module ``name`` run from ``text`` (what this process generated) as the file ``path``: not
-    through the import system, which would run a ``__pycache__`` byte code whose recorded mtime and
-    size match the file, whatever it holds. The file is written still: numba's cache of ``law`` is
-    keyed by it, and the loop kernels import ``law`` by name (from ``sys.modules``)."""
-    import importlib.util
-
-    module = importlib.util.module_from_spec(importlib.util.spec_from_loader(name, loader=None, origin=str(path)))
-    module.__file__ = str(path)
-    code = compile(text, str(path), "exec", dont_inherit=True)
-    sys.modules[name] = module
-    try:
-        exec(code, module.__dict__)
-    except BaseException:
-        sys.modules.pop(name, None)
-        raise
-    return module
-
-
 def sil_module(controller: Controller, precision: str, control_period: float):
     """The generated module whose ``law`` calls the compiled C law (built and written once).
 
@@ -224,6 +205,7 @@ def sil_module(controller: Controller, precision: str, control_period: float):
     text, and run from that text, never from byte code."""
     import hashlib
 
+    from so3control._jit import private_dir
     from so3control.loop._kernel import _holds, _write, kernels_dir
 
     lib = ec.generate(controller, precision, rate_hz=1.0 / control_period)
@@ -241,17 +223,15 @@ def sil_module(controller: Controller, precision: str, control_period: float):
             warn(f"the compiled C law {so} does not match what was built from its sources (damaged, "
                  "truncated or another's); building it again")
         _build(lib, digest, folder, so, extra_c, flags, sources)
-    kdir = kernels_dir()
+    kdir = private_dir(kernels_dir())
     path = kdir / f"{name}.py"
     text = _module_text(lib, digest, so, controller, control_period)
     if not _holds(path, text):
         if path.exists() or path.is_symlink():
             warn(f"the SIL module {path} was damaged or another's; writing it again")
         _write(kdir, path, text)
-    if str(kdir) not in sys.path:
-        sys.path.append(str(kdir))
     try:
-        module = _run_text(name, path, text)
+        module = _trust.run_text(name, path, text)
     except (OSError, RuntimeError) as e:  # llvmlite cannot load the library (changed since it was checked)
         raise InputError(f"cannot load the compiled C law {so} ({str(e).splitlines()[0] if str(e) else e}); "
                          f"remove {folder} (it is built again)") from None
