@@ -375,3 +375,58 @@ def test_fuzz_tuned_best_toml(case, tmp_path_factory):
     if out is not None:
         suite, labels = out
         assert labels and all(isinstance(c.gains, dict) for c in suite.controllers)
+
+
+# -- the parameter reader on random expressions ---------------------------------------------------
+
+_PY_NAMES = [f"x{i}" for i in range(6)]
+_py_atoms = st.one_of(
+    st.integers(-(2**70), 2**70).map(str),
+    st.integers(0, 2**80).map(hex),
+    st.sampled_from(["0x10", "0xffffff", "10", "64", "100", "1000", "2", "-1", "0", "1e308", "5e-324", "0.5", "True",
+                     "None", "1j", "'a'", "''", "(100,)", "np.pi", "x", "quad_params"]),
+    st.floats(allow_nan=False, allow_infinity=False).map(repr),
+    st.sampled_from(_PY_NAMES),
+)
+
+
+def _py_exprs(inner):
+    op = st.sampled_from(["+", "-", "*", "/", "**", "<<", "//", "%", "@"])
+    seq = st.lists(inner, max_size=4).map(", ".join)
+    return st.one_of(
+        st.tuples(inner, op, inner).map(lambda t: f"({t[0]} {t[1]} {t[2]})"),
+        st.tuples(st.sampled_from(["-", "+", "~", "not "]), inner).map(lambda t: f"({t[0]}{t[1]})"),
+        seq.map(lambda s: f"[{s}]"),
+        seq.map(lambda s: f"({s},)"),
+        st.lists(st.tuples(inner, inner), max_size=3).map(lambda kv: "{" + ", ".join(f"{k}: {v}" for k, v in kv) + "}"),
+        st.tuples(st.sampled_from(["np.array", "numpy.array", "np.ones", "np.zeros", "np.full", "len", "open"]),
+                  inner).map(lambda t: f"{t[0]}({t[1]})"),
+        st.tuples(st.sampled_from(_PY_NAMES), st.integers(1, 4)).map(lambda t: "[" + ", ".join([t[0]] * t[1]) + "]"),
+    )
+
+
+py_exprs = st.recursive(_py_atoms, _py_exprs, max_leaves=12)
+
+
+@examples(300)
+@given(assigned=st.lists(st.tuples(st.sampled_from(_PY_NAMES), py_exprs), min_size=1, max_size=10),
+       params=py_exprs, header=st.sampled_from(["import numpy as np\n", "import numpy\n", ""]))
+def test_fuzz_python_parameter_file(assigned, params, header, tmp_path_factory):
+    """Random files of assignments (numbers up to 2**80, powers, shifts, lists of a name repeated so
+    they double, np.array and calls that are refused): read within a second, or one InputError line."""
+    import ast
+    import time
+
+    path = tmp_path_factory.getbasetemp() / "fuzz_expr_params.py"
+    text = header + "".join(f"{name} = {e}\n" for name, e in assigned) + f"quad_params = {params}\n"
+    try:
+        ast.parse(text)
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
+        return  # not a Python file: the reader's syntax error is tested elsewhere
+    path.write_text(text)
+    note(text)
+    t = time.perf_counter()
+    out = outcome(_paramfile.read_quad_params, path)
+    assert time.perf_counter() - t < 1.0
+    if out is not None:
+        assert isinstance(out, dict)

@@ -154,3 +154,93 @@ def test_fly_out_is_checked_before_flying(flight, tmp_path, capsys):
     f.write_text("x")
     assert main(["fly", "hover_payload", "--out", str(f)]) == 2
     assert "is an existing file" in capsys.readouterr().err
+
+
+def _axis(i: int, n: int = 100) -> str:
+    """np.array of n ones along axis i of 5 (1 on the others): five of them broadcast to n**5 entries."""
+    inner = "1.0"
+    for d in reversed(range(5)):
+        inner = "[" + ", ".join([inner] * (n if d == i else 1)) + "]"
+    return f"np.array({inner})"
+
+
+# name -> (the file's body before `quad_params`, the line the refusal names)
+PARAM_BOMBS = {
+    "a hexadecimal power": ("x = 0x10 ** 0xffffff\n", 1),
+    "a tower of powers": ("x = 2 ** 10 ** 10\n", 1),
+    "a shift": ("x = 1 << 10 ** 9\n", 1),
+    "a long literal's power": (f"x = 0x{'f' * 900_000} ** 64\n", 1),  # 3.6 M bits ** 64: minutes unbounded
+    "a product of long literals": (f"a = 0x{'f' * 300_000}\nb = a * a * a * a\n", 1),
+    "a string repeated": ("x = 'a' * 10 ** 10\n", 1),
+    "np.ones of a repeated shape": ("import numpy as np\nx = np.ones((100,) * 5)\n", 2),
+    "np.zeros": ("import numpy as np\nx = np.zeros((10**6, 10**6))\n", 2),
+    "a broadcast of five vectors": ("import numpy as np\n" + "".join(f"a{i} = {_axis(i)}\n" for i in range(5))
+                                    + "x = a0 * a1 * a2 * a3 * a4\n", 7),  # 75 GiB
+    "a doubling list": ("x0 = [1.0]\n" + "".join(f"x{i + 1} = [x{i}, x{i}]\n" for i in range(60)), 20),
+    "np.array of a doubling list": ("import numpy as np\nx0 = []\n"
+                                    + "".join(f"x{i + 1} = [x{i}, x{i}]\n" for i in range(60))
+                                    + "a = np.array(x60)\n", 21),
+    "many large arrays": ("import numpy as np\n"
+                          f"r = {_axis(0, 1000)}\nc = {_axis(1, 1000)}\nm = r * c\n"
+                          + "".join(f"m{i} = m * 1.0\n" for i in range(300)), 13),  # 300 x 8 MB
+    "a deep list": ("x0 = 1.0\n" + "".join(f"x{i + 1} = [x{i}]\n" for i in range(2000)), 34),
+}
+
+_BOMB_RUNNER = """
+import json, resource, sys, time
+from pathlib import Path
+resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))  # 2 GiB: an allocation beyond fails here, not the machine
+from so3control.apps._paramfile import read_quad_params
+out = {}
+for path in sys.argv[1:]:
+    t = time.perf_counter()
+    try:
+        read_quad_params(Path(path))
+        kind, msg = "read", ""
+    except Exception as e:
+        kind, msg = type(e).__name__, str(e)
+    out[path] = (kind, msg, time.perf_counter() - t)
+print(json.dumps(out))
+"""
+
+
+def test_the_parameter_reader_bounds_every_number_and_array_before_computing_it(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    paths = {}
+    for i, (name, (body, _)) in enumerate(PARAM_BOMBS.items()):
+        paths[name] = tmp_path / f"bomb{i}_params.py"
+        paths[name].write_text(body + "quad_params = {}\n")
+    p = subprocess.run([sys.executable, "-c", _BOMB_RUNNER, *map(str, paths.values())],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    got = json.loads(p.stdout)
+    for name, (_, line) in PARAM_BOMBS.items():
+        kind, msg, seconds = got[str(paths[name])]
+        assert kind == "InputError", (name, kind, msg)
+        assert msg.startswith(f"`vehicle.params`: {paths[name]}") and "\n" not in msg, (name, msg)
+        assert f"line {line}:" in msg, (name, msg)
+        assert "bound of" in msg or "not read as code" in msg, (name, msg)
+        assert seconds < 1.0, (name, seconds)
+    assert sum(s for _, _, s in got.values()) < 3.0
+
+
+def test_the_parameter_reader_names_each_bound(tmp_path):
+    from so3control.apps import _paramfile
+
+    p = tmp_path / "q_params.py"
+    for body, words in [("x = 2 ** 1024\n", ["line 1", "2**1023", "a float can hold"]),
+                        (f"x = {hex(2**1023 + 1)}\n", ["line 1", "1,024 bits", "2**1023"]),
+                        ("import numpy as np\na = " + _axis(0, 1000) + "\nb = " + _axis(1, 1001) + "\nc = a * b\n",
+                         ["line 4", "(1000, 1001, 1, 1, 1)", "1,000,000 entries in one value"]),
+                        ("x = [[" + "[" * 40 + "]" * 40 + "]]\n", ["line 1", "nested", "32 levels"])]:
+        p.write_text(body + "quad_params = {}\n")
+        with pytest.raises(InputError) as e:
+            _paramfile.read_quad_params(p)
+        assert all(w in str(e.value) for w in words), (body[:40], str(e.value))
+    p.write_text("import numpy as np\nx = 2 ** 1023\n"  # just within the bounds: read
+                 "quad_params = {'n': x, 'v': " + _axis(0, 1000) + " * " + _axis(1, 990) + "}\n")
+    qp = _paramfile.read_quad_params(p)
+    assert qp["n"] == 2**1023 and qp["v"].shape == (1000, 990, 1, 1, 1)
