@@ -244,3 +244,68 @@ def test_the_parameter_reader_names_each_bound(tmp_path):
                  "quad_params = {'n': x, 'v': " + _axis(0, 1000) + " * " + _axis(1, 990) + "}\n")
     qp = _paramfile.read_quad_params(p)
     assert qp["n"] == 2**1023 and qp["v"].shape == (1000, 990, 1, 1, 1)
+
+
+NO_BODY = "is not a rigid body's inertia.*no principal moment exceeds the sum of the other two"
+
+
+@pytest.mark.parametrize("J", [[0.1, 0.1, 0.3], [0.3, 0.1, 0.1], [[1.0, 0.9, 0.0], [0.9, 1.0, 0.0], [0.0, 0.0, 0.5]]])
+def test_an_inertia_no_rigid_body_has_is_refused(J, tmp_path, capsys):
+    """Principal moments (eigenvalues: the third J has diagonal 1, 1, 0.5 and moments 0.1, 0.5, 1.9)
+    that break the triangle inequality, as the plant's J, the controller's model and from the CLI."""
+    from so3control.loop import scenario as sc
+
+    with pytest.raises(InputError, match="`plant.J` " + NO_BODY):
+        sc.Scenario.from_dict({"plant": {"J": J}})
+    with pytest.raises(InputError, match="`controller.J` " + NO_BODY):
+        sc.Scenario.from_dict({"plant": {"J": [0.1, 0.1, 0.15]}, "controller": {"J": J}})
+    f = tmp_path / "s.toml"
+    f.write_text(f"[plant]\nJ = {J}\n")
+    assert main(["run", str(f), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "plant.J" in err and "sum of the other two" in err and err.count("\n") == 1, err
+    for body in ([0.1, 0.1, 0.15], [1.0, 1.0, 2.0],  # the paper's body; a flat plate (the equality)
+                 [1.43e-5, 1.43e-5, 2.89e-5]):  # RotorPy's Crazyflie: a flat body measured 1.05 % over
+        np.testing.assert_array_equal(sc.Scenario.from_dict({"plant": {"J": body}}).J, np.diag(body))
+
+
+def test_a_vehicle_file_with_an_impossible_inertia_is_refused(flight, tmp_path):
+    import tomli_w
+    from rotorpy.vehicles.crazyflie_params import quad_params
+
+    qp = {k: ({r: p.tolist() for r, p in v.items()} if isinstance(v, dict) else
+              v.tolist() if isinstance(v, np.ndarray) else v) for k, v in quad_params.items()}
+    qp["Izz"] = 1.0e-4  # kg·m²: Ixx + Iyy = 2.86e-5
+    (tmp_path / "quad.toml").write_text(tomli_w.dumps(qp))
+    (tmp_path / "quad.py").write_text(f"quad_params = {qp!r}\n")
+    for name in ("quad.toml", "quad.py"):
+        with pytest.raises(InputError, match="`vehicle inertia.*` " + NO_BODY):
+            flight.from_dict({"vehicle": {"params": str(tmp_path / name)}, "controller": LEVANT})
+
+
+def test_a_sweep_draws_only_rigid_bodies(monkeypatch):
+    """Per-axis scales of the paper's J = diag(0.1, 0.1, 0.15) in [0.5, 1.5] can draw moments with
+    1.5 · 0.15 > 0.5 · (0.1 + 0.1): such scales are drawn again, so every trial runs a body; a draw
+    still no body after MAX_J_DRAWS tries is an `invalid` trial, with the reason, not a run."""
+    from so3control.apps.sweep import runner, sampling
+    from so3control.apps.sweep import spec as sweep_spec
+
+    sw = sweep_spec.from_dict({"scenario": "paper", "trials": 40, "seed": 3,
+                               "param": [{"key": "plant.J", "dist": "scale_per_axis", "low": 0.5, "high": 1.5}]})
+
+    def bodies():
+        out = []
+        for k in range(sw.n_trials):
+            _, _, kw = sw.prepare(k)
+            lam = np.linalg.eigvalsh(kw["J"])
+            out.append(lam[2] <= 1.02 * (lam[0] + lam[1]))
+        return np.array(out)
+
+    scales = np.array([[sw.draw(k)[0][f"plant.J_scale_{a}"] for a in "xyz"] for k in range(sw.n_trials)])
+    assert bodies().all() and np.all((scales >= 0.5) & (scales <= 1.5)) and np.ptp(scales) > 0.5
+    monkeypatch.setattr(sampling, "MAX_J_DRAWS", 1)
+    impossible = np.flatnonzero(~bodies())
+    assert 0 < len(impossible) < sw.n_trials
+    row = runner.run_trial(sw, int(impossible[0])).row
+    assert row["status"] == "invalid" and not row["success"]
+    assert "no principal moment exceeds the sum of the other two" in row["message"]

@@ -96,10 +96,22 @@ def positive(name: str, value) -> float:
 
 
 MAX_INERTIA = 1e30  # [kg·m²] far beyond any vehicle whose attitude is controlled (the ISS: about 1e8)
+# A rigid body's principal moments meet the triangle inequality: J_x + J_y = ∫(x² + y² + 2z²) dm ≥ J_z,
+# with equality for a flat body. A quadrotor is nearly flat, so its measured moments fall on either side
+# of the equality by the measurement's error: RotorPy's Crazyflie lists Izz = 2.89e-5 > Ixx + Iyy =
+# 2.86e-5 kg·m² (1.05 % over). Beyond this relative excess the numbers are no body (a typo, a slipped unit).
+TRIANGLE_TOL = 0.02
+
+
+def is_rigid_body(eig) -> bool:
+    """Whether ascending principal moments ``eig`` [kg·m²] meet the triangle inequality (to ``TRIANGLE_TOL``)."""
+    return bool(eig[2] <= (1.0 + TRIANGLE_TOL) * (eig[0] + eig[1]))
 
 
 def spd_matrix(name: str, value) -> np.ndarray:
-    """A symmetric positive-definite 3x3 matrix; a 3-vector is read as its diagonal."""
+    """An inertia matrix: symmetric, positive definite, 3x3 (a 3-vector is read as its diagonal),
+    and a rigid body's: no principal moment exceeds the sum of the other two (by more than
+    ``TRIANGLE_TOL``, relative)."""
     a = finite_array(name, value)
     if a.shape == (3,):
         a = np.diag(a)
@@ -122,6 +134,11 @@ def spd_matrix(name: str, value) -> np.ndarray:
     if eig[0] < 1e-12 * eig[-1]:
         raise InputError(f"`{name}` is near singular (eigenvalues {np.array2string(eig, precision=4)}, ratio "
                          f"{eig[0] / eig[-1]:.3g} < 1e-12); give the inertia of a rigid body")
+    if not is_rigid_body(eig):
+        raise InputError(f"`{name}` is not a rigid body's inertia: its principal moments "
+                         f"{eig[0]:.4g}, {eig[1]:.4g}, {eig[2]:.4g} kg·m² have {eig[2]:.4g} > {eig[0]:.4g} + "
+                         f"{eig[1]:.4g} ({100.0 * (eig[2] / (eig[0] + eig[1]) - 1.0):.3g} % over); in a rigid body "
+                         "no principal moment exceeds the sum of the other two: check the entries and their units")
     return sym
 
 

@@ -13,11 +13,14 @@ import warnings
 
 import numpy as np
 
-from so3control.exceptions import InputError
+from so3control.exceptions import InputError, is_rigid_body
 from so3control.geometry.so3 import exp, rotation_angle
 
 AXES = ("x", "y", "z")
 GRID_ANGLE_KEY = "initial.angle_deg"
+# Per-axis scales of an inertia can draw moments no rigid body has (J_z > J_x + J_y: 7 of
+# robustness_grid's 120 trials); such scales are drawn again, at most this many times in all.
+MAX_J_DRAWS = 1000
 
 
 def trial_seed(seed: int, k: int) -> int:
@@ -52,6 +55,12 @@ def _uniform_so3(rng) -> tuple[float, np.ndarray]:
     angle = 2.0 * math.atan2(vn, q[0])
     axis = q[1:] / vn if vn > 0.0 else np.array([1.0, 0.0, 0.0])
     return angle, axis
+
+
+def scaled_inertia(J, J_scale) -> np.ndarray:
+    """S^½ J S^½ with S = diag(J_scale): a diagonal J has its entries scaled by J_scale."""
+    s = np.sqrt(np.asarray(J_scale, float))
+    return s[:, None] * np.asarray(J, float) * s[None, :]
 
 
 def draw(sweep, k: int):
@@ -96,7 +105,10 @@ def draw(sweep, k: int):
                 Omega0 = rng.uniform(np.asarray(a["low"], float), np.asarray(a["high"], float), 3)
             cols.update({f"initial.Omega_{ax}": float(x) for ax, x in zip(AXES, Omega0)})
         elif p.key == "plant.J":
-            J_scale = rng.uniform(a["low"], a["high"], 3)
+            for _ in range(MAX_J_DRAWS):  # the last draw, if still no body, is refused by the run
+                J_scale = rng.uniform(a["low"], a["high"], 3)
+                if is_rigid_body(np.linalg.eigvalsh(scaled_inertia(sweep.base.J, J_scale))):
+                    break
             cols.update({f"plant.J_scale_{ax}": float(x) for ax, x in zip(AXES, J_scale)})
         else:
             n = 3 if a.get("per_axis") else None
@@ -137,8 +149,7 @@ def prepare(sweep, k: int):
         R0 = R_d0 @ R_delta if relative_to == "reference" else R_delta
     J = scen.J
     if J_scale is not None:
-        s = np.sqrt(J_scale)
-        J = s[:, None] * scen.J * s[None, :]
+        J = scaled_inertia(scen.J, J_scale)
     cols["initial_error_deg"] = math.degrees(rotation_angle(R_d0.T @ R0))
     kw = dict(R0=R0, J=J, settle_threshold_deg=sweep.settle_threshold_deg)
     if Omega0 is not None:
