@@ -309,3 +309,20 @@ def test_a_sweep_draws_only_rigid_bodies(monkeypatch):
     row = runner.run_trial(sw, int(impossible[0])).row
     assert row["status"] == "invalid" and not row["success"]
     assert "no principal moment exceeds the sum of the other two" in row["message"]
+
+
+@pytest.mark.parametrize("grid, field", [
+    ('"initial.angle_deg" = ["abc"]', "grid.initial.angle_deg"),  # was a ValueError traceback
+    ('"initial.angle_deg" = ["10"]', "grid.initial.angle_deg"),  # was read as 10 degrees
+    ('"plant.J" = "abc"', "plant.J"),
+    ('"controller.gains.k_o" = "abc"', "grid.controller.gains.k_o"),
+    ('"controller.gains.k_o" = ["abc", "def"]', "grid.controller.gains.k_o"),
+    ('"simulation.dt" = ["1e-3"]', "grid.simulation.dt"),
+])
+def test_a_sweep_grid_of_strings_where_numbers_are_wanted_is_one_line(grid, field, tmp_path, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text(f'scenario = "paper"\nrepeats = 1\n[grid]\n{grid}\n')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--no-plots"]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if not line.startswith("so3control: warning:")]
+    assert len(err) == 1 and err[0].startswith("so3control: error:") and f"`{field}`" in err[0], err
+    assert not (tmp_path / "o").exists()

@@ -553,6 +553,9 @@ def _grid(raw, base: sc.Scenario, scalar_keys: list[str]) -> tuple:
             raise InputError(f"unknown grid key `{key}`{_closest(key, valid)}{hint}")
         vals = _values(where, values)
         if key == GRID_ANGLE_KEY:
+            if isinstance(vals[0], str):
+                raise InputError(f"`{where}` must hold numbers of degrees, got the string {vals[0]!r}; "
+                                 "write the numbers without quotes, e.g. [10.0, 90.0]")
             vals = [float(v) for v in vals]
             if not all(0.0 <= v <= 180.0 for v in vals):
                 raise InputError(f"`{where}` values must lie in [0, 180] degrees, got {values!r}")
