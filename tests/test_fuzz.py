@@ -10,8 +10,11 @@ with its size check and trial 0's draw, ``compare.suite_from_dict``, ``tune.spec
 its digest, ``flight.from_dict``, ``flight.check_quad_params`` and the ``.py`` parameter-file
 reader, ``tune.tuned.apply_tuned``), and a scenario or a sweep's trial 0 that loads runs a few
 steps (its duration cut to 4 log intervals). Flights are loaded, never flown (RotorPy is slow), and
-tunes are never run. Every outcome must be a result or the project's ``InputError``; the package's
-``InputWarning`` is allowed; any other exception fails, with the mutations that caused it.
+tunes are never run. The ``.py`` reader also meets files built about each of its bounds (whole
+numbers about 2**1023, broadcast arrays about its entry limits, lists about its nesting depth)
+and must answer within a second of its own time. Every outcome must be a result or the project's
+``InputError``; the package's ``InputWarning`` is allowed; any other exception fails, with the
+mutations that caused it.
 
 Profiles (environment variables):
 
@@ -430,3 +433,105 @@ def test_fuzz_python_parameter_file(assigned, params, header, tmp_path_factory):
     assert time.perf_counter() - t < 1.0
     if out is not None:
         assert isinstance(out, dict)
+
+
+# -- the parameter reader's sizes: near and beyond each of its bounds ------------------------------
+
+
+def _axis(i: int, n: int, ndim: int = 5) -> str:
+    """np.array of n ones along axis i of ``ndim`` (1 on the others), written out."""
+    inner = "1.0"
+    for d in reversed(range(ndim)):
+        inner = "[" + ", ".join([inner] * (n if d == i else 1)) + "]"
+    return f"np.array({inner})"
+
+
+_bits = st.one_of(st.integers(1015, 1030), st.integers(1, 4000))  # about MAX_INT = 2**1023, and anywhere
+_whole_exprs = st.one_of(
+    _bits.map(lambda e: f"2 ** {e}"),
+    _bits.map(lambda e: f"(2 ** {e} - 1)"),
+    _bits.map(lambda e: f"(-(2 ** {e}))"),
+    _bits.map(lambda e: hex(2**e - 1)),  # a literal of e bits
+    st.tuples(_bits, _bits).map(lambda t: f"(2 ** {t[0]}) * (2 ** {t[1]} - 1)"),
+    st.tuples(st.integers(2, 64), st.integers(-2, 2)).map(  # (2**k + 1) ** n just below and above 2**1023
+        lambda t: f"{2**t[0] + 1} ** {1023 // t[0] + t[1]}"),
+    st.integers(300, 320).map(lambda e: f"10 ** {e}"),
+    st.sampled_from(["2 ** 1023 + 2 ** 1023", "2 ** 1023 * 2.0", "2 ** 1023 / 3", "2 ** -1100", "(-2) ** 1023",
+                     "(-2) ** 1024", "2 ** 1023 - 2 ** 1023", "2.0 ** 1024", "1e308 * 10"]),
+)
+_dims = st.sampled_from([1, 2, 10, 99, 100, 101, 999, 1000, 1001])
+
+
+@st.composite
+def _sized_files(draw):
+    """A parameter file whose values sit about the reader's bounds: whole numbers about 2**1023,
+    broadcast arrays about MAX_ELEMENTS entries (and their sum about MAX_TOTAL_ELEMENTS), lists
+    nested about MAX_DEPTH deep or doubled by sharing to about MAX_ELEMENTS; (text, key)."""
+    kind = draw(st.sampled_from(["whole", "broadcast", "depth", "doubling"]))
+    lines = ["import numpy as np"]
+    if kind == "whole":
+        lines.append(f"v = {draw(_whole_exprs)}")
+    elif kind == "broadcast":
+        dims = draw(st.lists(_dims, min_size=1, max_size=5))
+        ops = [draw(st.sampled_from(["*", "+", "-", "/"])) for _ in dims[1:]]
+        lines.append("v = " + _axis(0, dims[0]) + "".join(f" {o} {_axis(i + 1, n)}"
+                                                          for i, (o, n) in enumerate(zip(ops, dims[1:]))))
+        for i in range(draw(st.sampled_from([0, 1, 5, 9, 10, 11]))):  # the same again: the file's total
+            lines.append(f"w{i} = -v")
+        if draw(st.booleans()):
+            lines.append("v = np.array([v, v])")
+    elif kind == "depth":
+        d = draw(st.integers(28, 36))
+        lines.append("v = " + "[" * d + draw(st.sampled_from(["", "1.0", "2 ** 1023"])) + "]" * d)
+        if draw(st.booleans()):
+            lines.append("v = np.array(v)")
+    else:
+        n = draw(st.integers(15, 25))  # x_n holds 2**(n + 1) - 1 entries: MAX_ELEMENTS is about 2**20
+        lines.append(f"x0 = {draw(st.sampled_from(['1.0', '[]', '{}']))}")
+        lines += [f"x{i + 1} = [x{i}, x{i}]" for i in range(n)]
+        lines.append(f"v = {draw(st.sampled_from([f'x{n}', f'np.array(x{n})', f'{{1: x{n}, 2: x{n}}}']))}")
+    key = draw(st.sampled_from(["mass", "Ixx", "num_rotors", "rotor_pos", "rotor_directions", "rI", "c_Dx",
+                                "rotor_speed_max", "extra"]))
+    return "\n".join(lines) + "\n", key
+
+
+def _largest(v, seen=None):
+    """(largest whole number, largest array, deepest nesting) in a value the reader returned (a
+    list shared at several places is walked once)."""
+    seen = {} if seen is None else seen
+    if isinstance(v, (list, dict)):
+        if id(v) not in seen:
+            parts = [_largest(x, seen) for x in (v.values() if isinstance(v, dict) else v)]
+            seen[id(v)] = (max((p[0] for p in parts), default=0), max((p[1] for p in parts), default=0),
+                           1 + max((p[2] for p in parts), default=0))
+        return seen[id(v)]
+    if isinstance(v, np.ndarray):
+        return 0, v.size, 0
+    return (abs(v) if isinstance(v, int) else 0), 0, 0
+
+
+@rotorpy
+@examples(150)
+@given(case=_sized_files())
+def test_fuzz_parameter_reader_sizes(case, tmp_path_factory):
+    """Files near and beyond each bound of the parameter reader, as one parameter of RotorPy's
+    crazyflie: read within a second with every value within the bounds, or one InputError line; a
+    file that is read goes on to ``check_quad_params``, which also answers only in InputError."""
+    import time
+
+    text, key = case
+    others = ", ".join(f"{k!r}: {v!r}" for k, v in VEHICLES[0][1].items() if k != key)
+    text += f"quad_params = {{{others}, {key!r}: v}}\n"
+    note(f"{key}: {text[:300]} ...")
+    path = tmp_path_factory.getbasetemp() / "fuzz_sized_params.py"
+    path.write_text(text)
+    t = time.process_time()  # this process's time: other work on the machine does not count
+    qp = outcome(_paramfile.read_quad_params, path)
+    assert time.process_time() - t < 1.0
+    if qp is None:
+        return
+    whole, entries, depth = _largest(qp["v"] if "v" in qp else qp[key])
+    assert whole <= _paramfile.MAX_INT and entries <= _paramfile.MAX_ELEMENTS and depth <= _paramfile.MAX_DEPTH
+    t = time.process_time()
+    outcome(flight.check_quad_params, qp)
+    assert time.process_time() - t < 1.0

@@ -7,6 +7,7 @@ The CLI turns these (and only these) into one clear line and exit code 2.
 from __future__ import annotations
 
 import difflib
+import reprlib
 import warnings
 
 import numpy as np
@@ -61,11 +62,19 @@ def finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.n
     return a
 
 
+# A value in a message: a few entries of each list, a few levels deep, so that showing a value of a
+# million entries (a parameter file may hold one) costs no more than the line it makes.
+_SHORT = reprlib.Repr()
+_SHORT.maxlist = _SHORT.maxtuple = _SHORT.maxdict = 12
+_SHORT.maxlevel = 4
+_SHORT.maxother = 80  # a large array's repr, which numpy summarizes beyond 1,000 entries
+
+
 def _one_line(value) -> str:
-    """``value`` for a one-line message (an array's repr spans lines)."""
-    if isinstance(value, np.ndarray):
+    """``value`` for a one-line message (an array's repr spans lines; a large value is cut)."""
+    if isinstance(value, np.ndarray) and value.size <= 1000:
         value = value.tolist()
-    return " ".join(repr(value).split())
+    return " ".join(_SHORT.repr(value).split())
 
 
 def _not_a_number(value) -> str | None:
@@ -169,7 +178,7 @@ def table(where: str, value, example: str = "") -> dict:
     """``value`` if it is a table (a dict), else an InputError naming ``where`` (``example``: its form)."""
     if not isinstance(value, dict):
         hint = f", e.g. {example}" if example else f" ([{where}] key = value)"
-        raise InputError(f"`{where}` must be a table{hint}, got {_shown(value)}")
+        raise InputError(f"`{where}` must be a table{hint}, got {shown(value)}")
     return value
 
 
@@ -179,7 +188,7 @@ def tables(where: str, value, example: str = "") -> list:
         return [value]
     if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
         hint = f", e.g. {example}" if example else f" ([[{where}]] tables)"
-        raise InputError(f"`{where}` must be a list of tables{hint}, got {_shown(value)}")
+        raise InputError(f"`{where}` must be a list of tables{hint}, got {shown(value)}")
     return value
 
 
@@ -188,7 +197,7 @@ def string(where: str, value, optional: bool = False) -> str | None:
     if value is None and optional:
         return None
     if not isinstance(value, str):
-        raise InputError(f"`{where}` must be a string, got {_shown(value)}; write it in quotes, "
+        raise InputError(f"`{where}` must be a string, got {shown(value)}; write it in quotes, "
                          f"e.g. {where.split('.')[-1]} = \"...\"")
     return value
 
@@ -196,7 +205,7 @@ def string(where: str, value, optional: bool = False) -> str | None:
 def whole(where: str, value, low: int | None = None, high: int | None = None) -> int:
     """``value`` if it is a whole number in [low, high] (an integer, not a float or a boolean)."""
     if isinstance(value, bool) or not isinstance(value, int):
-        raise InputError(f"`{where}` must be a whole number, got {_shown(value)}")
+        raise InputError(f"`{where}` must be a whole number, got {shown(value)}")
     if (low is not None and value < low) or (high is not None and value > high):
         span = f"in [{low}, {high}]" if low is not None and high is not None else (
             f"≥ {low}" if low is not None else f"≤ {high}")
@@ -204,11 +213,11 @@ def whole(where: str, value, low: int | None = None, high: int | None = None) ->
     return value
 
 
-def _shown(value) -> str:
+def shown(value) -> str:
     """A value as a message shows it: its type, and the value itself unless it is long."""
     if isinstance(value, bool):
         return str(value).lower()
-    text = repr(value)
+    text = repr(value) if isinstance(value, (int, float, str)) else _one_line(value)
     if len(text) > 60:
         text = text[:57] + "..."
     return f"{type(value).__name__} {text}" if not isinstance(value, (int, float, str)) else text

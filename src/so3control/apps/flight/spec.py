@@ -24,6 +24,7 @@ from so3control.exceptions import (
     check_keys,
     finite_array,
     positive,
+    shown,
     spd_matrix,
     string,
     suggest,
@@ -135,7 +136,7 @@ def _vec3(where: str, v) -> np.ndarray:
     if a.shape == ():
         a = np.full(3, float(a))
     if a.shape != (3,):
-        raise InputError(f"`{where}` must be a number or 3 numbers (x, y, z), got {v!r}")
+        raise InputError(f"`{where}` must be a number or 3 numbers (x, y, z), got {shown(v)}")
     return a
 
 
@@ -185,7 +186,7 @@ def check_quad_params(qp) -> dict:
     dirs = finite_array("vehicle.rotor_directions", qp["rotor_directions"], (n,))
     if not np.all(np.abs(dirs) == 1.0):
         raise InputError(f"`vehicle.rotor_directions` must be num_rotors entries of 1 or -1, "
-                         f"got {qp['rotor_directions']!r}")
+                         f"got {shown(qp['rotor_directions'])}")
     qp["rotor_directions"] = dirs
     for k in ("mass", "Ixx", "Iyy", "Izz", "k_eta", "k_m", "tau_m", "rotor_speed_max"):
         qp[k] = positive(f"vehicle.{k}", qp[k])
@@ -204,8 +205,8 @@ def check_quad_params(qp) -> dict:
     for k, v in qp.items():
         if k in QUAD_PARAM_KEYS + QUAD_PARAM_OPTIONAL + ("rI",) and np.max(np.abs(
                 np.concatenate([np.ravel(x) for x in v.values()]) if isinstance(v, dict) else v)) > MAX_MAGNITUDE:
-            raise InputError(f"`vehicle.{k}` = {v!r} is beyond {MAX_MAGNITUDE:g} in size, outside any vehicle in SI "
-                             "units; check the value and its unit")
+            raise InputError(f"`vehicle.{k}` = {shown(v)} is beyond {MAX_MAGNITUDE:g} in size, outside any vehicle "
+                             "in SI units; check the value and its unit")
     J = np.array([[qp["Ixx"], qp["Ixy"], qp["Ixz"]], [qp["Ixy"], qp["Iyy"], qp["Iyz"]],
                   [qp["Ixz"], qp["Iyz"], qp["Izz"]]])
     spd_matrix("vehicle inertia [[Ixx, Ixy, Ixz], ...]", J)
