@@ -2,6 +2,7 @@
 
 import json
 import textwrap
+import warnings
 
 import numpy as np
 import pytest
@@ -131,12 +132,22 @@ def test_bad_scenario_gives_one_clear_line_and_exit_2(tmp_path, capsys, name, te
     assert not (tmp_path / "out").exists()  # nothing half-written
 
 
-def test_projection_is_allowed_and_said(tmp_path, capsys):
-    text = replace('euler_zyx_deg = [10.0, 20.0, 30.0]',
-                   "R = [[1.0, 0.0, 0.5], [0.0, 0.707, 0.5], [0.0, -0.5, 0.707]]\nproject = true")
+def test_projection_asked_for_is_done_without_a_warning(tmp_path, capsys):
+    """`project = true` asks for the nearest rotation: it is used (the paper's (35) becomes a 38.2°
+    rotation) and nothing warns about what was asked for; without it the matrix is refused."""
+    from so3control.geometry.so3 import nearest_rotation, rotation_angle
+    from so3control.loop import scenario as sc
+
+    R35 = "[[1.0, 0.0, 0.5], [0.0, 0.707, 0.5], [0.0, -0.5, 0.707]]"
+    text = replace('euler_zyx_deg = [10.0, 20.0, 30.0]', f"R = {R35}\nproject = true")
     code, err = run_text(tmp_path, capsys, text)
     assert code == 0
-    assert any("nearest rotation" in line and "38.2°" in line for line in err)
+    assert not any("warning" in line for line in err), err
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        R_d = sc.loads(text).reference.evaluate(0.0)[0]
+    np.testing.assert_allclose(R_d, nearest_rotation(np.array(eval(R35))), atol=1e-12)
+    assert np.degrees(rotation_angle(R_d)) == pytest.approx(38.2, abs=0.05)
 
 
 def test_k_c_at_most_one_is_allowed_with_a_warning():

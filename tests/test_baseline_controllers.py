@@ -23,8 +23,7 @@ DT = 1e-4
 
 @pytest.fixture(scope="module")
 def paper_ref():
-    with pytest.warns(Warning):  # (35) is not a rotation: its nearest one is used
-        return ConstantAttitude(RD_PRINTED, project=True)
+    return ConstantAttitude(RD_PRINTED, project=True)  # (35) is not a rotation: its nearest one is used
 
 
 def run(name, preset, ref, disturbance=None, duration=10.0, **kw):

@@ -120,8 +120,7 @@ def test_eso_fed_the_applied_torque_holds_where_fed_its_command_it_tumbles(scena
     deliver (preset lee2010_gao_applied) it holds the attitude (measured: 0.073° and 0.145° final)."""
     from so3control.loop import scenario as sc
 
-    with pytest.warns(Warning):  # (35): its nearest rotation
-        base = sc.load(scenario)
+    base = sc.load(scenario)  # (35): its nearest rotation, as `project = true` asks
     final = {}
     for preset in ("lee2010_gao", "lee2010_gao_applied"):
         s = base.with_overrides({"controller.type": "eso_geometric", "controller.preset": preset})

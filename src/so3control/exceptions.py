@@ -152,8 +152,9 @@ def spd_matrix(name: str, value) -> np.ndarray:
 
 
 def rotation_matrix(name: str, value, project: bool = False, tol: float = 1e-6) -> np.ndarray:
-    """A rotation matrix; with ``project`` the nearest rotation to ``value`` (a warning says so)."""
-    from so3control.geometry.so3 import nearest_rotation, rotation_angle, rotation_residuals
+    """A rotation matrix; with ``project`` the nearest rotation to ``value``, silently: the caller
+    asked for it (the paper's (35), det 0.75, is a 38.2° rotation once projected)."""
+    from so3control.geometry.so3 import nearest_rotation, rotation_residuals
 
     a = finite_array(name, value, (3, 3))
     det, orth = rotation_residuals(a)
@@ -166,12 +167,7 @@ def rotation_matrix(name: str, value, project: bool = False, tol: float = 1e-6) 
         )
     if det <= 0.0:
         raise InputError(f"`{name}` has det = {det:.4g} ≤ 0: no nearest rotation is meaningful; fix the matrix")
-    Rp = nearest_rotation(a)
-    warn(
-        f"`{name}` is not a rotation (det = {det:.4g}); using its nearest rotation, "
-        f"a {np.degrees(rotation_angle(Rp)):.1f}° rotation"
-    )
-    return Rp
+    return nearest_rotation(a)
 
 
 def table(where: str, value, example: str = "") -> dict:

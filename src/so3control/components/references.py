@@ -187,7 +187,7 @@ def attitude_from_table(where: str, sec: dict, default_identity: bool) -> np.nda
 @dataclass(frozen=True)
 class ConstantAttitude(Reference):
     """A fixed desired attitude ``R_d`` (3, 3). ``project=True`` accepts a non-rotation and uses
-    its nearest rotation (with a warning)."""
+    its nearest rotation (silently: it was asked for)."""
 
     R_d: np.ndarray
     project: bool = False
