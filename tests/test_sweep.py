@@ -522,3 +522,24 @@ def test_report_does_not_select_a_matplotlib_backend(reference, tmp_path):
         matplotlib.use(before)
     assert (tmp_path / "figures" / "error_vs_angle.png").read_bytes()[:4] == b"\x89PNG"
     assert "95 % interval" in (tmp_path / "report.md").read_text()
+
+
+@pytest.mark.parametrize("extra, warned", [
+    ({"repeats": 1, "grid": {"controller.preset": ["levant"]}}, False),  # every trial runs levant
+    ({"trials": 2, "param": [{"key": "controller.preset", "dist": "choice", "values": ["levant"]}]}, False),
+    ({"repeats": 1, "grid": {"controller.gains.k_c": [2.0, 3.0]}}, False),  # the printed k_c never runs
+    ({"repeats": 1, "grid": {"controller.preset": ["paper", "levant"]}}, True),  # half the trials run it
+    ({"trials": 2, "scenario_overrides": {"controller.preset": "levant"},
+      "param": [{"key": "controller.gains.k_c", "dist": "uniform", "low": 0.5, "high": 2.0}]}, True),
+    ({"trials": 2}, True),
+    ({"repeats": 1, "grid": {"controller.gains.k_o": [1.0, 2.0]}}, True),
+])
+def test_the_k_c_warning_judges_what_the_trials_run(extra, warned):
+    """The paper's printed preset has k_c = 0.01 ≤ 1 (a warning); a grid or a [[param]] that switches
+    every trial to levant, or sets k_c > 1 in every trial, runs no such differentiator: no warning."""
+    with warnings.catch_warnings(record=True) as got:
+        warnings.simplefilter("always")
+        sw.spec.from_dict({"scenario": "paper", **extra})
+    k_c = [str(w.message) for w in got if "k_c" in str(w.message)]
+    assert bool(k_c) == warned, k_c
+    assert len(k_c) <= 1  # said once

@@ -566,6 +566,40 @@ def _grid(raw, base: sc.Scenario, scalar_keys: list[str]) -> tuple:
     return tuple(out)
 
 
+MAX_WARNING_CONFIGURATIONS = 64  # beyond, the base scenario's own warnings are shown
+
+
+def _trial_warnings(base: sc.Scenario, recorded: list, grid: tuple, params: tuple) -> list:
+    """The warnings of what the trials run: of the base scenario with every grid and [[param]] key
+    set, each to its values (a distribution to its ends), not of the base before them (the printed
+    preset's k_c ≤ 1 when every trial switches to "levant"). Without such keys, or with more than
+    MAX_WARNING_CONFIGURATIONS combinations, the base scenario's own."""
+    import itertools
+
+    axes = [(k, list(v)) for k, v in grid if k != GRID_ANGLE_KEY]
+    for p in params:
+        if p.key in KEY_DISTS or p.dist == "random_seed":  # attitude, rates, plant J; a seed judges nothing
+            continue
+        a = p.args
+        ends = (list(a["values"]) if p.dist == "choice" else
+                [a["mean"] - 2.0 * a["std"], a["mean"], a["mean"] + 2.0 * a["std"]] if p.dist == "normal" else
+                [a["low"], a["high"]])
+        axes.append((p.key, [[v] * 3 for v in ends] if a.get("per_axis") else ends))
+    if not axes or math.prod(len(v) for _, v in axes) > MAX_WARNING_CONFIGURATIONS:
+        return list(recorded)
+    seen: dict = {}
+    for values in itertools.product(*(v for _, v in axes)):
+        with warnings.catch_warnings(record=True) as got:
+            warnings.simplefilter("always")
+            try:
+                base.with_overrides(dict(zip((k for k, _ in axes), values)))
+            except InputError:
+                continue  # such trials are `invalid`, with their reason
+        for w in got:
+            seen.setdefault(str(w.message), w)
+    return list(seen.values())
+
+
 def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -> Sweep:
     """Validate a parsed sweep spec (as from TOML) and build the ``Sweep``."""
     if not isinstance(raw, dict):
@@ -578,7 +612,9 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -
     overrides = raw.get("scenario_overrides", {})
     if not isinstance(overrides, dict):
         raise InputError("`scenario_overrides` must be a table ([scenario_overrides])")
-    base = _base_scenario(raw["scenario"], _flatten("", overrides), base_dir)
+    with warnings.catch_warnings(record=True) as base_warnings:  # shown below, if a trial runs what they judge
+        warnings.simplefilter("always")
+        base = _base_scenario(raw["scenario"], _flatten("", overrides), base_dir)
     scalar_keys = _scalar_keys(base)
 
     grid = ()
@@ -633,6 +669,8 @@ def from_dict(raw: dict, source: str = "<dict>", base_dir: Path | None = None) -
     max_trials = _number("limits.max_trials", lim.get("max_trials", DEFAULT_MAX_TRIALS), positive=True, integer=True)
     max_table_mb = _number("limits.max_table_mb", lim.get("max_table_mb", DEFAULT_MAX_TABLE_MB), positive=True)
     name = str(raw.get("name", Path(source).stem if source.endswith(".toml") else source))
+    for w in _trial_warnings(base, base_warnings, grid, params):
+        warnings.warn(w.message, w.category, stacklevel=2)
     return Sweep(base=base, params=params, grid=grid, trials=trials, repeats=repeats, seed=seed,
                  max_final_error_deg=thr, settle_threshold_deg=settle, name=name,
                  description=str(raw.get("description", "")), max_trials=max_trials, max_table_mb=max_table_mb)
