@@ -67,12 +67,15 @@ def finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.n
 _SHORT = reprlib.Repr()
 _SHORT.maxlist = _SHORT.maxtuple = _SHORT.maxdict = 12
 _SHORT.maxlevel = 4
-_SHORT.maxother = 80  # a large array's repr, which numpy summarizes beyond 1,000 entries
+_SHORT.maxother = 80
 
 
 def _one_line(value) -> str:
-    """``value`` for a one-line message (an array's repr spans lines; a large value is cut)."""
-    if isinstance(value, np.ndarray) and value.size <= 1000:
+    """``value`` for a one-line message (an array's repr spans lines; a large value is cut: numpy's
+    own summary of a large array still prints every entry of an array of many short axes)."""
+    if isinstance(value, np.ndarray):
+        if value.size > 100:
+            return f"an array of shape {value.shape}, flat: {_SHORT.repr(value.ravel()[:_SHORT.maxlist + 1].tolist())}"
         value = value.tolist()
     return " ".join(_SHORT.repr(value).split())
 
