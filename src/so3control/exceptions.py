@@ -7,6 +7,7 @@ The CLI turns these (and only these) into one clear line and exit code 2.
 from __future__ import annotations
 
 import difflib
+import reprlib
 import warnings
 
 import numpy as np
@@ -61,11 +62,22 @@ def finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.n
     return a
 
 
+# A value in a message: a few entries of each list, a few levels deep, so that showing a value of a
+# million entries (a parameter file may hold one) costs no more than the line it makes.
+_SHORT = reprlib.Repr()
+_SHORT.maxlist = _SHORT.maxtuple = _SHORT.maxdict = 12
+_SHORT.maxlevel = 4
+_SHORT.maxother = 80
+
+
 def _one_line(value) -> str:
-    """``value`` for a one-line message (an array's repr spans lines)."""
+    """``value`` for a one-line message (an array's repr spans lines; a large value is cut: numpy's
+    own summary of a large array still prints every entry of an array of many short axes)."""
     if isinstance(value, np.ndarray):
+        if value.size > 100:
+            return f"an array of shape {value.shape}, flat: {_SHORT.repr(value.ravel()[:_SHORT.maxlist + 1].tolist())}"
         value = value.tolist()
-    return " ".join(repr(value).split())
+    return " ".join(_SHORT.repr(value).split())
 
 
 def _not_a_number(value) -> str | None:
@@ -96,10 +108,22 @@ def positive(name: str, value) -> float:
 
 
 MAX_INERTIA = 1e30  # [kg·m²] far beyond any vehicle whose attitude is controlled (the ISS: about 1e8)
+# A rigid body's principal moments meet the triangle inequality: J_x + J_y = ∫(x² + y² + 2z²) dm ≥ J_z,
+# with equality for a flat body. A quadrotor is nearly flat, so its measured moments fall on either side
+# of the equality by the measurement's error: RotorPy's Crazyflie lists Izz = 2.89e-5 > Ixx + Iyy =
+# 2.86e-5 kg·m² (1.05 % over). Beyond this relative excess the numbers are no body (a typo, a slipped unit).
+TRIANGLE_TOL = 0.02
+
+
+def is_rigid_body(eig) -> bool:
+    """Whether ascending principal moments ``eig`` [kg·m²] meet the triangle inequality (to ``TRIANGLE_TOL``)."""
+    return bool(eig[2] <= (1.0 + TRIANGLE_TOL) * (eig[0] + eig[1]))
 
 
 def spd_matrix(name: str, value) -> np.ndarray:
-    """A symmetric positive-definite 3x3 matrix; a 3-vector is read as its diagonal."""
+    """An inertia matrix: symmetric, positive definite, 3x3 (a 3-vector is read as its diagonal),
+    and a rigid body's: no principal moment exceeds the sum of the other two (by more than
+    ``TRIANGLE_TOL``, relative)."""
     a = finite_array(name, value)
     if a.shape == (3,):
         a = np.diag(a)
@@ -122,12 +146,18 @@ def spd_matrix(name: str, value) -> np.ndarray:
     if eig[0] < 1e-12 * eig[-1]:
         raise InputError(f"`{name}` is near singular (eigenvalues {np.array2string(eig, precision=4)}, ratio "
                          f"{eig[0] / eig[-1]:.3g} < 1e-12); give the inertia of a rigid body")
+    if not is_rigid_body(eig):
+        raise InputError(f"`{name}` is not a rigid body's inertia: its principal moments "
+                         f"{eig[0]:.4g}, {eig[1]:.4g}, {eig[2]:.4g} kg·m² have {eig[2]:.4g} > {eig[0]:.4g} + "
+                         f"{eig[1]:.4g} ({100.0 * (eig[2] / (eig[0] + eig[1]) - 1.0):.3g} % over); in a rigid body "
+                         "no principal moment exceeds the sum of the other two: check the entries and their units")
     return sym
 
 
 def rotation_matrix(name: str, value, project: bool = False, tol: float = 1e-6) -> np.ndarray:
-    """A rotation matrix; with ``project`` the nearest rotation to ``value`` (a warning says so)."""
-    from so3control.geometry.so3 import nearest_rotation, rotation_angle, rotation_residuals
+    """A rotation matrix; with ``project`` the nearest rotation to ``value``, silently: the caller
+    asked for it (the paper's (35), det 0.75, is a 38.2° rotation once projected)."""
+    from so3control.geometry.so3 import nearest_rotation, rotation_residuals
 
     a = finite_array(name, value, (3, 3))
     det, orth = rotation_residuals(a)
@@ -140,19 +170,14 @@ def rotation_matrix(name: str, value, project: bool = False, tol: float = 1e-6) 
         )
     if det <= 0.0:
         raise InputError(f"`{name}` has det = {det:.4g} ≤ 0: no nearest rotation is meaningful; fix the matrix")
-    Rp = nearest_rotation(a)
-    warn(
-        f"`{name}` is not a rotation (det = {det:.4g}); using its nearest rotation, "
-        f"a {np.degrees(rotation_angle(Rp)):.1f}° rotation"
-    )
-    return Rp
+    return nearest_rotation(a)
 
 
 def table(where: str, value, example: str = "") -> dict:
     """``value`` if it is a table (a dict), else an InputError naming ``where`` (``example``: its form)."""
     if not isinstance(value, dict):
         hint = f", e.g. {example}" if example else f" ([{where}] key = value)"
-        raise InputError(f"`{where}` must be a table{hint}, got {_shown(value)}")
+        raise InputError(f"`{where}` must be a table{hint}, got {shown(value)}")
     return value
 
 
@@ -162,7 +187,7 @@ def tables(where: str, value, example: str = "") -> list:
         return [value]
     if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
         hint = f", e.g. {example}" if example else f" ([[{where}]] tables)"
-        raise InputError(f"`{where}` must be a list of tables{hint}, got {_shown(value)}")
+        raise InputError(f"`{where}` must be a list of tables{hint}, got {shown(value)}")
     return value
 
 
@@ -171,7 +196,7 @@ def string(where: str, value, optional: bool = False) -> str | None:
     if value is None and optional:
         return None
     if not isinstance(value, str):
-        raise InputError(f"`{where}` must be a string, got {_shown(value)}; write it in quotes, "
+        raise InputError(f"`{where}` must be a string, got {shown(value)}; write it in quotes, "
                          f"e.g. {where.split('.')[-1]} = \"...\"")
     return value
 
@@ -179,7 +204,7 @@ def string(where: str, value, optional: bool = False) -> str | None:
 def whole(where: str, value, low: int | None = None, high: int | None = None) -> int:
     """``value`` if it is a whole number in [low, high] (an integer, not a float or a boolean)."""
     if isinstance(value, bool) or not isinstance(value, int):
-        raise InputError(f"`{where}` must be a whole number, got {_shown(value)}")
+        raise InputError(f"`{where}` must be a whole number, got {shown(value)}")
     if (low is not None and value < low) or (high is not None and value > high):
         span = f"in [{low}, {high}]" if low is not None and high is not None else (
             f"≥ {low}" if low is not None else f"≤ {high}")
@@ -187,11 +212,11 @@ def whole(where: str, value, low: int | None = None, high: int | None = None) ->
     return value
 
 
-def _shown(value) -> str:
+def shown(value) -> str:
     """A value as a message shows it: its type, and the value itself unless it is long."""
     if isinstance(value, bool):
         return str(value).lower()
-    text = repr(value)
+    text = repr(value) if isinstance(value, (int, float, str)) else _one_line(value)
     if len(text) > 60:
         text = text[:57] + "..."
     return f"{type(value).__name__} {text}" if not isinstance(value, (int, float, str)) else text
