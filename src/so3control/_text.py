@@ -1,9 +1,11 @@
-"""How the package writes a number for a reader, and a value for JSON: one function each, used by
-every report (markdown and HTML) and every ``*.json`` it writes."""
+"""How the package writes a number for a reader, a value for JSON and a cell of a markdown table:
+one function each, used by every report (markdown and HTML) and every ``*.json`` it writes. (What
+reaches an HTML page is escaped by ``so3control.apps.html.escape``.)"""
 
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 
@@ -39,3 +41,20 @@ def jsonable(x):
     if isinstance(x, float) and not math.isfinite(x):
         return None
     return x
+
+
+_PIPE = re.compile(r"(\\*)\|")
+_LINE_BREAK = re.compile(r"\r\n|\r|\n")
+
+
+def md_cell(v) -> str:
+    """``v`` (a string, or a value shown by ``fmt``) as one cell of a markdown table: each ``|``
+    escaped (``\\|``, the backslashes before it doubled so none escapes the escape) and each line
+    break a space, so no name, label or message splits its row or ends the table."""
+    s = v if isinstance(v, str) else fmt(v)
+    return _PIPE.sub(lambda m: m.group(1) * 2 + "\\|", _LINE_BREAK.sub(" ", s))
+
+
+def md_row(cells) -> str:
+    """One row of a markdown table, every cell through ``md_cell``."""
+    return "| " + " | ".join(md_cell(c) for c in cells) + " |"

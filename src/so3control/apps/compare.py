@@ -39,6 +39,7 @@ from pathlib import Path
 
 from so3control import _files
 from so3control._text import fmt as _fmt
+from so3control._text import md_cell
 from so3control.apps.progress import Progress
 from so3control.components.controllers import controller_class
 from so3control.components.disturbances import Term
@@ -411,7 +412,7 @@ def _report(suite: Suite, rows: list[dict], elapsed: float, tuned=None) -> str:
             for col in cols:
                 txt = _fmt(r[col])
                 cells.append(f"**{txt}**" if best[col] is not None and r[col] == best[col] else txt)
-            lines.append(f"| {r['controller']} | {r['status']} | " + " | ".join(cells) + " |")
+            lines.append(f"| {md_cell(r['controller'])} | {md_cell(r['status'])} | " + " | ".join(cells) + " |")
         f = _files.safe_name(s.label)
         lines.append(f"\n![{s.label} error]({f}_error.png) ![{s.label} torque]({f}_torque.png)")
     lines += ["", "## How the gains were chosen", ""]

@@ -27,6 +27,7 @@ import numpy as np
 
 from so3control import _files
 from so3control._text import jsonable as _jsonable
+from so3control._text import md_row
 from so3control.apps import proof
 from so3control.components import monitor
 from so3control.loop import metrics as M
@@ -245,8 +246,8 @@ def _single_precision_section(sp) -> list[str]:
             cells = []
             for label in labels:
                 c = sp["claims"][preset, label][i]
-                cells.append(f"{c.value} — **{'holds' if c.holds else 'does not hold'}**".replace("|", "\\|"))
-            L.append(f"| {i + 1} | {sp['claims'][preset, labels[0]][i].measure} | " + " | ".join(cells) + " |")
+                cells.append(f"{c.value} — **{'holds' if c.holds else 'does not hold'}**")
+            L.append(md_row([str(i + 1), sp["claims"][preset, labels[0]][i].measure, *cells]))
         L.append("")
     L += ["### d̄'s accuracy floor, float against double", "",
           "max |d̄ − d(t + T/2)| over t ≥ 15 s [N·m], `levant` (sampled: d̄ at t_k estimates the disturbance over",
@@ -369,7 +370,7 @@ def _theorem_section(steps, tolerances, accuracy, grid) -> list[str]:
     for preset in PRESETS:
         L += [f"### `{preset}` gains", "", "| step | measure | before the onset | after the onset (from t = 10 s) |",
               "|---|---|---|---|"]
-        L += ["| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |" for row in steps[preset]]
+        L += [md_row(row) for row in steps[preset]]
         L.append("")
     L += ["Before the onset d = 0 and d̄ stays within tol_d from the start (t₁ = 0), so step 1 is trivial",
           "there; the test of step 1 is the re-convergence after the onset. Where the rate after the onset is",
@@ -434,7 +435,7 @@ def _report(rows, summary, base, dt, steps, tolerances, accuracy, grid, sp=None)
     for i in range(4):
         a, b = rows["paper"][i], rows["levant"][i]
         mark = lambda c: f"{c.value} — **{'holds' if c.holds else 'does not hold'}**"  # noqa: E731
-        lines.append(f"| {a.number} | {a.statement} | {a.measure} | {mark(a)} | {mark(b)} |")
+        lines.append(md_row([str(a.number), a.statement, a.measure, mark(a), mark(b)]))
     held = {p: [n for n, h in summary[p]["claims"].items() if h] for p in PRESETS}
     lines += [
         "",

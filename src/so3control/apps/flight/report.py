@@ -14,6 +14,7 @@ import numpy as np
 
 from so3control import _files
 from so3control._text import fmt as _fmt
+from so3control._text import md_cell
 from so3control.apps.flight.run import METRICS, FlightResult, fly
 from so3control.apps.flight.spec import SE3_LABEL, Flight
 
@@ -188,7 +189,7 @@ def report(flight: Flight, rows: list[dict]) -> str:
     lines += ["", "| controller | status | " + " | ".join(cols) + " |", "|---|---|" + "---|" * len(cols)]
     for r in rows:
         cells = [(f"**{_fmt(r[c])}**" if best[c] is not None and r[c] == best[c] else _fmt(r[c])) for c in cols]
-        lines.append(f"| {r['controller']} | {r['status']} | " + " | ".join(cells) + " |")
+        lines.append(f"| {md_cell(r['controller'])} | {md_cell(r['status'])} | " + " | ".join(cells) + " |")
     lines += ["", "![path](path3d.png) ![errors](errors.png)", "![rotor speeds](rotor_speeds.png)"]
     if any(math.isfinite(r["dhat_error_rms"]) for r in rows):
         lines.append("![d̄](dhat.png)")
@@ -210,7 +211,7 @@ def report(flight: Flight, rows: list[dict]) -> str:
         lines += ["", "Mean position error after the start-up [mm], in the frame of travel:", "",
                   "| controller | along the velocity (+ ahead) | across (+ left) | vertical (+ up) |",
                   "|---|---|---|---|"]
-        lines += [f"| {k} | {c[0]:.3g} | {c[1]:.3g} | {c[2]:.3g} |" for k, c in comps if c is not None]
+        lines += [f"| {md_cell(k)} | {c[0]:.3g} | {c[1]:.3g} | {c[2]:.3g} |" for k, c in comps if c is not None]
     lines += ["", "Every row flies the same position loop (SE3's PD on position, without integral action); an "
               "attitude law only decides how closely the body follows the R_d that loop asks for, so SE3 can be "
               "better only in position, never by tracking R_d more closely."]

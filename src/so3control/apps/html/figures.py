@@ -1,7 +1,8 @@
 """Plotly figures of the results: a run's time series on linked axes with Theorem 1's steps marked,
 the body frame against the desired frame in 3-D (animated), overlays of several runs, a flight's
 path. Each function takes the data and returns a ``plotly.graph_objects.Figure``; nothing here
-reads or writes files. Time in seconds, angles in degrees.
+reads or writes files. Time in seconds, angles in degrees. Titles and labels are the caller's
+plain strings: each is escaped here (``escape.plotly_text``), so Plotly shows it as written.
 
 A page keeps at most ``MAX_POINTS`` samples of a curve (every k-th row of the log, the last one
 kept), so a long run's page stays small; the files beside it hold every row."""
@@ -11,6 +12,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from so3control.apps.html.escape import plotly_text
 
 MAX_POINTS = 2500
 AXES = ("x", "y", "z")
@@ -114,7 +117,8 @@ def run_timeseries(res, title: str = ""):
         fig.update_layout(updatemenus=[dict(type="buttons", direction="left", x=0.3, xanchor="left",
                                             y=1.0 + (strip + 34) / plot_h, yanchor="bottom", showactive=True,
                                             pad=dict(t=0, b=0), font=dict(size=11), buttons=buttons)])
-    fig.update_layout(title=dict(text=title, x=0.01, y=1.0, yref="container", yanchor="top", pad=dict(t=12)),
+    fig.update_layout(title=dict(text=plotly_text(title), x=0.01, y=1.0, yref="container", yanchor="top",
+                                 pad=dict(t=12)),
                       height=230 * len(panels) + 80 + strip, hovermode="x unified",
                       margin=dict(l=70, r=20, t=80 + strip, b=50), legend=dict(groupclick="toggleitem"),
                       template="plotly_white")
@@ -184,6 +188,7 @@ def attitude_animation(res, frames: int = FRAMES, title: str = ""):
     Frames are evenly spaced in time."""
     import plotly.graph_objects as go
 
+    title = plotly_text(title)
     n = len(res.t)
     idx = np.unique(np.linspace(0, n - 1, min(frames, n)).round().astype(int))
     R, R_d = res.R[idx], res.R_d[idx]
@@ -240,6 +245,7 @@ def overlay(curves: dict, title: str = ""):
     fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08,
                         subplot_titles=("attitude error angle [deg] (log)", "|τ| commanded [N·m]"))
     for j, (label, (t, ang, tau)) in enumerate(curves.items()):
+        label = plotly_text(label)
         color = PALETTE[j % len(PALETTE)]
         dash = ("solid", "dash", "dot")[(j // len(PALETTE)) % 3]  # the colours repeat from the 11th curve on
         i = thin(len(t))
@@ -249,7 +255,8 @@ def overlay(curves: dict, title: str = ""):
                                  line=dict(color=color, width=1.1, dash=dash)), row=2, col=1)
     fig.update_yaxes(type="log", exponentformat="power", row=1, col=1)
     fig.update_xaxes(title_text="t [s]", row=2, col=1)
-    fig.update_layout(title=dict(text=title, x=0.01), height=640, template="plotly_white", hovermode="x unified",
+    fig.update_layout(title=dict(text=plotly_text(title), x=0.01), height=640, template="plotly_white",
+                      hovermode="x unified",
                       margin=dict(l=70, r=20, t=70, b=50))
     return fig
 
@@ -265,7 +272,7 @@ def flight_path(paths: dict, reference: np.ndarray, title: str = ""):
                                name="reference", line=dict(color="black", width=5, dash="dash")))
     for j, (label, x) in enumerate(paths.items()):
         i = thin(len(x))
-        fig.add_trace(go.Scatter3d(x=x[i, 0], y=x[i, 1], z=x[i, 2], mode="lines", name=label,
+        fig.add_trace(go.Scatter3d(x=x[i, 0], y=x[i, 1], z=x[i, 2], mode="lines", name=plotly_text(label),
                                    line=dict(color=PALETTE[j % len(PALETTE)], width=3)))
     allp = np.vstack([reference] + list(paths.values()))
     allp = allp[np.all(np.isfinite(allp), axis=1)]
@@ -273,7 +280,7 @@ def flight_path(paths: dict, reference: np.ndarray, title: str = ""):
     center, half = 0.5 * (lo + hi), max(0.5 * float((hi - lo).max()), 0.05)
     scene = {f"{a}axis": dict(range=[center[k] - 1.05 * half, center[k] + 1.05 * half], title=f"{a} [m]")
              for k, a in enumerate(AXES)}
-    fig.update_layout(title=dict(text=title, x=0.01), height=600, template="plotly_white",
+    fig.update_layout(title=dict(text=plotly_text(title), x=0.01), height=600, template="plotly_white",
                       scene=dict(**scene, aspectmode="cube"), margin=dict(l=10, r=10, t=60, b=10))
     return fig
 
@@ -286,6 +293,7 @@ def flight_errors(flights: dict, title: str = ""):
     fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08,
                         subplot_titles=("|x − x_ref| [mm] (log)", "attitude error [deg] (log)"))
     for j, (label, r) in enumerate(flights.items()):
+        label = plotly_text(label)
         color = PALETTE[j % len(PALETTE)]
         i = thin(len(r.t))
         fig.add_trace(go.Scatter(x=r.t[i], y=_floored(1e3 * r.column("position_error_m")[i]), name=label,
@@ -295,7 +303,8 @@ def flight_errors(flights: dict, title: str = ""):
                       row=2, col=1)
     fig.update_yaxes(type="log", exponentformat="power")
     fig.update_xaxes(title_text="t [s]", row=2, col=1)
-    fig.update_layout(title=dict(text=title, x=0.01), height=620, template="plotly_white", hovermode="x unified",
+    fig.update_layout(title=dict(text=plotly_text(title), x=0.01), height=620, template="plotly_white",
+                      hovermode="x unified",
                       margin=dict(l=70, r=20, t=70, b=50))
     return fig
 
@@ -306,14 +315,17 @@ def rotor_speeds(flights: dict, title: str = ""):
 
     fig = go.Figure()
     for j, (label, r) in enumerate(flights.items()):
+        # the hover shows the trace's name (%{fullData.name}), not the label pasted into the template,
+        # where a "%{...}" in it would be read as a field
+        label = plotly_text(label)
         color = PALETTE[j % len(PALETTE)]
         cols = [c for c in r.columns if c.startswith("rotor_speed_") and "cmd" not in c]
         i = thin(len(r.t))
         for k, c in enumerate(cols):
             fig.add_trace(go.Scatter(x=r.t[i], y=r.column(c)[i], name=label, legendgroup=label,
                                      showlegend=k == 0, line=dict(color=color, width=0.9),
-                                     hovertemplate=f"{label}, rotor {c.rsplit('_', 1)[1]}: "
+                                     hovertemplate=f"%{{fullData.name}}, rotor {plotly_text(c.rsplit('_', 1)[1])}: "
                                                    "%{y:.4g} rad/s<extra></extra>"))
-    fig.update_layout(title=dict(text=title, x=0.01), height=420, template="plotly_white",
+    fig.update_layout(title=dict(text=plotly_text(title), x=0.01), height=420, template="plotly_white",
                       xaxis_title="t [s]", yaxis_title="rotor speed [rad/s]", margin=dict(l=70, r=20, t=60, b=50))
     return fig

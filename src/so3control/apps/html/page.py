@@ -9,14 +9,13 @@ plotly.js inlined in the first output of the session only (``plotlyjs_once``).""
 from __future__ import annotations
 
 import base64
-import html
-import json
 import math
 import uuid
 
 import numpy as np
 
 from so3control._text import fmt
+from so3control.apps.html.escape import json_script, link, safe_json, text
 
 CSS = """
 body { font: 15px/1.45 system-ui, -apple-system, "Segoe UI", sans-serif; margin: 0 auto; max-width: 1200px;
@@ -68,7 +67,7 @@ root.querySelectorAll("table.data.sortable").forEach(function (table) {
 # first output, which carried it, was cleared) the div says so instead of failing silently.
 FIGURE_HTML = """<div style="height:%(height)s; width:100%%;"><div id="%(id)s" class="plotly-graph-div" \
 style="height:100%%; width:100%%;"></div><script>(function () {
-  var gd = document.getElementById("%(id)s");
+  var gd = document.getElementById(%(id_js)s);
   if (!window.Plotly) { gd.textContent = %(missing)s; return; }
   var fig = %(figure)s;
   gd.drawn = Plotly.newPlot(gd, fig.data, fig.layout || {}, %(config)s).then(function () {
@@ -112,10 +111,11 @@ def notebook_reset() -> None:
 
 
 def figure_html(fig, div_id: str, height: str) -> str:
-    """A Plotly figure as a div and its drawing script (its arrays as typed arrays, no plotly.js)."""
-    figure = fig.to_json().replace("</", "<\\/")
-    return FIGURE_HTML % {"height": height, "id": div_id, "missing": json.dumps(NO_PLOTLY), "figure": figure,
-                          "config": json.dumps({"displaylogo": False, "responsive": True})}
+    """A Plotly figure as a div and its drawing script (its arrays as typed arrays, no plotly.js);
+    the figure's JSON made safe inside the script (``safe_json``)."""
+    return FIGURE_HTML % {"height": text(height), "id": text(div_id), "id_js": json_script(div_id),
+                          "missing": json_script(NO_PLOTLY), "figure": safe_json(fig.to_json()),
+                          "config": json_script({"displaylogo": False, "responsive": True})}
 
 
 def _number(v) -> float | None:
@@ -128,7 +128,10 @@ class Page:
     """Parts added in order; ``render()`` gives the whole page as a string, ``fragment()`` the same
     parts for a notebook's output. ``prefix``: prepended to every element id (and to the names of
     the page's data in ``window``), so that several fragments can share one notebook;
-    ``notebook``: the builders link no files (a notebook's links do not resolve beside them)."""
+    ``notebook``: the builders link no files (a notebook's links do not resolve beside them).
+
+    Every string a part shows is escaped here (``escape.text``); ``raw`` takes markup its caller
+    built from the ``escape`` helpers, ``script`` the package's own code only."""
 
     def __init__(self, title: str, prefix: str = "", notebook: bool = False):
         self.title = title
@@ -138,24 +141,24 @@ class Page:
         self.sections: list[tuple[str, str]] = []
         self.n_figures = 0
 
-    def heading(self, text: str, level: int = 2) -> None:
+    def heading(self, title: str, level: int = 2) -> None:
         if level == 2:
             anchor = f"{self.prefix}s{len(self.sections) + 1}"
-            self.sections.append((anchor, text))
-            self.parts.append(f'<h2 id="{anchor}">{html.escape(text)}</h2>')
+            self.sections.append((anchor, title))
+            self.parts.append(f'<h2 id="{text(anchor)}">{text(title)}</h2>')
         else:
-            self.parts.append(f"<h{level}>{html.escape(text)}</h{level}>")
+            self.parts.append(f"<h{level}>{text(title)}</h{level}>")
 
-    def text(self, text: str, note: bool = False) -> None:
+    def text(self, words: str, note: bool = False) -> None:
         cls = ' class="note"' if note else ""
-        self.parts.append(f"<p{cls}>{html.escape(text)}</p>")
+        self.parts.append(f"<p{cls}>{text(words)}</p>")
 
     def raw(self, markup: str) -> None:
         """Markup the caller built (and escaped) itself."""
         self.parts.append(markup)
 
     def code(self, lines) -> None:
-        self.parts.append('<pre class="cmd">' + html.escape("\n".join(lines)) + "</pre>")
+        self.parts.append('<pre class="cmd">' + text("\n".join(lines)) + "</pre>")
 
     def table(self, columns: list[str], rows: list[list], best: dict | None = None, bad_rows=(),
               sortable: bool = True, table_id: str | None = None) -> None:
@@ -164,11 +167,11 @@ class Page:
         drawn in red (diverged runs). Numeric cells carry their value, so sorting is by number."""
         best = best or {}
         cls = "data sortable" if sortable else "data"
-        tid = f' id="{html.escape(self.prefix + table_id)}"' if table_id else ""
+        tid = f' id="{text(self.prefix + table_id)}"' if table_id else ""
         out = [f'<table class="{cls}"{tid}><thead><tr>']
         text_cols = {j for j in range(len(columns)) if all(_number(r[j]) is None for r in rows)}
         for j, c in enumerate(columns):
-            out.append(f'<th class="{"text" if j in text_cols else ""}">{html.escape(str(c))}</th>')
+            out.append(f'<th class="{"text" if j in text_cols else ""}">{text(c)}</th>')
         out.append("</tr></thead><tbody>")
         for i, r in enumerate(rows):
             out.append(f'<tr class="{"bad" if i in bad_rows else ""}">')
@@ -184,7 +187,7 @@ class Page:
                 data_v = ""
                 if num is not None:
                     data_v = f' data-v="{num!r}"' if math.isfinite(num) else ' data-v="NaN"'
-                out.append(f'<td class="{" ".join(classes)}"{data_v}>{html.escape(fmt(v))}</td>')
+                out.append(f'<td class="{" ".join(classes)}"{data_v}>{text(fmt(v))}</td>')
             out.append("</tr>")
         out.append("</tbody></table>")
         self.parts.append("".join(out))
@@ -195,7 +198,7 @@ class Page:
         self.n_figures += 1
         div_id = self.prefix + (div_id or f"fig{self.n_figures}")
         markup = figure_html(fig, div_id, f"{height}px")
-        cap = f'<p class="note">{html.escape(caption)}</p>' if caption else ""
+        cap = f'<p class="note">{text(caption)}</p>' if caption else ""
         self.parts.append(f'<div class="figure">{markup}{cap}</div>')
         return div_id
 
@@ -207,14 +210,14 @@ class Page:
 
         nav = ""
         if len(self.sections) > 1:
-            nav = "<nav>" + "".join(f'<a href="#{a}">{html.escape(t)}</a>' for a, t in self.sections) + "</nav>"
+            nav = "<nav>" + "".join(link(f"#{a}", t) for a, t in self.sections) + "</nav>"
         return "\n".join([
             "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
             '<meta name="viewport" content="width=device-width, initial-scale=1">',
-            f"<title>{html.escape(self.title)}</title>", f"<style>{CSS}</style>",
+            f"<title>{text(self.title)}</title>", f"<style>{CSS}</style>",
             # plotly.js, once, inlined: the page needs nothing from the network
             f"<script>{get_plotlyjs()}</script>",
-            "</head><body>", f"<h1>{html.escape(self.title)}</h1>", nav, *self.parts,
+            "</head><body>", f"<h1>{text(self.title)}</h1>", nav, *self.parts,
             f"<script>{SORT_JS % {'root': 'document'}}</script>", "</body></html>", ""])
 
     def fragment(self, plotlyjs: bool | None = None) -> str:
@@ -225,10 +228,10 @@ class Page:
 
         root = self.prefix.rstrip("-") or new_prefix().rstrip("-")
         js = plotlyjs_once() if plotlyjs is None else (f"<script>{get_plotlyjs()}</script>" if plotlyjs else "")
-        title = f"<h3>{html.escape(self.title)}</h3>" if self.title else ""
-        return "".join([js, f'<div id="{root}" class="so3control-report">',
+        title = f"<h3>{text(self.title)}</h3>" if self.title else ""
+        return "".join([js, f'<div id="{text(root)}" class="so3control-report">',
                         f"<style>{_scoped(CSS, f'#{root}')}</style>", title, *self.parts,
-                        f"<script>{SORT_JS % {'root': f'document.getElementById({json.dumps(root)})'}}</script>",
+                        f"<script>{SORT_JS % {'root': f'document.getElementById({json_script(root)})'}}</script>",
                         "</div>"])
 
 
@@ -284,8 +287,8 @@ function so3cUnpack(packed) {
 def packed_blob(name: str, columns: dict) -> str:
     """A ``<script>`` that sets ``window[name]`` to the columns (name → array), packed
     (``packed_column``) and unpacked in the browser."""
-    body = json.dumps({k: packed_column(v) for k, v in columns.items()}, separators=(",", ":"))
-    return f"<script>{UNPACK_JS}window[{json.dumps(name)}] = so3cUnpack({body});</script>"
+    body = json_script({k: packed_column(v) for k, v in columns.items()}, separators=(",", ":"))
+    return f"<script>{UNPACK_JS}window[{json_script(name)}] = so3cUnpack({body});</script>"
 
 
 def data_blob(name: str, columns) -> str:
@@ -297,5 +300,5 @@ def data_blob(name: str, columns) -> str:
         return [str(x) for x in v]
 
     value = {k: clean(v) for k, v in columns.items()} if isinstance(columns, dict) else clean(columns)
-    body = json.dumps(value, separators=(",", ":")).replace("</", "<\\/")
-    return f"<script>window[{json.dumps(name)}] = {body};</script>"
+    body = json_script(value, separators=(",", ":"))
+    return f"<script>window[{json_script(name)}] = {body};</script>"

@@ -5,7 +5,6 @@ or ``tune.json``; a sweep's ``--trial K`` folder (``trial.parquet``) is shown as
 from __future__ import annotations
 
 import csv
-import html
 import json
 import math
 from pathlib import Path
@@ -13,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from so3control.apps.html import figures as F
+from so3control.apps.html.escape import file_link, json_script, plotly_text, text
 from so3control.apps.html.page import Page, packed_blob
 from so3control.exceptions import InputError
 from so3control.loop.metrics import select as select_metrics
@@ -226,7 +226,7 @@ def page_compare(d: Path, **page_options) -> Page:
     note = (f"{len(controllers)} controllers, {len(scenarios)} scenarios, {len(rows)} runs. A cell is best when it "
             "is the smallest of its column in its scenario among the runs that completed (every metric is better "
             "when smaller; ties count for each).")
-    page.parts[summary_at:summary_at] = [f"<p>{html.escape(note)}</p>", *table.parts]
+    page.parts[summary_at:summary_at] = [f"<p>{text(note)}</p>", *table.parts]
     if not logs:
         page.text("This folder has no runs.parquet (written by so3control ≥ 0.1 compare), so there are no curves.",
                   note=True)
@@ -265,9 +265,12 @@ SCATTER_JS = """
     var a = Math.abs(v);
     return a >= 1e-3 && a < 1e5 ? String(Number(v.toPrecision(4))) : v.toExponential(2);
   }
-  function esc(t) { return t.replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;"); }
+  // a name or a value as Plotly shows it literally (escape.plotly_text's rule, in the browser)
+  function esc(t) {
+    return String(t).replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;");
+  }
   function hover(k) {
-    var lines = ["<b>trial " + cols.trial[k] + "</b>: " + cols.status[k] + ", "
+    var lines = ["<b>trial " + cols.trial[k] + "</b>: " + esc(cols.status[k]) + ", "
                  + (cols.success[k] ? "success" : "failure")];
     drawn.concat(shown).forEach(function (c) { lines.push(esc(c) + " = " + fmt(cols[c][k])); });
     lines.push(esc(command(k)));
@@ -280,7 +283,7 @@ SCATTER_JS = """
   }
   function update() {
     Plotly.restyle(gd, {x: pick(xs.value), y: pick(ys.value)});
-    Plotly.relayout(gd, {"xaxis.title.text": xs.value, "yaxis.title.text": ys.value});
+    Plotly.relayout(gd, {"xaxis.title.text": esc(xs.value), "yaxis.title.text": esc(ys.value)});
   }
   if (!gd.drawn) { return; }  // no plotly.js: the figure's div says so
   gd.drawn.then(function () {
@@ -365,21 +368,23 @@ def page_sweep(d: Path, **page_options) -> Page:
         fig.add_trace(gl(x=cols[x0].astype(np.float32)[idx], y=cols[y0].astype(np.float32)[idx], mode="markers",
                          name=name, customdata=idx.astype(np.int32), hovertemplate="%{text}<extra></extra>",
                          marker=marker))
-    fig.update_layout(xaxis_title=x0, yaxis_title=y0, template="plotly_white", height=520,
+    fig.update_layout(xaxis_title=plotly_text(x0), yaxis_title=plotly_text(y0), template="plotly_white", height=520,
                       title=dict(text="any two columns of trials.parquet: hover a trial for its parameters and the "
                                       "command that reruns it; click it to copy the command below", x=0.01))
     pre = page.prefix
-    options = "".join(f'<option value="{html.escape(c)}"{{sel}}>{html.escape(c)}</option>' for c in numeric)
-    page.raw(f'<p>x: <select id="{pre}scatter-x">' + options.replace("{sel}", "").replace(
-        f'value="{x0}">', f'value="{x0}" selected>') + f'</select> y: <select id="{pre}scatter-y">' + options.replace(
-        "{sel}", "").replace(f'value="{y0}">', f'value="{y0}" selected>') + "</select></p>")
+    def options(chosen):
+        return "".join(f'<option value="{text(c)}"{" selected" if c == chosen else ""}>{text(c)}</option>'
+                       for c in numeric)
+
+    page.raw(f'<p>x: <select id="{text(pre)}scatter-x">{options(x0)}</select> '
+             f'y: <select id="{text(pre)}scatter-y">{options(y0)}</select></p>')
     page.figure(fig, height=520, div_id="sweep-scatter")
-    page.raw(f'<pre class="cmd" id="{pre}scatter-picked">(click a trial)</pre>')
+    page.raw(f'<pre class="cmd" id="{text(pre)}scatter-picked">(click a trial)</pre>')
     packed = {c: cols[c] for c in dict.fromkeys(["trial", "status", "success", *drawn, *shown, *numeric])}
     page.raw(packed_blob(pre + "sweepColumns", packed))
-    page.raw(f"<script>window[{json.dumps(pre + 'sweepCommand')}] = {json.dumps(command_template(spec_arg, d))};"
+    page.raw(f"<script>window[{json_script(pre + 'sweepCommand')}] = {json_script(command_template(spec_arg, d))};"
              "</script>")
-    page.script(SCATTER_JS % {"prefix": json.dumps(pre), "drawn": json.dumps(drawn), "shown": json.dumps(shown)})
+    page.script(SCATTER_JS % {"prefix": json_script(pre), "drawn": json_script(drawn), "shown": json_script(shown)})
 
     page.heading("Worst trials")
     page.text("Failures first (by final error), then the successes slowest to settle. Rerun one alone, with its full "
@@ -425,13 +430,14 @@ def page_tune(d: Path, **page_options) -> Page:
         if feasible is None:
             page.text("No feasible candidate: nothing to draw.", note=True)
             continue
-        names_o = [o.label for o in tune.objectives]
+        names_o = [plotly_text(o.label) for o in tune.objectives]  # Optuna writes them into its figures' texts
+        label = plotly_text(st.label)
         if tune.multi:
             fig = optuna.visualization.plot_optimization_history(feasible, target=lambda t: t.values[0],
                                                                   target_name=names_o[0])
         else:
             fig = optuna.visualization.plot_optimization_history(feasible, target_name=names_o[0])
-        _drop_empty(fig).update_layout(title=f"{st.label}: history of the feasible candidates (Optuna)",
+        _drop_empty(fig).update_layout(title=f"{label}: history of the feasible candidates (Optuna)",
                                        template="plotly_white")
         page.figure(fig, height=440)
         if len(st.space.gains) >= 2 and len(ok) >= 4:
@@ -443,7 +449,7 @@ def page_tune(d: Path, **page_options) -> Page:
                     fig = optuna.visualization.plot_param_importances(
                         feasible, evaluator=optuna.importance.PedAnovaImportanceEvaluator(),
                         target=(lambda t: t.values[0]) if tune.multi else None, target_name=names_o[0])
-                fig.update_layout(title=f"{st.label}: which gains matter for {names_o[0]} (PED-ANOVA, Optuna)",
+                fig.update_layout(title=f"{label}: which gains matter for {names_o[0]} (PED-ANOVA, Optuna)",
                                   template="plotly_white")
                 page.figure(fig, height=380)
             except Exception as e:  # noqa: BLE001 - importance is a diagnostic; say why it is missing
@@ -457,7 +463,7 @@ def page_tune(d: Path, **page_options) -> Page:
                                      name=f"chosen (candidate {best['number']})",
                                      marker=dict(symbol="star", size=18, color="#d62728",
                                                  line=dict(color="black", width=1))))
-            fig.update_layout(title=f"{st.label}: Pareto front (Optuna) and the chosen point", template="plotly_white",
+            fig.update_layout(title=f"{label}: Pareto front (Optuna) and the chosen point", template="plotly_white",
                               legend=dict(orientation="h", y=-0.18))  # below: the colour bars hold the right
             page.figure(fig, height=460)
         v = (validation.get(st.label) or {}).get("validation") or {}
@@ -469,8 +475,9 @@ def page_tune(d: Path, **page_options) -> Page:
             for name in ("start", "tuned"):
                 y = np.asarray([np.nan if x is None else x for x in v[name]["per_sample"][o.metric]], float)
                 fig.add_trace(go.Box(y=y, name=name, boxpoints="all", jitter=0.3))
-            fig.update_layout(title=f"{st.label}: validation on {v['samples']} fresh sample(s) per scenario, "
-                                    f"{o.metric}", yaxis_title=o.metric, template="plotly_white")
+            fig.update_layout(title=f"{label}: validation on {v['samples']} fresh sample(s) per scenario, "
+                                    f"{plotly_text(o.metric)}", yaxis_title=plotly_text(o.metric),
+                              template="plotly_white")
             page.figure(fig, height=420)
             rows = [[ob.label, _num(v["start"]["objective"][i]), _num(v["tuned"]["objective"][i])]
                     for i, ob in enumerate(tune.objectives)]
@@ -578,10 +585,9 @@ def _files_list(page: Page, d: Path) -> None:
     names = sorted(p.name for p in d.iterdir() if p.is_file() and not p.name.startswith(".") and p.name != REPORT)
     page.heading("Files")
     if page.notebook:  # links would resolve beside the notebook, not beside the files
-        page.raw(f"<p>In <code>{html.escape(str(d.resolve()))}</code>: " + ", ".join(html.escape(n) for n in names)
-                 + "</p>")
+        page.raw(f"<p>In <code>{text(d.resolve())}</code>: " + ", ".join(text(n) for n in names) + "</p>")
         return
-    page.raw("<p>" + ", ".join(f'<a href="{html.escape(n)}">{html.escape(n)}</a>' for n in names) + "</p>")
+    page.raw("<p>" + ", ".join(file_link(n) for n in names) + "</p>")
 
 
 BUILDERS = {"run": page_run, "reproduce": page_reproduce, "compare": page_compare, "sweep": page_sweep,

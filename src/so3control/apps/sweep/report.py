@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from so3control._text import fmt as _fmt
+from so3control._text import md_cell
 from so3control.apps.sweep.sampling import grid_point
 from so3control.apps.sweep.storage import atomic_write_bytes
 from so3control.components.monitor import BOUND_SLACK
@@ -206,11 +207,11 @@ def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
         gp = _col(table, "grid_point").astype(int)
         keys = [key for key, _ in sweep.grid]
         L += ["## Success per grid point", "",
-              "| " + " | ".join(f"`{key}`" for key in keys) + " | trials | rate | median settling [s] |",
+              "| " + " | ".join(md_cell(f"`{key}`") for key in keys) + " | trials | rate | median settling [s] |",
               "|" + "---|" * len(keys) + "---:|---:|---:|"]
         for g in range(int(gp.max()) + 1 if n else 0):
             m = gp == g
-            vals = " | ".join(_fmt(v) for v in grid_point(sweep.grid, g))
+            vals = " | ".join(md_cell(_fmt(v)) for v in grid_point(sweep.grid, g))
             L.append(f"| {vals} | {int(m.sum())} | {100 * success[m].mean():.0f} % | "
                      f"{_fmt(_finite(np.median, settle[m]))} |")
         L.append("")
@@ -241,8 +242,8 @@ def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
           + ("peak error after the onset [deg]" if has_onset else "max error [deg]") + " | message |",
           "|---:|---|---|---:|---:|---:|---:|---|"]
     for i in worst:
-        L.append(f"| {trial[i]} | {status[i]} | {'yes' if success[i] else 'no'} | {_fmt(angle[i], 5)} | "
-                 f"{_fmt(final[i])} | {_fmt(settle[i])} | {_fmt(peak[i])} | {message[i]} |")
+        L.append(f"| {trial[i]} | {md_cell(str(status[i]))} | {'yes' if success[i] else 'no'} | {_fmt(angle[i], 5)} | "
+                 f"{_fmt(final[i])} | {_fmt(settle[i])} | {_fmt(peak[i])} | {md_cell(str(message[i]))} |")
     L += ["", "Rerun one alone, with its full time series and figures:", "", "```"]
     L += [rerun_command(spec_arg, int(trial[i]), out) for i in worst]
     L += ["```", ""]

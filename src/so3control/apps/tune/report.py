@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from so3control._text import fmt
+from so3control._text import fmt, md_cell, md_row
 from so3control.apps.tune.spec import Tune
 
 
@@ -150,23 +150,23 @@ def write_report(tune: Tune, out, results: list[dict], spec_arg: str, plots: boo
         lines += ["| gain | start | tuned |", "|---|---|---|"]
         for g in st.space.gains:
             for n in g.names:
-                lines.append(f"| {n} | {_fmt(float(start[n]))} | {_fmt(float(best['gains'][n]))} |")
+                lines.append(md_row([n, _fmt(float(start[n])), _fmt(float(best['gains'][n]))]))
         v = r.get("validation") or {}
         if v:
             lines += ["", f"### Validation on {v['samples']} fresh sample(s) per scenario (samples "
                       f"{v['first_sample']} .. {v['first_sample'] + v['samples'] - 1})", "",
                       "| measure | start | tuned |", "|---|---|---|",
-                      f"| status | {v['start']['status']} {v['start']['message']} | {v['tuned']['status']} "
-                      f"{v['tuned']['message']} |"]
+                      md_row(["status", f"{v['start']['status']} {v['start']['message']}",
+                              f"{v['tuned']['status']} {v['tuned']['message']}"])]
             for i, o in enumerate(tune.objectives):
-                lines.append(f"| {o.label} | {_fmt(v['start']['objective'][i])} | {_fmt(v['tuned']['objective'][i])} |")
+                lines.append(md_row([o.label, _fmt(v['start']['objective'][i]), _fmt(v['tuned']['objective'][i])]))
             keys = [k for k in v["tuned"]["metrics"] if k.startswith("mean(") or k.startswith("max(")]
             keys = [k for k in keys if k not in {o.label for o in tune.objectives}]
             show = [k for k in keys if any(m in k for m in ("settling_time", "rms_error", "peak_error_after",
                                                              "max_abs_tau", "final_error", "dhat_error_ratio",
                                                              "rotor_saturation"))]
             for k in show:
-                lines.append(f"| {k} | {_fmt(v['start']['metrics'].get(k))} | {_fmt(v['tuned']['metrics'].get(k))} |")
+                lines.append(md_row([k, _fmt(v['start']['metrics'].get(k)), _fmt(v['tuned']['metrics'].get(k))]))
             if v["tuned"].get("broken"):
                 lines += ["", "**On the validation samples the tuned gains break the spec's constraint(s):** "
                           + "; ".join(v["tuned"]["broken"]) + " (the search met them on its own samples: "
@@ -185,14 +185,14 @@ def write_report(tune: Tune, out, results: list[dict], spec_arg: str, plots: boo
             for k in sorted(r["claims"]["tuned"]):
                 a, b = r["claims"]["start"][k], r["claims"]["tuned"][k]
                 mark = lambda c: f"{c['value']} — **{'holds' if c['holds'] else 'does not hold'}**"  # noqa: E731
-                lines.append(f"| {k}. {b['statement']} | {b['measure']} | {mark(a)} | {mark(b)} |")
+                lines.append(md_row([f"{k}. {b['statement']}", b["measure"], mark(a), mark(b)]))
         imp = importances(tune, cands, st)
         if imp:
             lines += ["", "Which gains matter (PED-ANOVA importance for the first objective, feasible candidates): "
                       + ", ".join(f"{k} {v:.2f}" for k, v in imp.items()) + "."]
         if r["front"]:
             lines += ["", f"Pareto front ({len(r['front'])} points, all in `pareto.toml`):", "",
-                      "| candidate | " + " | ".join(o.label for o in tune.objectives) + " |",
+                      md_row(["candidate"] + [o.label for o in tune.objectives]),
                       "|---|" + "---|" * len(tune.objectives)]
             for c in r["front"]:
                 mark = " (chosen)" if c["number"] == best["number"] else ""
