@@ -106,7 +106,7 @@ def test_compare_sweep_and_flight_results_show_their_report_pages_figures(tiny, 
         page = (d / "report.html").read_text()
         assert out.count("Plotly.newPlot") == page.count("Plotly.newPlot") > 0
     m = json.loads((tiny["fly"] / "metrics.json").read_text())
-    flight = html.report._read_flight(tiny["fly"] / "timeseries.parquet", m["controller"], m)
+    flight = html.report._read_flight(tiny["fly"], "timeseries.parquet", m["controller"], m)
     assert isinstance(flight, FlightResult)
     out = flight._repr_html_()
     shown.append(out)

@@ -4,14 +4,13 @@ or ``tune.json``; a sweep's ``--trial K`` folder (``trial.parquet``) is shown as
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
 from so3control.apps.html import figures as F
+from so3control.apps.html import folder
 from so3control.apps.html.escape import file_link, json_script, plotly_text, text
 from so3control.apps.html.page import Page, packed_blob
 from so3control.exceptions import InputError
@@ -26,19 +25,17 @@ def kind_of(directory) -> str:
     d = Path(directory)
     if not d.is_dir():
         raise InputError(f"{d} is not a directory; give a results directory (the --out of a command)")
-    if (d / "manifest.json").exists():
-        try:
-            command = json.loads((d / "manifest.json").read_text()).get("command")
-        except (OSError, ValueError, AttributeError):
-            command = None
-        if command in KINDS:
+    manifest = folder.read_json(d, "manifest.json", required=False)
+    if manifest is not None:
+        command = manifest.get("command")
+        if isinstance(command, str) and command in KINDS:
             return command
         raise InputError(f"{d}/manifest.json names no command of so3control ({command!r})")
-    if (d / "sweep.json").exists():
+    if folder.exists(d, "sweep.json"):
         return "sweep"
-    if (d / "tune.json").exists():
+    if folder.exists(d, "tune.json"):
         return "tune"
-    if (d / "trial.parquet").exists() and (d / "metrics.json").exists():
+    if folder.exists(d, "trial.parquet") and folder.exists(d, "metrics.json"):
         return "run"
     raise InputError(f"{d} holds no results of so3control (no manifest.json, sweep.json or tune.json); "
                      "give the --out directory of run, reproduce, compare, sweep, tune or fly")
@@ -66,33 +63,31 @@ def render(directory) -> str:
 # -- reading what the commands wrote ---------------------------------------------------------
 
 
-def _read_table(path: Path):
-    if path.suffix == ".parquet":
-        import pyarrow.parquet as pq
-
-        return pq.read_table(path)
-    import pyarrow.csv as pacsv
-
-    return pacsv.read_csv(path)
+def _numbers(table) -> np.ndarray:
+    """The columns of a checked table (``folder.read_table``) as one float array (n, columns)."""
+    return np.column_stack([table.column(c).to_numpy(zero_copy_only=False).astype(float) for c in table.column_names])
 
 
-def read_run(folder: Path):
-    """A ``SimulationResult`` from a run's log (timeseries.csv or .parquet) and its metrics.json."""
+def read_run(d: Path, sub: str = ""):
+    """A ``SimulationResult`` from a run's log (timeseries.csv or .parquet, every column of
+    ``simulator.COLUMNS``) and its metrics.json, in ``d`` (or its folder ``sub``)."""
     from so3control.loop.results import SimulationResult
+    from so3control.loop.simulator import COLUMNS
 
-    log = next((folder / n for n in ("timeseries.parquet", "timeseries.csv") if (folder / n).exists()), None)
-    if log is None:
-        raise InputError(f"{folder} has no timeseries.csv or timeseries.parquet to draw")
-    table = _read_table(log)
-    data = np.column_stack([table.column(c).to_numpy(zero_copy_only=False).astype(float) for c in table.column_names])
-    metrics = {}
-    if (folder / "metrics.json").exists():
-        metrics = json.loads((folder / "metrics.json").read_text())
-        metrics = metrics.get("run", metrics)  # a sweep's --trial K: {"trial": row, "run": summary}
-    lm = {k: (math.nan if v is None else v) for k, v in metrics.items() if isinstance(v, (int, float, type(None)))}
-    return SimulationResult(tuple(table.column_names), data, status=metrics.get("status", "ok"),
-                            message=str(metrics.get("message", "")), loop_metrics=lm,
-                            disturbance_onset=metrics.get("disturbance_onset"))
+    at = f"{sub}/" if sub else ""
+    name = next((at + n for n in ("timeseries.parquet", "timeseries.csv")
+                 if folder.exists(d, at + n)), None)
+    if name is None:
+        raise InputError(f"{d / sub} has no timeseries.csv or timeseries.parquet to draw")
+    table = folder.read_table(d, name, columns=COLUMNS)
+    metrics = folder.read_json(d, at + "metrics.json", required=False) or {}
+    p = d / (at + "metrics.json")
+    metrics = folder.field(p, metrics, "run", (dict,), metrics)  # a sweep's --trial K: {"trial": row, "run": summary}
+    return SimulationResult(tuple(table.column_names), _numbers(table),
+                            status=folder.field(p, metrics, "status", (str,), "ok"),
+                            message=folder.field(p, metrics, "message", (str,), ""),
+                            loop_metrics=folder.numbers(p, metrics),
+                            disturbance_onset=folder.field(p, metrics, "disturbance_onset", (float, type(None))))
 
 
 RUN_METRICS = (("status", ""),) + tuple((m.name, m.unit) for m in select_metrics((  # entries of metrics.REGISTRY
@@ -135,33 +130,25 @@ def page_run(d: Path, **page_options) -> Page:
 
 def page_reproduce(d: Path, **page_options) -> Page:
     page = Page("Reproduction of the paper's simulation", **page_options)
-    claims = json.loads((d / "claims.json").read_text()) if (d / "claims.json").exists() else {}
-    presets = [p for p in ("paper", "levant") if (d / p).is_dir()]
+    claims = folder.read_json(d, "claims.json", required=False) or {}
+    presets = [p for p in ("paper", "levant") if folder.exists(d, p, kind="dir")]
+    held = {}  # preset → {"1": true, ...}, as claims.json holds them: {"paper": {"claims": {...}}, ...}
+    for p in presets:
+        held[p] = folder.field(d / "claims.json", folder.field(d / "claims.json", claims, p, (dict,), {}), "claims",
+                               (dict,), {}, what=f" of {p!r}")
     if claims:
         page.heading("The four claims")
         names = {"1": "e_R → 0 exponentially before the disturbance", "2": "hardly any degradation after the onset",
                  "3": "τ and dτ/dt continuous", "4": "d̄ tracks d"}
-        rows = [[f"{k}. {names.get(k, '')}"] + ["holds" if claims[p]["claims"].get(k) else "does not hold"
-                                               for p in presets] for k in sorted(names)]
+        rows = [[f"{k}. {names.get(k, '')}"] + ["holds" if held[p].get(k) else "does not hold" for p in presets]
+                for k in sorted(names)]
         page.table(["claim"] + [f"`{p}` gains" for p in presets], rows, sortable=False)
         page.text("The measures and their criteria are in report.md beside this page.", note=True)
     for p in presets:
         page.heading(f"Preset `{p}`")
-        run_section(page, read_run(d / p), f"preset {p}")
+        run_section(page, read_run(d, p), f"preset {p}")
     _files_list(page, d)
     return page
-
-
-def _csv_rows(path: Path) -> list[dict]:
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    for r in rows:
-        for k, v in r.items():
-            try:
-                r[k] = float(v)
-            except (TypeError, ValueError):
-                pass
-    return rows
 
 
 def _best_of(rows: list[dict], cols: list[str], ok=lambda r: r.get("status") == "ok") -> dict:
@@ -187,19 +174,20 @@ def metrics_table(page: Page, rows: list[dict], label: str, cols: list[str], uni
 def page_compare(d: Path, **page_options) -> Page:
     from so3control.apps.compare import METRICS
 
-    rows = _csv_rows(d / "results.csv")
     cols = [m[0] for m in METRICS]
+    rows = folder.read_csv_rows(d, "results.csv", ["scenario", "controller", "status", *cols],
+                                text=("scenario", "controller", "status"))
     units = {m[0]: m[1] for m in METRICS}
     name = d.name
-    md = d / "report.md"
-    if md.is_file():  # the suite's own name, as the markdown report states it ("# Comparison suite `standard`")
-        first = md.read_text(encoding="utf-8", errors="replace").split("\n", 1)[0]
+    md = folder.read_bytes(d, "report.md", required=False)
+    if md is not None:  # the suite's own name, as the markdown report states it ("# Comparison suite `standard`")
+        first = md.decode("utf-8", errors="replace").split("\n", 1)[0]
         if first.startswith("# Comparison suite `") and first.endswith("`"):
             name = first[len("# Comparison suite `"):-1]
     page = Page(f"Comparison: {name}", **page_options)
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     controllers = list(dict.fromkeys(r["controller"] for r in rows))
-    logs = _compare_logs(d / "runs.parquet")
+    logs = _compare_logs(d, "runs.parquet")
     wins = {c: 0 for c in controllers}
     sections = []
     for s in scenarios:
@@ -234,11 +222,12 @@ def page_compare(d: Path, **page_options) -> Page:
     return page
 
 
-def _compare_logs(path: Path) -> dict:
+def _compare_logs(d: Path, name: str) -> dict:
     """scenario → controller → (t, error angle [deg], |τ| [N·m]) from a comparison's runs.parquet."""
-    if not path.exists():
+    table = folder.read_table(d, name, columns=("scenario", "controller", "t", "error_angle_deg", "tau_norm"),
+                              numeric=("t", "error_angle_deg", "tau_norm"), required=False)
+    if table is None:
         return {}
-    table = _read_table(path)
     cols = {c: table.column(c).to_numpy(zero_copy_only=False) for c in table.column_names}
     out: dict = {}
     scen, ctrl = cols["scenario"].astype(str), cols["controller"].astype(str)
@@ -309,10 +298,12 @@ def command_template(spec_arg: str, d: Path) -> list[str]:
 def page_sweep(d: Path, **page_options) -> Page:
     from so3control.apps.sweep.report import angle_bins, rerun_command, wilson_interval, worst_trials
 
-    manifest = json.loads((d / "sweep.json").read_text())
-    spec_arg = manifest.get("spec_arg") or manifest.get("name", "SPEC")
-    table = _read_table(d / "trials.parquet")
-    page = Page(f"Sweep {manifest.get('name', d.name)}", **page_options)
+    manifest = folder.read_json(d, "sweep.json")
+    name = folder.field(d / "sweep.json", manifest, "name", (str,), d.name)
+    spec_arg = folder.field(d / "sweep.json", manifest, "spec_arg", (str, type(None))) or name
+    measured = ("trial", "seed", "success", "initial_error_deg", "final_error_deg", "settling_time")
+    table = folder.read_table(d, "trials.parquet", columns=("status", *measured), numeric=measured, text=("status",))
+    page = Page(f"Sweep {name}", **page_options)
     cols = {c: table.column(c).to_numpy(zero_copy_only=False) for c in table.column_names}
     n = table.num_rows
     success = cols["success"].astype(bool)
@@ -407,20 +398,34 @@ def page_tune(d: Path, **page_options) -> Page:
     from so3control.apps.tune.outputs import candidates, choose
     from so3control.apps.tune.spec import from_normalized
 
-    manifest = json.loads((d / "tune.json").read_text())
-    tune = from_normalized(manifest["spec"])
-    validation = json.loads((d / "validation.json").read_text()) if (d / "validation.json").exists() else {}
-    storage = f"sqlite:///{(d / 'study.db').resolve()}"
+    manifest = folder.read_json(d, "tune.json")
+    spec = folder.field(d / "tune.json", manifest, "spec", (dict,))
+    if spec is None:
+        raise InputError(f"{d / 'tune.json'} holds no \"spec\"; the page draws a study by its spec (rerun the command)")
+    try:
+        tune = from_normalized(spec)
+    except (KeyError, TypeError, AttributeError, IndexError) as e:  # from_dict checks the spec; this, its shape
+        raise InputError(f"{d / 'tune.json'}: its \"spec\" is not one tune wrote ({type(e).__name__}: {e}); "
+                         "rerun the command") from None
+    validation = folder.read_json(d, "validation.json", required=False) or {}
+    storage = _study_storage(d)
     page = Page(f"Tuning {tune.name}", **page_options)
     page.text("Objective(s): " + "; ".join(f"{o.direction} {o.label}" for o in tune.objectives)
               + f"; sampler {tune.sampler}.")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    names = optuna.get_all_study_names(storage)
+    import sqlalchemy.exc
+
+    try:  # every study's candidates read at once, so a study.db that is not one is answered before any figure
+        names = optuna.get_all_study_names(storage)
+        cands_of = {st.label: candidates(optuna.load_study(study_name=st.label, storage=storage), st)
+                    for st in tune.studies if st.label in names}
+    except (sqlalchemy.exc.SQLAlchemyError, optuna.exceptions.OptunaError, KeyError, TypeError, ValueError) as e:
+        raise InputError(f"{d / 'study.db'} is not the Optuna study tune wrote ({type(e).__name__}: "
+                         f"{' '.join(str(e).split())[:120]}); rerun the command") from None
     for st in tune.studies:
-        if st.label not in names:
+        if st.label not in cands_of:
             continue
-        study = optuna.load_study(study_name=st.label, storage=storage)
-        cands = candidates(study, st)
+        cands = cands_of[st.label]
         best, front, rule = choose(tune, cands)
         page.heading(st.label)
         ok = [c for c in cands if c["status"] == "ok"]
@@ -466,7 +471,7 @@ def page_tune(d: Path, **page_options) -> Page:
             fig.update_layout(title=f"{label}: Pareto front (Optuna) and the chosen point", template="plotly_white",
                               legend=dict(orientation="h", y=-0.18))  # below: the colour bars hold the right
             page.figure(fig, height=460)
-        v = (validation.get(st.label) or {}).get("validation") or {}
+        v = _validation(d / "validation.json", validation, st.label, tune)
         if v:
             import plotly.graph_objects as go
 
@@ -492,6 +497,47 @@ def page_tune(d: Path, **page_options) -> Page:
 
 def _num(v):
     return math.nan if v is None else v
+
+
+def _study_storage(d: Path):
+    """The storage of ``d/study.db``, opened read-only (a report writes nothing into the study)."""
+    from urllib.parse import quote
+
+    import optuna
+    import sqlalchemy.exc
+
+    p = folder.checked(d, "study.db", folder.MAX_TABLE_BYTES)
+
+    url = f"sqlite:///file:{quote(str(p.resolve()))}?mode=ro&uri=true"
+    try:
+        return optuna.storages.RDBStorage(url, skip_table_creation=True)
+    except (sqlalchemy.exc.SQLAlchemyError, optuna.exceptions.OptunaError) as e:
+        raise InputError(f"{d / 'study.db'} is not the Optuna study tune wrote ({type(e).__name__}); "
+                         "rerun the command") from None
+
+
+def _validation(p: Path, validation: dict, label: str, tune) -> dict:
+    """``validation.json``'s entry of the study ``label`` (``{}`` when there is none), each value the
+    page draws checked: numbers (or null) per sample and per objective, for start and tuned."""
+    v = validation.get(label)
+    if v is None:
+        return {}
+    try:
+        v = v.get("validation") or {}
+        if not v:
+            return {}
+        o = tune.objectives[0]
+        out = {"samples": int(v["samples"])}
+        for name in ("start", "tuned"):
+            per = [None if x is None else float(x) for x in v[name]["per_sample"][o.metric]]
+            objective = [None if x is None else float(x) for x in v[name]["objective"][:len(tune.objectives)]]
+            if len(objective) < len(tune.objectives):
+                raise IndexError("fewer objectives than the spec has")
+            out[name] = {"per_sample": {o.metric: per}, "objective": objective}
+        return out
+    except (AttributeError, KeyError, TypeError, ValueError, IndexError, OverflowError) as e:
+        raise InputError(f"{p}: the validation of {label!r} is not what tune wrote ({type(e).__name__}: {e}); "
+                         "rerun the command") from None
 
 
 def _drop_empty(fig):
@@ -523,11 +569,15 @@ def _feasible_study(tune, st, ok):
     return study if study.trials else None
 
 
-def _read_flight(path: Path, label: str, metrics: dict):
+FLIGHT_COLUMNS = ("t", *(f"{v}_{a}" for v in ("x", "x_ref") for a in "xyz"), "position_error_m",
+                  "attitude_error_deg")  # what the page draws (and rotor_speed_K, dhat_x where there)
+
+
+def _read_flight(d: Path, name: str, label: str, metrics: dict):
     from so3control.apps.flight import FlightResult
 
-    table = _read_table(path)
-    data = np.column_stack([table.column(c).to_numpy(zero_copy_only=False).astype(float) for c in table.column_names])
+    table = folder.read_table(d, name, columns=FLIGHT_COLUMNS)
+    data = _numbers(table)
     has_dhat = "dhat_x" in table.column_names and bool(np.isfinite(table.column("dhat_x").to_numpy()).any())
     return FlightResult(metrics.get("flight", ""), metrics.get("vehicle", ""), label, tuple(table.column_names),
                         data, metrics, metrics.get("status", "ok"), has_dhat)
@@ -537,16 +587,23 @@ def page_fly(d: Path, **page_options) -> Page:
     kind = kind_of(d)
     flights, rows = {}, []
     if kind == "fly":
-        m = json.loads((d / "metrics.json").read_text())
-        flights[m["controller"]] = _read_flight(d / "timeseries.parquet", m["controller"], m)
+        raw = folder.read_json(d, "metrics.json")
+        p = d / "metrics.json"
+        m = {k: folder.field(p, raw, k, (str,), "") for k in ("flight", "vehicle", "controller", "status",
+                                                               "message")}
+        if not m["controller"]:
+            raise InputError(f'{p} names no "controller"; it is not what fly wrote (rerun the command)')
+        m = {**folder.numbers(p, raw), **m, "status": m["status"] or "ok"}
+        flights[m["controller"]] = _read_flight(d, "timeseries.parquet", m["controller"], m)
         rows = [{"controller": m["controller"], **m}]
-        title = f"Flight {m.get('flight', '')} on the {m.get('vehicle', '')}"
+        title = f"Flight {m['flight']} on the {m['vehicle']}"
     else:
-        rows = _csv_rows(d / "results.csv")
+        rows = folder.read_csv_rows(d, "results.csv", ["controller", "flight", "vehicle", "status"],
+                                    text=("controller", "flight", "vehicle", "status", "message"))
         for r in rows:
-            p = d / "logs" / f"{_safe(r['controller'])}.parquet"
-            if p.exists():
-                flights[r["controller"]] = _read_flight(p, r["controller"], r)
+            name = f"logs/{_safe(r['controller'])}.parquet"
+            if folder.exists(d, name):
+                flights[r["controller"]] = _read_flight(d, name, r["controller"], r)
         title = f"Flight {rows[0]['flight']} on the {rows[0]['vehicle']}" if rows else d.name
     page = Page(title, **page_options)
     fly_sections(page, flights, rows)
@@ -582,7 +639,8 @@ def _safe(label: str) -> str:
 
 
 def _files_list(page: Page, d: Path) -> None:
-    names = sorted(p.name for p in d.iterdir() if p.is_file() and not p.name.startswith(".") and p.name != REPORT)
+    names = sorted(p.name for p in d.iterdir()  # links left out: a report shows only the folder's own files
+                   if not p.is_symlink() and p.is_file() and not p.name.startswith(".") and p.name != REPORT)
     page.heading("Files")
     if page.notebook:  # links would resolve beside the notebook, not beside the files
         page.raw(f"<p>In <code>{text(d.resolve())}</code>: " + ", ".join(text(n) for n in names) + "</p>")
