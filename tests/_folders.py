@@ -94,3 +94,13 @@ def outside_log(tmp_path):
     write_csv(p, run_log())
     return p
 
+
+def make_reproduce(d):
+    d.mkdir(parents=True)
+    (d / "manifest.json").write_text(json.dumps({"command": "reproduce", "complete": True}))
+    (d / "claims.json").write_text(json.dumps({p: {"claims": {"1": True, "2": p == "levant", "3": True, "4": True}}
+                                               for p in ("paper", "levant")}))
+    for p in ("paper", "levant"):
+        make_run(d / p)
+        (d / p / "manifest.json").unlink()
+    return d

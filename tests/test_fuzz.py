@@ -13,6 +13,13 @@ steps (its duration cut to 4 log intervals). Flights are loaded, never flown (Ro
 tunes are never run. Every outcome must be a result or the project's ``InputError``; the package's
 ``InputWarning`` is allowed; any other exception fails, with the mutations that caused it.
 
+``report``'s folder readers (issue 25): in a results folder of each kind (run with a CSV or a
+Parquet log, reproduction, sweep, comparison, flight; ``tests/_folders``; and a real tiny tuning),
+one or two of the files its page reads get random bytes, random JSON, their own bytes cut short,
+or (JSON) one to three entries replaced by random JSON or deleted; the page (``html.render``) is
+built or refused with a one-line ``InputError``, and each kind reaches both outcomes. The tuning
+costs about 10 s (its run) more.
+
 Profiles (environment variables):
 
 - default (CI): ``SO3CONTROL_FUZZ`` unset: a few hundred examples per loader, derandomized (the
@@ -30,6 +37,7 @@ from __future__ import annotations
 
 import copy
 import importlib.util
+import json
 import math
 import os
 import tomllib
@@ -375,3 +383,121 @@ def test_fuzz_tuned_best_toml(case, tmp_path_factory):
     if out is not None:
         suite, labels = out
         assert labels and all(isinstance(c.gains, dict) for c in suite.controllers)
+
+
+# -- report's folder readers (issue 25) ----------------------------------------------------------
+
+# the files the page of each kind of results folder reads (tests/_folders builds the folders as the
+# commands write them; the tuning's is a real tiny run, its study.db Optuna's own)
+FOLDER_FILES = {
+    "run": ["manifest.json", "metrics.json", "timeseries.csv"],
+    "run-parquet": ["manifest.json", "metrics.json", "timeseries.parquet"],
+    "reproduce": ["manifest.json", "claims.json", "paper/metrics.json", "paper/timeseries.csv"],
+    "sweep": ["sweep.json", "trials.parquet"],
+    "compare": ["manifest.json", "results.csv", "report.md", "runs.parquet"],
+    "fly": ["manifest.json", "metrics.json", "timeseries.parquet"],
+    "tune": ["manifest.json", "tune.json", "validation.json", "study.db"],
+}
+json_values = st.recursive(st.one_of(st.none(), st.booleans(), numbers, strings),
+                           lambda inner: st.lists(inner, max_size=4) | st.dictionaries(keys, inner, max_size=4),
+                           max_leaves=12)
+
+
+@st.composite
+def file_content(draw, original: bytes, name: str):
+    """New bytes for a file of a results folder: random bytes, random JSON, the original cut short,
+    or (a JSON file) the original with 1-3 entries replaced by random JSON or deleted."""
+    try:
+        raw = json.loads(original) if name.endswith(".json") else None
+    except ValueError:
+        raw = None
+    how = draw(st.sampled_from(["bytes", "json", "cut"] + ["entries"] * 3 * isinstance(raw, dict)))
+    note(f"{name}: {how}")
+    if how == "bytes":
+        return draw(st.binary(max_size=3000))
+    if how == "json":
+        return json.dumps(draw(json_values)).encode()
+    if how == "cut":
+        return original[:draw(st.integers(0, max(0, len(original) - 1)))]
+    for _ in range(draw(st.integers(1, 3))):
+        paths = _paths(raw)
+        if not paths:
+            break
+        path = draw(st.sampled_from(paths))
+        parent = _at(raw, path[:-1])
+        if draw(st.booleans()):
+            del parent[path[-1]]
+            note(f"delete {'.'.join(map(str, path))}")
+        else:
+            parent[path[-1]] = new = draw(json_values)
+            note(f"set {'.'.join(map(str, path))} = {new!r}")
+    return json.dumps(raw).encode()
+
+
+@pytest.fixture(scope="module")
+def report_folders(tmp_path_factory):
+    from tests import _folders
+
+    root = tmp_path_factory.mktemp("fuzz_report")
+    out = {"run": _folders.make_run(root / "run"), "run-parquet": _folders.make_run(root / "run-parquet", "parquet"),
+           "reproduce": _folders.make_reproduce(root / "reproduce"), "sweep": _folders.make_sweep(root / "sweep"),
+           "compare": _folders.make_compare(root / "compare")}
+    if HAVE_ROTORPY:
+        out["fly"] = _folders.make_fly(root / "fly")
+    return out
+
+
+REPORT_EXAMPLES = {"run": 150, "run-parquet": 60, "reproduce": 80, "sweep": 100, "compare": 100, "fly": 80,
+                   "tune": 40}
+
+
+def _fuzz_folder(base, kind, data, tmp_path_factory):
+    import shutil
+
+    from so3control.apps import html
+
+    work = tmp_path_factory.getbasetemp() / f"fuzz_report_{kind}"
+    shutil.rmtree(work, ignore_errors=True)
+    shutil.copytree(base, work, ignore=shutil.ignore_patterns("*.png", "report.html"))
+    for name in data.draw(st.lists(st.sampled_from(FOLDER_FILES[kind]), min_size=1, max_size=2, unique=True)):
+        p = work / name
+        p.write_bytes(data.draw(file_content(p.read_bytes() if p.exists() else b"", name)))
+    page = outcome(html.render, work)
+    assert page is None or page.startswith("<!DOCTYPE html>")
+    return "refused" if page is None else "page"
+
+
+@pytest.mark.parametrize("kind", ["run", "run-parquet", "reproduce", "sweep", "compare", "fly"])
+def test_fuzz_report_folder(kind, report_folders, tmp_path_factory):
+    """Random bytes, random JSON, a file cut short or a JSON entry replaced in one or two files of a
+    results folder: its page is built, or ``report`` answers in one line (``InputError``)."""
+    if kind not in report_folders:
+        pytest.skip("a flight's page needs RotorPy")
+
+    seen = set()
+
+    @examples(REPORT_EXAMPLES[kind])
+    @given(data=st.data())
+    def fuzz(data):
+        seen.add(_fuzz_folder(report_folders[kind], kind, data, tmp_path_factory))
+
+    fuzz()
+    assert seen == {"page", "refused"}, f"the examples reach both a page and a refusal: {seen}"
+
+
+def test_fuzz_report_tune_folder(tmp_path_factory):
+    """The same for a tuning's folder (tune.json's spec, validation.json, Optuna's study.db), from a
+    real tiny tuning (about 10 s)."""
+    from tests import _tiny_results
+
+    base = _tiny_results.make(tmp_path_factory.mktemp("fuzz_tune_run"), kinds=("tune",))["tune"]
+
+    seen = set()
+
+    @examples(REPORT_EXAMPLES["tune"])
+    @given(data=st.data())
+    def fuzz(data):
+        seen.add(_fuzz_folder(base, "tune", data, tmp_path_factory))
+
+    fuzz()
+    assert seen == {"page", "refused"}, f"the examples reach both a page and a refusal: {seen}"

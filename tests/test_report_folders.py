@@ -98,6 +98,7 @@ RUN_CASES = [
     ("metrics an integer beyond a float", _metrics('{"settling_time": 1' + "0" * 400 + "}"), "metrics.json", 2),
     ("empty log", _log(b""), "timeseries.csv", 2),
     ("garbage log", _log(os.urandom(4000)), "timeseries.csv", 2),
+    ("log whose header is not UTF-8", _log(b"\x80\r"), "timeseries.csv", 2),  # found by test_fuzz
     ("log of wrong columns", _wrong_columns, "timeseries.csv", 2),
     ("log with a header only", _header_only, "timeseries.csv", 2),
     ("log with text in a number column", _text_in_a_column, "timeseries.csv", 2),

@@ -178,11 +178,11 @@ def read_table(d: Path, name: str, columns=(), numeric=None, text=(), required: 
                 import pyarrow.csv as pacsv
 
                 table = pacsv.read_csv(f)
+            names = table.column_names  # a header that is not UTF-8 fails here
         except (pa.ArrowException, ValueError) as e:  # pyarrow's errors of content (ArrowInvalid is a ValueError)
             kind = "Parquet" if name.endswith(".parquet") else "CSV"
             reason = " ".join(str(e).split())
             raise InputError(f"{p} is not a readable {kind} table ({reason[:120]}); rerun the command") from None
-    names = table.column_names
     if len(set(names)) != len(names):
         raise InputError(f"{p} names a column twice; rerun the command")
     missing = [c for c in columns if c not in names]
