@@ -151,6 +151,23 @@ def test_an_unreadable_log_is_an_io_error(tmp_path, capsys):
     _check(*_answer(d, capsys), d, "timeseries.csv", 3)
 
 
+def test_a_parquet_log_that_unpacks_beyond_the_bound_is_refused_before_it_is_read(tmp_path, capsys, monkeypatch):
+    """A small Parquet file can unpack to gigabytes (a column of zeros encodes in a few bytes): its
+    size unpacked, from the file's footer, is bounded before a row is read. The bound is lowered
+    here, so the test unpacks to 7 MB rather than gigabytes."""
+    from so3control.apps.html import folder
+
+    d = make_run(tmp_path / "run", log="parquet")
+    log = run_log(20_000)
+    pq.write_table(log, d / "timeseries.parquet", compression="zstd")
+    size = (d / "timeseries.parquet").stat().st_size
+    assert size < 2 << 20 < log.nbytes  # small on disk, large unpacked
+    monkeypatch.setattr(folder, "MAX_TABLE_BYTES", 2 << 20)
+    code, err = _answer(d, capsys)
+    _check(code, err, d, "timeseries.parquet", 2)
+    assert "unpacks to" in err, err
+
+
 def test_a_symlinked_preset_folder_of_a_reproduction_is_not_followed(tmp_path, capsys):
     d = tmp_path / "repro"
     d.mkdir()

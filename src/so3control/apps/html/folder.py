@@ -173,12 +173,25 @@ def read_table(d: Path, name: str, columns=(), numeric=None, text=(), required: 
             if name.endswith(".parquet"):
                 import pyarrow.parquet as pq
 
+                # what the table unpacks to, from the footer (a few kB at the end), before a row is read: 8
+                # bytes a cell (a column of zeros encodes and compresses a million-fold), or the row groups'
+                # own count where larger (text)
+                meta = pq.ParquetFile(f).metadata
+                unpacked = max(8 * meta.num_rows * meta.num_columns,
+                               sum(meta.row_group(i).total_byte_size for i in range(meta.num_row_groups)))
+                if unpacked > MAX_TABLE_BYTES:
+                    raise InputError(f"{p} unpacks to {unpacked / 2**20:,.0f} MiB, more than the "
+                                     f"{MAX_TABLE_BYTES >> 20:,} MiB the page reads from such a file; it is not "
+                                     "what the command wrote (rerun the command)")
+                f.seek(0)
                 table = pq.read_table(f)
             else:
                 import pyarrow.csv as pacsv
 
                 table = pacsv.read_csv(f)
             names = table.column_names  # a header that is not UTF-8 fails here
+        except InputError:
+            raise
         except (pa.ArrowException, ValueError) as e:  # pyarrow's errors of content (ArrowInvalid is a ValueError)
             kind = "Parquet" if name.endswith(".parquet") else "CSV"
             reason = " ".join(str(e).split())
