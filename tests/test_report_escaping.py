@@ -235,7 +235,7 @@ def pages(tmp_path_factory):
 
 
 @pytest.mark.parametrize("kind", ["run", "sweep-spec", "sweep", "compare", "tune", "fly"])
-def test_no_string_of_a_folder_runs_in_the_page(kind, pages, browser, tmp_path):
+def test_no_string_of_a_folder_runs_in_the_page(kind, pages, browser, tmp_path):  # noqa: F811 - the fixture
     page, title = pages[kind]
     errors = open_page(browser, page, tmp_path / f"{kind}.png")
     shown = browser.execute_script("return document.title")
@@ -253,7 +253,7 @@ def test_no_string_of_a_folder_runs_in_the_page(kind, pages, browser, tmp_path):
         assert name in names and ":" not in names[name], (name, names.get(name))
 
 
-def test_labels_and_cells_show_as_written(pages, browser):
+def test_labels_and_cells_show_as_written(pages, browser):  # noqa: F811 - the fixture
     """Plotly reads <b> and entities in a trace's name: a label is shown literally in the legend,
     and a table cell holds the text, not markup."""
     open_page(browser, pages["compare"][0])
