@@ -356,4 +356,5 @@ def test_best_toml_is_named_as_tuned_writes_matrices_as_rows_and_run_says_which_
     assert main(["run", str(out / "best.toml"), "--out", str(tmp_path / "run"), "--no-plots", "--duration", "0.1"]) == 0
     first = capsys.readouterr().out.splitlines()[0]
     k_R = raw["controller"]["gains"]["k_R"]
-    assert first.startswith(f"running paper_tuned: geometric_pd (preset lee2010; gains set: k_R = {k_R:.4g}, k_Omega = ")
+    assert first.startswith("running paper_tuned: geometric_pd (preset lee2010; gains set: "
+                            f"k_R = {k_R:.4g}, k_Omega = ")

@@ -1,5 +1,6 @@
-"""How the package writes a number for a reader, a value for JSON and a table as TOML: one function
-each, used by every report (markdown and HTML), every ``*.json`` and every TOML file it writes."""
+"""How the package writes a number for a reader, a value for JSON, a cell of a markdown table and a
+table as TOML: one function each, used by every report (markdown and HTML), every ``*.json`` and
+every TOML file it writes. (What reaches an HTML page is escaped by ``so3control.apps.html.escape``.)"""
 
 from __future__ import annotations
 
@@ -55,3 +56,20 @@ def toml(obj: dict) -> str:
         return "[" + ", ".join(items) + "]"
 
     return _FLAT_ARRAY.sub(one_line, tomli_w.dumps(obj))
+
+
+_PIPE = re.compile(r"(\\*)\|")
+_LINE_BREAK = re.compile(r"\r\n|\r|\n")
+
+
+def md_cell(v) -> str:
+    """``v`` (a string, or a value shown by ``fmt``) as one cell of a markdown table: each ``|``
+    escaped (``\\|``, the backslashes before it doubled so none escapes the escape) and each line
+    break a space, so no name, label or message splits its row or ends the table."""
+    s = v if isinstance(v, str) else fmt(v)
+    return _PIPE.sub(lambda m: m.group(1) * 2 + "\\|", _LINE_BREAK.sub(" ", s))
+
+
+def md_row(cells) -> str:
+    """One row of a markdown table, every cell through ``md_cell``."""
+    return "| " + " | ".join(md_cell(c) for c in cells) + " |"
