@@ -58,7 +58,8 @@ def test_constants_share_one_version_and_literals_still_type(tmp_path):
 
 
 def test_borrowed_uncompiled_is_the_array():
-    code = "from so3control.loop._loop_parts import borrowed; import numpy as np; a = np.zeros(2); print(borrowed(a) is a)"
+    code = ("from so3control.loop._loop_parts import borrowed; import numpy as np; a = np.zeros(2); "
+            "print(borrowed(a) is a)")
 
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env=dict(os.environ, NUMBA_DISABLE_JIT="1")).stdout.strip()

@@ -6,9 +6,7 @@ so3control is refused at once."""
 import json
 import os
 import subprocess
-import sys
 import textwrap
-import time
 
 import numpy as np
 import pytest
@@ -16,35 +14,10 @@ import pytest
 from so3control._files import FolderLock, Output, atomic_write_bytes
 from so3control.cli import main
 from so3control.loop.results import LogWriter
+from tests import _specs
+from tests._specs import CLI, FAST, wait_for
 
-FAST = ["--duration", "0.05", "--dt", "1e-3"]
-CLI = [sys.executable, "-c", "import sys; from so3control.cli import main; sys.exit(main(sys.argv[1:]))"]
-
-SWEEP = """
-name = "tiny"
-scenario = "paper"
-trials = 2
-seed = 1
-
-[scenario_overrides]
-"simulation.dt" = 1e-3
-"simulation.duration" = 0.05
-
-[[param]]
-key = "initial.attitude"
-dist = "uniform_so3"
-"""
-
-
-def wait_for(condition, proc, timeout=300):
-    """Poll until ``condition()`` is true while ``proc`` runs (its output in the failure)."""
-    t0 = time.monotonic()
-    while not condition():
-        if proc.poll() is not None:
-            raise AssertionError(f"the command ended ({proc.returncode}): {proc.communicate()}")
-        if time.monotonic() - t0 > timeout:
-            raise AssertionError("timed out")
-        time.sleep(0.05)
+SWEEP, TUNE, SUITE = _specs.sweep(2), _specs.tune(), _specs.suite(0.02)
 
 
 @pytest.fixture
@@ -105,36 +78,6 @@ def test_a_sweeps_linked_subfolder_sends_nothing_outside(tmp_path, outside, fold
     err = capsys.readouterr().err
     assert code == 2 and err.count("error:") == 1 and f"symbolic link, {folder}" in err
     assert {p.name: p.read_bytes() for p in outside.iterdir()} == before
-
-
-TUNE = """
-name = "small"
-seed = 1
-samples = 1
-scenario = "paper"
-[scenario_overrides]
-"simulation.dt" = 2e-3
-"simulation.duration" = 0.05
-[controller]
-type = "geometric_pd"
-[[gain]]
-name = "k_R"
-low = 1.0
-high = 40.0
-[[param]]
-key = "plant.J"
-dist = "scale_per_axis"
-low = 0.9
-high = 1.1
-[[objective]]
-metric = "rms_error_deg"
-statistic = "mean"
-[search]
-trials = 2
-batch = 2
-[validation]
-samples = 1
-"""
 
 
 @pytest.mark.parametrize("command, victim", [("compare", "results.csv"), ("tune", "best.toml"),
@@ -200,14 +143,6 @@ def test_the_log_writer_never_writes_through_a_link_at_its_temporary_name(tmp_pa
 
 
 # -- one command at a time in a folder -------------------------------------------------------------
-
-SUITE = """
-[[controller]]
-type = "geometric_pd"
-[[scenario]]
-name = "paper"
-overrides = { "simulation.duration" = 0.02, "simulation.dt" = 1e-3 }
-"""
 
 
 @pytest.mark.parametrize("command", ["run", "compare", "sweep", "sweep --trial", "report"])

@@ -6,13 +6,15 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import textwrap
 import time
 
 import pytest
 
-CLI = [sys.executable, "-c", "import sys; from so3control.cli import main; sys.exit(main(sys.argv[1:]))"]
+from tests import _specs
+from tests._specs import CLI, wait_for
+
+SWEEP = _specs.sweep(8)
 
 
 def start(argv, **env):
@@ -24,16 +26,6 @@ def start(argv, **env):
 
     return subprocess.Popen(CLI + argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, **env}, preexec_fn=defaults)
-
-
-def wait_for(condition, proc, timeout=300):
-    t0 = time.monotonic()
-    while not condition():
-        if proc.poll() is not None:
-            raise AssertionError(f"the command ended ({proc.returncode}): {proc.communicate()}")
-        if time.monotonic() - t0 > timeout:
-            raise AssertionError("timed out")
-        time.sleep(0.02)
 
 
 def temporaries(out):
@@ -73,22 +65,6 @@ def test_a_rerun_clears_what_a_kill_9_left(tmp_path, capsys):
     assert "holds an incomplete `run`" in capsys.readouterr().err
     assert temporaries(out) == []
     assert json.loads((out / "manifest.json").read_text())["complete"] is True
-
-
-SWEEP = """
-name = "tiny"
-scenario = "paper"
-trials = 8
-seed = 1
-
-[scenario_overrides]
-"simulation.dt" = 1e-3
-"simulation.duration" = 0.05
-
-[[param]]
-key = "initial.attitude"
-dist = "uniform_so3"
-"""
 
 
 def test_ctrl_c_while_a_sweep_compiles_before_forking_stops_it_at_once(tmp_path):

@@ -8,61 +8,11 @@ from pathlib import Path
 import pytest
 
 from so3control.cli import main
+from tests import _specs
+from tests._specs import FAST
 
-FAST = ["--duration", "0.05", "--dt", "1e-3"]
-
-SWEEP = """
-name = "tiny"
-scenario = "paper"
-trials = 2
-seed = 1
-[scenario_overrides]
-"simulation.dt" = 1e-3
-"simulation.duration" = 0.05
-[[param]]
-key = "initial.attitude"
-dist = "uniform_so3"
-"""
-
-SUITE = """
-[[controller]]
-type = "geometric_pd"
-[[scenario]]
-name = "paper"
-overrides = { "simulation.duration" = 0.05, "simulation.dt" = 1e-3 }
-"""
-
-# no candidate can be feasible: a peak torque of at most 1e-9 N·m
-TUNE = """
-name = "small"
-seed = 1
-samples = 1
-scenario = "paper"
-[scenario_overrides]
-"simulation.dt" = 2e-3
-"simulation.duration" = 0.05
-[controller]
-type = "geometric_pd"
-[[gain]]
-name = "k_R"
-low = 1.0
-high = 40.0
-[[param]]
-key = "plant.J"
-dist = "scale_per_axis"
-low = 0.9
-high = 1.1
-[[objective]]
-metric = "rms_error_deg"
-statistic = "mean"
-[constraints]
-max_peak_torque = 1e-9
-[search]
-trials = 2
-batch = 2
-[validation]
-samples = 1
-"""
+SWEEP, SUITE = _specs.sweep(8), _specs.suite(0.05)
+TUNE = _specs.tune(feasible=False)  # no candidate can be feasible: no best.toml
 
 
 def listed(stdout: str, out: Path) -> list[Path]:
