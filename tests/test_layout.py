@@ -1,7 +1,8 @@
 """The package's folders are its layers, and the flat names it had before still import.
 
 Layers: ``geometry`` < ``components`` < ``loop`` < ``apps`` < ``cli``, with the shared modules at the
-top (``_jit``, ``exceptions``, ``_files``, ``_text``) below all of them. The old flat paths
+top (``_jit``, ``exceptions``, ``_files``, ``_text``) below all of them, and ``validate`` (the checks
+of input, which check rotations) between ``geometry`` and ``components``. The old flat paths
 (``so3control.scenario``, ``so3control.controllers.base``, ...) are aliases (``so3control._OldNames``):
 each gives the very module at the new path, by every form of import.
 """
@@ -25,7 +26,8 @@ from so3control.loop import scenario as sc
 PACKAGE = Path(so3control.__file__).parent
 ROOT = Path(__file__).resolve().parents[1]  # the checkout (the package may be installed elsewhere)
 OLD = sorted(so3control._MOVED)
-LAYER_RANK = {"geometry": 1, "components": 2, "loop": 3, "apps": 4, "cli": 5}  # the shared top modules: 0
+# the shared top modules: 0; the validators check rotations (geometry), below every component
+LAYER_RANK = {"geometry": 1, "validate": 1.5, "components": 2, "loop": 3, "apps": 4, "cli": 5}
 OPTIONAL = {"rotorpy", "optuna", "dask", "distributed", "pandas", "selenium"}  # extras a module may need
 
 
@@ -182,12 +184,11 @@ def _rank(module):
 
 # An import from a layer below of one above, inside the function that hands off to it (python-control's
 # TimeResponseData.plot): the result's plot and notebook page, a sampled C law's SIL build, a
-# controller file's scenario, the rotation check of an input message.
+# controller file's scenario.
 HANDOFFS = {
     ("so3control.loop.results", "so3control.apps.plotting"), ("so3control.loop.results", "so3control.apps.html"),
     ("so3control.loop.scenario", "so3control.apps.export.sil"),
     ("so3control.components.controller_file", "so3control.loop.scenario"),
-    ("so3control.exceptions", "so3control.geometry.so3"),
 }
 
 
@@ -202,8 +203,6 @@ def test_imports_point_down_the_layers_and_never_through_an_old_path():
         at_import = set(_imports(path, module_level=True))
         for line, name in _imports(path, module_level=False):
             n += 1
-            if name == "so3control.__version__":
-                continue
             if so3control._new_name(name) is not None:
                 old.append(f"{module}:{line} {name}")
             if _rank(name) > _rank(module):

@@ -13,10 +13,11 @@ from so3control import simulate
 from so3control.components.controllers import Controller, Gains, make_controller
 from so3control.components.disturbances import Gust
 from so3control.components.references import ConstantAttitude
-from so3control.exceptions import InputError, spd_matrix
+from so3control.exceptions import InputError
 from so3control.geometry import so3
 from so3control.loop import scenario as sc
 from so3control.loop.settings import Settings
+from so3control.validate import spd_matrix
 
 J = np.diag([0.1, 0.1, 0.15])
 

@@ -394,7 +394,7 @@ def test_sweep_draws_that_numpy_cannot_make_are_refused_at_load(param, words):
 def test_an_input_error_about_an_array_is_one_line():
     import numpy as np
 
-    from so3control.exceptions import finite_array
+    from so3control.validate import finite_array
 
     with pytest.raises(InputError) as e:
         finite_array("plant.J", np.diag([np.inf, 0.1, 0.15]))

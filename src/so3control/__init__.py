@@ -18,19 +18,20 @@ import sys
 
 from so3control._jit import jit
 from so3control._trust import allow_code
+from so3control._version import __version__  # noqa: F401 (so3control.__version__)
 from so3control.components.actuators import Actuator, QuadXMixer, TorqueSaturation
 from so3control.components.controllers import (
-                                    CONTROLLERS,
-                                    ContinuousSMC,
-                                    Controller,
-                                    Gains,
-                                    GeometricPD,
-                                    GeometricPID,
-                                    OpenLoop,
-                                    PX4Cascade,
-                                    SlidingMode,
-                                    SuperTwisting,
-                                    make_controller,
+    CONTROLLERS,
+    ContinuousSMC,
+    Controller,
+    Gains,
+    GeometricPD,
+    GeometricPID,
+    OpenLoop,
+    PX4Cascade,
+    SlidingMode,
+    SuperTwisting,
+    make_controller,
 )
 from so3control.components.disturbances import Constant, Disturbance, Gust, Impulse, Ramp, Sinusoid
 from so3control.components.plant import RigidBody
@@ -39,8 +40,6 @@ from so3control.components.sensors import Sensors
 from so3control.exceptions import InputError, InputWarning
 from so3control.loop.results import SimulationResult
 from so3control.loop.simulator import simulate
-
-__version__ = "0.1.0"
 
 __all__ = [
     "CONTROLLERS", "Actuator", "Constant", "ConstantAttitude", "ContinuousSMC", "Controller", "Disturbance",

@@ -16,7 +16,8 @@ import tomllib
 from importlib import resources
 from pathlib import Path
 
-from so3control.exceptions import InputError, suggest, warn
+from so3control._text import suggest
+from so3control.exceptions import InputError, warn
 
 # The largest spec file read: every shipped file is a few kB, and a file of many MB is a mistake
 # (or a device: ``run /dev/zero``) that would otherwise be read whole into memory.
@@ -505,7 +506,7 @@ class Output:
         self._lock.release()
 
     def _write_manifest(self, complete: bool) -> None:
-        from so3control import __version__
+        from so3control._version import __version__
 
         body = {"command": self.command, "complete": complete, "version": __version__, "files": self.files}
         atomic_write_bytes(self.out / self.MANIFEST, (json.dumps(body, indent=1) + "\n").encode(), durable=False)
@@ -554,8 +555,8 @@ class ManifestDir:
     def open_manifest(self, digest: str, spec: dict, **extra) -> bool:
         """Create or check DIR against (digest, spec) and lock it; True when it holds this spec's
         results already (resume). ``extra`` goes into a new manifest."""
-        from so3control import __version__
         from so3control._jit import _SOURCE_HASH
+        from so3control._version import __version__
 
         if self.out.exists() and not self.out.is_dir():
             raise InputError(f"--out {str(self.out)!r} is a file; give a directory")

@@ -1,9 +1,11 @@
-"""How the package writes a number for a reader, a value for JSON, a cell of a markdown table and a
-table as TOML: one function each, used by every report (markdown and HTML), every ``*.json`` and
-every TOML file it writes. (What reaches an HTML page is escaped by ``so3control.apps.html.escape``.)"""
+"""How the package writes a number for a reader, a value for JSON, a cell of a markdown table, a
+table as TOML and a "did you mean" hint: one function each, used by every report (markdown and
+HTML), every ``*.json`` and every TOML file it writes, and every message. (What reaches an HTML
+page is escaped by ``so3control.apps.html.escape``.)"""
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 
@@ -73,3 +75,10 @@ def md_cell(v) -> str:
 def md_row(cells) -> str:
     """One row of a markdown table, every cell through ``md_cell``."""
     return "| " + " | ".join(md_cell(c) for c in cells) + " |"
+
+
+def suggest(word, options) -> str:
+    """'; did you mean X?' for the closest option, else '; choose one of A, B, ...'."""
+    options = sorted(map(str, options))
+    close = difflib.get_close_matches(str(word), options, n=1, cutoff=0.5)
+    return f"; did you mean {close[0]!r}?" if close else f"; choose one of {', '.join(options)}"

@@ -34,7 +34,8 @@ import warnings
 from pathlib import Path
 
 from so3control._files import Output
-from so3control.exceptions import InputError, suggest
+from so3control.exceptions import InputError
+from so3control.validate import suggest
 
 PROG = "so3control"
 EXIT_DIVERGED, EXIT_INPUT, EXIT_IO = 1, 2, 3
@@ -81,7 +82,7 @@ def cmd_show(args) -> int:
 
 
 def _float_arg(name, value):
-    from so3control.exceptions import positive
+    from so3control.validate import positive
 
     return None if value is None else positive(name, value)
 

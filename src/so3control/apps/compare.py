@@ -44,10 +44,11 @@ from so3control._text import md_cell
 from so3control.apps.progress import Progress
 from so3control.components.controllers import controller_class
 from so3control.components.disturbances import Term
-from so3control.exceptions import InputError, check_keys, string, table, tables
+from so3control.exceptions import InputError
 from so3control.loop import scenario as sc
 from so3control.loop import simulator
 from so3control.loop.metrics import select as select_metrics
+from so3control.validate import check_keys, string, table, tables
 
 SUITE_KEYS = {"name", "description", "controller", "scenario"}
 CONTROLLER_KEYS = {"label", "type", "preset", "gains", "only", "implementation", "precision"}

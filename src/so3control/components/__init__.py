@@ -8,7 +8,7 @@ built-ins by their ``TYPE``, a user's class of any slot) and ``_user`` (loading 
 ``file.py:Class``), and ``controller_file`` (a file's ``[controller]``).
 
 Components depend on ``geometry`` and on the shared modules at the top of the package
-(``_jit``, ``exceptions``, ``_files``), not on ``loop`` or ``apps``.
+(``_jit``, ``exceptions``, ``validate``, ``_files``), not on ``loop`` or ``apps``.
 
 Nothing is imported here, so importing one component does not load the others.
 """

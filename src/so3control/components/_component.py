@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import inspect
 
-from so3control.exceptions import InputError, suggest
+from so3control.exceptions import InputError
+from so3control.validate import suggest
 
 
 def builtin_types(base: type) -> dict[str, type]:
@@ -34,7 +35,7 @@ def builtin_types(base: type) -> dict[str, type]:
 def builtin(kind, table: dict, base: type, where: str, default: str):
     """The built-in component of ``base``'s slot that ``table`` names (its ``type``, default
     ``default``), built by its own ``from_table`` after its own ``KEYS`` are checked."""
-    from so3control.exceptions import check_keys
+    from so3control.validate import check_keys
 
     types = builtin_types(base)
     kind = table.get("type", default) if kind is None else kind

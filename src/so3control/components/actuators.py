@@ -40,7 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from so3control._jit import jit
-from so3control.exceptions import InputError, finite_array, positive
+from so3control.exceptions import InputError
+from so3control.validate import finite_array, positive
 
 # The built-in actuators share one compiled law pair (``builtin_applied``, ``builtin_rates``), so that
 # runs with any of them share one compiled loop: their parameters are one float array, p[0] the kind.

@@ -35,7 +35,8 @@ import numpy as np
 import scipy.signal
 
 from so3control._jit import jit
-from so3control.exceptions import InputError, finite_array
+from so3control.exceptions import InputError
+from so3control.validate import finite_array
 
 CONSTANT, SINUSOID, RAMP, IMPULSE, GUST = 0, 1, 2, 3, 4
 ROW = 12  # kind, onset, 9 parameters, a flag (sinusoid: one frequency and phase on every axis)

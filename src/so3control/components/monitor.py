@@ -60,9 +60,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from so3control._jit import jit
-from so3control.exceptions import positive
 from so3control.geometry import _la
 from so3control.geometry.attitude_error import Psi_t
+from so3control.validate import positive
 
 # per-window block of the monitor's state (window 0: before the onset, 1: after it)
 LAST_D, LAST_S, LAST_X = 0, 1, 2  # end of the last step above the tolerance (−1: none)

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from so3control._jit import jit
-from so3control.exceptions import spd_matrix
 from so3control.geometry import _la
+from so3control.validate import spd_matrix
 
 
 @jit

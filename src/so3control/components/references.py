@@ -25,9 +25,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from so3control._jit import jit
-from so3control.exceptions import InputError, finite_array, rotation_matrix
+from so3control.exceptions import InputError
 from so3control.geometry import _la
 from so3control.geometry.so3 import R_from_euler_zyx_t
+from so3control.validate import finite_array, rotation_matrix
 
 AXES = ("yaw", "pitch", "roll")
 
@@ -244,7 +245,7 @@ class EulerZYXProfile(Reference):
     def from_table(cls, sec: dict, where: str) -> EulerZYXProfile:
         """A ``[reference]`` table in degrees: offset_deg, rate_deg_s, and ``[[reference.terms]]``
         (axis, amplitude_deg, frequency_hz, phase_deg)."""
-        from so3control.exceptions import check_keys, positive
+        from so3control.validate import check_keys, positive
 
         terms = []
         for i, term in enumerate(sec.get("terms", [])):

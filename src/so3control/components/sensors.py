@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from so3control.exceptions import InputError, finite_array
+from so3control.exceptions import InputError
+from so3control.validate import finite_array
 
 
 @dataclass(frozen=True)

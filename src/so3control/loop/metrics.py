@@ -188,7 +188,7 @@ class TimeAbove(LoopMetric):
     law = time_above_law
 
     def __init__(self, threshold_deg: float, name: str | None = None):
-        from so3control.exceptions import positive
+        from so3control.validate import positive
 
         self.threshold_deg = positive("metric.threshold_deg", threshold_deg)
         self.name = name or f"time_above_{self.threshold_deg:g}_deg"

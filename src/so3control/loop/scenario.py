@@ -83,9 +83,10 @@ from so3control.components.controllers.base import J_REF
 from so3control.components.monitor import Tolerances
 from so3control.components.references import EulerZYXProfile, Reference, attitude_from_table
 from so3control.components.sensors import Sensors
-from so3control.exceptions import InputError, check_keys, finite_array, spd_matrix, suggest
+from so3control.exceptions import InputError
 from so3control.loop.settings import Settings
 from so3control.loop.simulator import run_budget, simulate
+from so3control.validate import check_keys, finite_array, spd_matrix, suggest
 
 TOP_KEYS = {"name", "description", "plant", "initial", "reference", "disturbance", "controller", "simulation",
             "sensors", "actuators", "proof", "metric"}

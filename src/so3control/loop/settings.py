@@ -24,7 +24,8 @@ import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 
-from so3control.exceptions import InputError, positive
+from so3control.exceptions import InputError
+from so3control.validate import positive
 
 METHODS = ("rk4", "euler", "heun")  # the built-ins (``integrators``); or a user's 'file.py:Class'
 CONTROL_MODES = ("continuous", "sampled")

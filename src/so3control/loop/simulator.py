@@ -45,11 +45,12 @@ from numba.core.errors import NumbaError
 from so3control.components import disturbances as dist_mod
 from so3control.components import integrators, monitor
 from so3control.components import references as ref_mod
-from so3control.exceptions import InputError, finite_array, positive
+from so3control.exceptions import InputError
 from so3control.geometry import _la
 from so3control.geometry.so3 import rotation_angle_t
 from so3control.loop import metrics as metrics_mod
 from so3control.loop._kernel import compile_error, kernel
+from so3control.validate import finite_array, positive
 
 COLUMNS = (
     "t", "q_w", "q_x", "q_y", "q_z", "Omega_x", "Omega_y", "Omega_z",  # attitude (quat_wxyz), body rate [rad/s]
@@ -227,9 +228,9 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
     from so3control.components.actuators import Actuator, IdealActuator
     from so3control.components.controllers.base import AUX_SIZE, Controller
     from so3control.components.sensors import Sensors
-    from so3control.exceptions import rotation_matrix, spd_matrix
     from so3control.loop.results import DIVERGED, SUCCESS, SimulationResult
     from so3control.loop.settings import Settings
+    from so3control.validate import rotation_matrix, spd_matrix
 
     if not isinstance(controller, Controller):
         raise InputError(f"`controller` must be a so3control Controller, got {type(controller).__name__}")

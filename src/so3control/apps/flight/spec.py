@@ -19,8 +19,8 @@ from so3control.apps import _paramfile
 from so3control.apps.flight.parts import dryden_classes, trajectory_class
 from so3control.components.controllers import CONTROLLERS
 from so3control.components.controllers.base import J_REF
-from so3control.exceptions import (
-    InputError,
+from so3control.exceptions import InputError
+from so3control.validate import (
     check_keys,
     finite_array,
     positive,

@@ -154,7 +154,7 @@ def rerun_command(spec_arg: str, k: int, out) -> str:
 def write_report(table, sweep, out, spec_arg: str, plots: bool = True) -> Path:
     """Write ``out/report.md`` (and ``out/figures/*.png`` with ``plots``, and ``report.html`` when ``out`` is the
     sweep's results directory) for a finished sweep."""
-    from so3control import __version__
+    from so3control._version import __version__
 
     out = Path(out)
     base = sweep.base

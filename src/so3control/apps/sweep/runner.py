@@ -81,7 +81,7 @@ def _worker_sweep(normalized: dict, digest: str) -> Sweep:
             warnings.simplefilter("ignore")
             sw = from_dict(normalized, source="sweep")
         if sw.digest != digest:
-            from so3control import __version__
+            from so3control._version import __version__
 
             raise InputError(f"this worker's so3control ({__version__}) gives the spec another digest; "
                              "install the same so3control version on every worker")

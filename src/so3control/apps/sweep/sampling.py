@@ -13,8 +13,9 @@ import warnings
 
 import numpy as np
 
-from so3control.exceptions import InputError, is_rigid_body
+from so3control.exceptions import InputError
 from so3control.geometry.so3 import exp, rotation_angle
+from so3control.validate import is_rigid_body
 
 AXES = ("x", "y", "z")
 GRID_ANGLE_KEY = "initial.angle_deg"

@@ -23,9 +23,10 @@ from so3control import _files
 from so3control.apps.sweep import sampling
 from so3control.apps.sweep.sampling import AXES, GRID_ANGLE_KEY
 from so3control.components._component import is_user_type
-from so3control.exceptions import InputError, check_keys, suggest
+from so3control.exceptions import InputError
 from so3control.loop import scenario as sc
 from so3control.loop.simulator import METRIC_NAMES
+from so3control.validate import check_keys, suggest
 
 # Version of the normalized spec and of the results directory. 2: the scenario's whole-valued
 # floats are written as integers (duration = 2.0 is duration = 2), which changed most digests.
@@ -138,7 +139,7 @@ class Sweep:
     @property
     def digest(self) -> str:
         """sha256 of the normalized spec (name and description excluded) and the package version."""
-        from so3control import __version__
+        from so3control._version import __version__
 
         text = json.dumps({"format": FORMAT, "version": __version__, "spec": self.normalized()},
                           sort_keys=True, allow_nan=False, separators=(",", ":"))

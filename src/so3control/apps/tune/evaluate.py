@@ -78,7 +78,7 @@ def worker_spec(normalized: dict, digest: str) -> Tune:
     tune = _SPECS.get(digest)
     if tune is None:
         if digest_of(normalized) != digest:
-            from so3control import __version__
+            from so3control._version import __version__
 
             raise InputError(f"this worker's so3control ({__version__}) gives the tuning spec another digest; "
                              "install the same so3control version on every worker")

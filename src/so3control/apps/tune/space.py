@@ -32,7 +32,8 @@ import warnings
 from fractions import Fraction
 
 from so3control.components.controllers import controller_class
-from so3control.exceptions import InputError, InputWarning, check_keys, string, suggest
+from so3control.exceptions import InputError, InputWarning
+from so3control.validate import check_keys, string, suggest
 
 GAIN_KEYS = ("name", "low", "high", "log", "integer", "max")
 PAIR_GAINS = {("a", "b")}  # pairs the theory constrains together

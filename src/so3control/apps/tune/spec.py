@@ -59,8 +59,9 @@ from so3control.apps.tune.objective import (
     parse_objectives,
 )
 from so3control.apps.tune.space import Space, parse_space
-from so3control.exceptions import InputError, check_keys, string, suggest, table
+from so3control.exceptions import InputError
 from so3control.loop import scenario as sc
+from so3control.validate import check_keys, string, suggest, table
 
 FORMAT = 1
 SPEC_KEYS = ("name", "description", "seed", "samples", "scenario", "scenarios", "suite", "scenario_overrides",
@@ -153,7 +154,7 @@ class Tune:
 
 def digest_of(normalized: dict) -> str:
     """sha256 of a normalized spec, the format and the package version."""
-    from so3control import __version__
+    from so3control._version import __version__
 
     text = json.dumps({"format": FORMAT, "version": __version__, "spec": normalized},
                       sort_keys=True, allow_nan=False, separators=(",", ":"), default=str)

@@ -23,7 +23,8 @@ from so3control.components.controllers.open_loop import OpenLoop
 from so3control.components.controllers.px4_cascade import PX4Cascade
 from so3control.components.controllers.sliding_mode import SlidingMode
 from so3control.components.controllers.super_twisting import SuperTwisting
-from so3control.exceptions import InputError, suggest
+from so3control.exceptions import InputError
+from so3control.validate import suggest
 
 
 def _discover() -> dict[str, type[Controller]]:

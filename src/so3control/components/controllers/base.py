@@ -56,8 +56,9 @@ import numpy as np
 
 from so3control._jit import jit
 from so3control.components import monitor as _monitor
-from so3control.exceptions import InputError, finite_array, spd_matrix, suggest
+from so3control.exceptions import InputError
 from so3control.geometry import _la
+from so3control.validate import finite_array, spd_matrix, suggest
 
 
 @dataclasses.dataclass(frozen=True)

@@ -88,8 +88,9 @@ from so3control._jit import jit
 from so3control.components.actuators import QuadXMixer
 from so3control.components.controllers import indi
 from so3control.components.controllers.base import J_REF, Controller, Gains
-from so3control.exceptions import InputError, spd_matrix
+from so3control.exceptions import InputError
 from so3control.geometry import _la
+from so3control.validate import spd_matrix
 
 
 @jit
