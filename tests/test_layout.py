@@ -211,3 +211,79 @@ def test_imports_point_down_the_layers_and_never_through_an_old_path():
                 handoffs.add((module, name))
     assert n > 300 and old == [] and upward == []
     assert handoffs == HANDOFFS  # each listed hand-off still exists
+
+
+def _import_graph():
+    """module -> the package modules it imports, at any depth of its code: ``from a.b import c``
+    imports a.b.c when that is a module (else a.b), over src/so3control."""
+    modules = dict(_package_modules())
+    graph = {}
+    for module, path in modules.items():
+        graph[module] = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").startswith("so3control"):
+                names = [f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in modules else node.module
+                         for a in node.names]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names if a.name.startswith("so3control")]
+            else:
+                continue
+            graph[module] |= {n for n in names if n in modules and n != module}
+    return graph
+
+
+def _cycles(graph):
+    """The strongly connected components of more than one module (Tarjan's), each a sorted tuple."""
+    index, low, stack, on, found = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(tuple(sorted(comp)))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+# Issue 27: the import graph of src/ is to have no cycle. What is left, to be taken apart (the
+# hand-offs above, and apps' report pages that import the apps they draw, which import them back).
+# Nothing may join it: a new cycle, or a module added to this one, fails.
+KNOWN_CYCLE = {
+    "so3control.apps." + m for m in (
+        "compare", "flight", "flight.parts", "flight.report", "flight.run", "flight.spec", "html", "html.report",
+        "reproduce", "rotorpy", "sweep.report", "sweep.spec", "sweep.storage", "tune.evaluate", "tune.objective",
+        "tune.outputs", "tune.report", "tune.space", "tune.spec", "tune.study")
+} | {"so3control.components.controller_file", "so3control.components.controllers", "so3control.loop.results",
+     "so3control.loop.scenario", "so3control.loop.simulator"}
+
+
+def test_the_import_graph_has_no_cycle_but_the_one_being_taken_apart():
+    """No two modules import each other, directly or around a circle (imports inside functions too),
+    except the one strongly connected component issue 27 is taking apart. The ground floor (_jit,
+    exceptions, validate, _files, _text, _trust, geometry) is free of cycles; a planted
+    `from so3control.loop import scenario` in exceptions.py would make it fail."""
+    graph = _import_graph()
+    assert sum(map(len, graph.values())) > 300
+    cycles = _cycles(graph)
+    assert all(set(c) <= KNOWN_CYCLE for c in cycles), [c for c in cycles if not set(c) <= KNOWN_CYCLE]
+    assert len(cycles) <= 1
+    planted = {**graph, "so3control.exceptions": graph["so3control.exceptions"] | {"so3control.loop.scenario"}}
+    assert any("so3control.exceptions" in c for c in _cycles(planted))  # the check sees a planted one

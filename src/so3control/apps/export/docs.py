@@ -16,9 +16,7 @@ def example_c(ctx) -> str:
     P, name = ctx["P"], ctx["name"]
     lit = ctx["lit"]
     sqrt = "sqrtf" if ctx["precision"] == "float" else "sqrt"
-    from so3control.apps.export.c import origin
-
-    said = emit.c_string(f"so3control export of {ctx['controller'].name} ({origin(ctx)}): a 10 degree roll step")
+    said = emit.c_string(f"so3control export of {ctx['controller'].name} ({emit.origin(ctx)}): a 10 degree roll step")
     return f"""/* example.c: the law `{emit.c_comment(ctx['controller'].name)}` holding a 10 degree roll step on the host, at the
  * exported rate, against a rigid body J = the controller's model. Host only (stdio); the library itself
  * has no I/O. Build and run: make example && ./example */

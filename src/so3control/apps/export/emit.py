@@ -117,3 +117,10 @@ def md_code(text) -> str:
     fence = "`" * (run + 1)
     pad = " " if s.startswith("`") or s.endswith("`") or not s.strip() else ""
     return f"{fence}{pad}{s}{pad}{fence}"
+
+
+def origin(ctx) -> str:
+    """"preset 'levant', scenario 'paper'": where the exported values come from (raw text: pass it
+    through ``emit``)."""
+    c = ctx["controller"]
+    return f"preset {c.preset!r}" + (f", scenario {ctx['scenario']!r}" if ctx["scenario"] else "")
