@@ -4,9 +4,10 @@ controller for simulate, for the user's own loop and for the RotorPy adapter."""
 import numpy as np
 import pytest
 
-from so3control.components.controllers import controller_from_file, controller_table
+from so3control.components.controllers import controller_table
 from so3control.exceptions import InputError
 from so3control.loop import scenario as sc
+from so3control.loop.controller_file import controller_from_file
 
 J_CF = np.diag([1.43e-5, 1.43e-5, 2.89e-5])
 TWO = """

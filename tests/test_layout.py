@@ -131,7 +131,8 @@ def test_old_paths_in_a_fresh_process_load_each_module_once():
     assert all(out["same"]) and out["copies"] == []
     api = {"so3control.geometry._la", "so3control.geometry.attitude_error", "so3control.geometry.so3",
            "so3control.loop._kernel", "so3control.loop._loop", "so3control.loop._loop_parts",
-           "so3control.loop.metrics", "so3control.loop.results", "so3control.loop.simulator"}
+           "so3control.loop.controller_file", "so3control.loop.metrics", "so3control.loop.results",
+           "so3control.loop.simulator"}
     assert set(out["lazy"]) == api  # as before the move: no scenario, settings or apps
 
 
@@ -183,12 +184,10 @@ def _rank(module):
 
 
 # An import from a layer below of one above, inside the function that hands off to it (python-control's
-# TimeResponseData.plot): the result's plot and notebook page, a sampled C law's SIL build, a
-# controller file's scenario.
+# TimeResponseData.plot): the result's plot and notebook page, a sampled C law's SIL build.
 HANDOFFS = {
     ("so3control.loop.results", "so3control.apps.plotting"), ("so3control.loop.results", "so3control.apps.html"),
     ("so3control.loop.scenario", "so3control.apps.export.sil"),
-    ("so3control.components.controller_file", "so3control.loop.scenario"),
 }
 
 
@@ -271,7 +270,7 @@ KNOWN_CYCLE = {
         "compare", "flight", "flight.parts", "flight.report", "flight.run", "flight.spec", "html", "html.report",
         "reproduce", "rotorpy", "sweep.report", "sweep.spec", "sweep.storage", "tune.evaluate", "tune.objective",
         "tune.outputs", "tune.report", "tune.space", "tune.spec", "tune.study")
-} | {"so3control.components.controller_file", "so3control.components.controllers", "so3control.loop.results",
+} | {"so3control.components.controllers", "so3control.loop.results",
      "so3control.loop.scenario", "so3control.loop.simulator"}
 
 

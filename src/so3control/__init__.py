@@ -38,6 +38,7 @@ from so3control.components.plant import RigidBody
 from so3control.components.references import ConstantAttitude, EulerZYXProfile, Reference, SineTerm
 from so3control.components.sensors import Sensors
 from so3control.exceptions import InputError, InputWarning
+from so3control.loop.controller_file import controller_from_file
 from so3control.loop.results import SimulationResult
 from so3control.loop.simulator import simulate
 
@@ -45,8 +46,8 @@ __all__ = [
     "CONTROLLERS", "Actuator", "Constant", "ConstantAttitude", "ContinuousSMC", "Controller", "Disturbance",
     "EulerZYXProfile", "Gains", "GeometricPD", "GeometricPID", "Gust", "Impulse", "InputError", "InputWarning",
     "OpenLoop", "PX4Cascade", "QuadXMixer", "Ramp", "Reference", "RigidBody", "Sensors", "SimulationResult",
-    "SineTerm", "Sinusoid", "SlidingMode", "SuperTwisting", "TorqueSaturation", "allow_code", "jit", "make_controller",
-    "simulate",
+    "SineTerm", "Sinusoid", "SlidingMode", "SuperTwisting", "TorqueSaturation", "allow_code", "controller_from_file",
+    "jit", "make_controller", "simulate",
 ]  # fmt: skip
 
 

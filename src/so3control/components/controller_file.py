@@ -4,7 +4,7 @@ The same table builds the controller of a scenario (``simulate``), of a user's o
 (``update``), of the RotorPy adapter (``SO3AttitudeControl.from_file``) and of a comparison:
 
     table = controller_table("runs/tune/best.toml")          # {"type": ..., "preset": ..., "gains": {...}}
-    ctrl = controller_from_file("runs/tune/best.toml", J=J_my_vehicle)
+    ctrl = controller_from_file("runs/tune/best.toml", J=J_my_vehicle)   # so3control.loop.controller_file
 
 A file is a scenario (its ``[controller]``, e.g. a tune's ``best.toml`` of one controller), a
 tune's ``best.toml`` of several (``[[controller]]`` tables with labels: pick one by ``label``),
@@ -62,21 +62,3 @@ def controller_table(path_or_name, label: str | None = None) -> dict:
     if out["preset"] is not None and not isinstance(out["preset"], str):
         raise InputError(f"{source}: `controller.preset` must be a name, got {out['preset']!r}")
     return out
-
-
-def controller_from_file(path_or_name, J=None, label: str | None = None, J_ref=None):
-    """The controller of a file's table (``controller_table``) for a vehicle of model inertia J
-    [kg·m²] (default: the file's own scenario's, which must then be a scenario)."""
-    from so3control.components.controllers import make_controller
-
-    table = controller_table(path_or_name, label)
-    if J is None:
-        from so3control.loop import scenario as sc
-
-        p = Path(path_or_name)
-        try:
-            scen = sc.load(p / "best.toml" if p.is_dir() else path_or_name)
-        except InputError as e:
-            raise InputError(f"{path_or_name} is not a whole scenario ({e}); give the vehicle's J=") from None
-        return scen.controller
-    return make_controller(table["type"], J, table["preset"], J_ref=J_ref, **table["gains"])

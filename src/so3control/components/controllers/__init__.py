@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
-from so3control.components.controller_file import controller_from_file, controller_table
+from so3control.components.controller_file import controller_table
 from so3control.components.controllers.ablation_estimator_pd import EstimatorPD
 from so3control.components.controllers.ablation_sliding_only import SlidingOnly
 from so3control.components.controllers.base import Controller, Gains
@@ -69,5 +69,5 @@ def make_controller(name, J, preset: str | None = None, **gains) -> Controller:
 __all__ = [
     "CONTROLLERS", "Controller", "ContinuousSMC", "ESOGeometric", "EstimatorPD", "Gains", "GeometricPD",
     "GeometricPID", "INDI", "OpenLoop", "PX4Cascade", "SlidingMode", "SlidingOnly", "SuperTwisting",
-    "controller_class", "controller_from_file", "controller_table", "make_controller",
+    "controller_class", "controller_table", "make_controller",
 ]  # fmt: skip
