@@ -74,8 +74,11 @@ def _random_controller(cls, rng, k: int):
             gains[f.name] = 0.0 if rng.random() < 0.5 else rng.uniform(0.0, 0.5)
         else:
             gains[f.name] = v * math.exp(rng.uniform(-0.5, 0.5))
-    A = rng.normal(size=(3, 3)) * 0.02
-    J = np.diag(rng.uniform(0.05, 0.2, 3)) + A @ A.T
+    # a rigid body's inertia, full (not diagonal): J_x = S_y + S_z, ... from second moments S ≥ 0 (so
+    # the triangle inequality holds), in principal axes turned by a random rotation Q
+    S = rng.uniform(0.02, 0.1, 3)
+    Q = _rotation(rng)
+    J = Q @ np.diag([S[1] + S[2], S[0] + S[2], S[0] + S[1]]) @ Q.T
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the paper's k_c ≤ 1
         return cls(J, preset, **gains)
