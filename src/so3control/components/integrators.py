@@ -8,7 +8,7 @@ the method is that of its tableau for orders ≤ 4 with the dexpinv correction t
 (``_loop_parts.dexpinv_t``: the two-term series, exact to the third order in θ, which every stage of
 an order-4 method needs).
 
-Built-ins, found by ``type`` (``simulation.integrator`` of a scenario):
+Built-ins, found by ``type`` (``simulation.integrator`` of a scenario)::
 
     rk4     the classical RK4 tableau, written out by hand in the loop (``_loop.rkmk4_step``): order 4
     euler   explicit Euler with the exponential map (``_loop.euler_step``): order 1
@@ -16,7 +16,7 @@ Built-ins, found by ``type`` (``simulation.integrator`` of a scenario):
 
 A user's integrator is a subclass of ``Integrator`` that states its tableau, named as
 ``simulation.integrator = "my_rk.py:Kutta3"``; it runs from its tableau (``_loop.tableau_step``,
-at most ``MAX_STAGES`` stages) in the compiled loop, its numbers compiled in as constants:
+at most ``MAX_STAGES`` stages) in the compiled loop, its numbers compiled in as constants::
 
     class Kutta3(Integrator):
         A = ((0, 0, 0), (0.5, 0, 0), (-1, 2, 0))
