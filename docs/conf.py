@@ -20,6 +20,10 @@ source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 exclude_patterns = ["_build", "gallery/README.txt"]
 myst_heading_anchors = 3
 html_theme = "alabaster"
+# wide enough for the scenario key table (``so3control.loop.scenario``, 111 columns) beside the
+# sidebar (alabaster's 940 px page and basic's 800 px body scroll it); in a narrower window alabaster
+# puts the sidebar below the page, and a literal block wider than the window scrolls in itself
+html_theme_options = {"page_width": "1360px", "body_max_width": "none"}
 html_static_path = []
 autodoc_member_order = "bysource"
 autodoc_default_options = {"members": True, "undoc-members": False}
