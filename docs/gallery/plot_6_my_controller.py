@@ -5,6 +5,10 @@ Write your own controller
 ``examples/my_pd.py`` is Lee's geometric PD written as a user would: a compiled law, a gains
 dataclass, a class. A scenario names it as ``type = "examples/my_pd.py:MyPD"``; here it flies the
 paper's scenario for 12 s beside the built-in geometric PD.
+
+.. literalinclude:: /../examples/my_pd.py
+   :caption: examples/my_pd.py
+   :language: python
 """
 
 import warnings
@@ -26,4 +30,6 @@ runs = {}
 for label, kind in (("geometric_pd (built in)", "geometric_pd"), ("MyPD (examples/my_pd.py)", f"{my_pd}:MyPD")):
     runs[label] = base.with_overrides({"controller.type": kind, "controller.preset": None}).run()
     print(f"{label:26s} peak after the onset {runs[label].loop_metrics['peak_error_after_onset_deg']:.4f}°")
-plotting.plot_overlay(runs, ax=plt.subplots(figsize=(7, 3.6))[1], title="the same law, twice")
+# constrained layout keeps the legend (beside the axes) and the labels inside the figure
+fig, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
+plotting.plot_overlay(runs, ax=ax, title="the same law, twice")
