@@ -28,6 +28,11 @@ from so3control.exceptions import InputError, finite_array
 
 @dataclass(frozen=True)
 class Sensors:
+    """The built-in sensor model (module docstring): ``gyro_noise_std`` [rad/s] per sample,
+    ``gyro_bias`` [rad/s] (a number or 3), ``gyro_bias_walk`` [rad/s/√s], ``attitude_noise_std``
+    [rad], ``delay_periods`` (whole control periods). A model of your own subclasses it and
+    overrides ``noise_table`` (and ``ideal`` where it differs)."""
+
     SLOT = "sensors"  # a plugin's entry-point group: so3control.sensors
     gyro_noise_std: float = 0.0  # [rad/s] per sample
     gyro_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))  # [rad/s]
