@@ -1,5 +1,7 @@
 """Fly an so3control attitude law on RotorPy's quadrotor: a controller ``Environment`` accepts.
 
+In short (the documentation's RotorPy page, ``docs/rotorpy.rst``, has a complete flight)::
+
     from rotorpy.environments import Environment
     from rotorpy.vehicles.multirotor import Multirotor
     from rotorpy.vehicles.crazyflie_params import quad_params
@@ -29,7 +31,7 @@ adapter adds, each a trap a user meets when writing this glue:
      motor lag τ_m toward the last command); with ``aero=True`` (the vehicle's aerodynamics on)
      the acceleration adds the aerodynamic force of RotorPy's own ``compute_body_wrench`` at the
      state's airspeed, and the jerk its backward difference. Differentiating
-     b₃ = F/|F|, b₂ = b₃ × c₁/|b₃ × c₁|, b₁ = b₂ × b₃ twice gives dR_d and d²R_d exactly, and
+     b₃ = F/‖F‖, b₂ = b₃ × c₁/‖b₃ × c₁‖, b₁ = b₂ × b₃ twice gives dR_d and d²R_d exactly, and
      Ω_d = vee(R_dᵀ dR_d), dΩ_d = vee(R_dᵀ d²R_d − hat(Ω_d)²). d²Ω_d would need the fifth
      derivative of the position: it is the backward difference of dΩ_d. RotorPy 3.0's legacy
      ``yaw_bool=True`` yaw profiles (circular and Lissajous) return a yaw_ddot that is not the
@@ -182,8 +184,8 @@ def attitude_from_force_t(F, dF, ddF, yaw, dyaw, ddyaw):
 
 def attitude_from_force(F, dF, ddF, yaw, dyaw, ddyaw):
     """SE3's desired attitude R_d (3, 3), body → world, from the desired force F [N] (3,) (world)
-    and yaw ψ [rad], with dR_d and d²R_d from the derivatives of F and ψ: b₃ = F/|F|,
-    b₂ = b₃ × c₁/|b₃ × c₁| with c₁ = (cos ψ, sin ψ, 0), b₁ = b₂ × b₃, R_d = [b₁ b₂ b₃]."""
+    and yaw ψ [rad], with dR_d and d²R_d from the derivatives of F and ψ: b₃ = F/‖F‖,
+    b₂ = b₃ × c₁/‖b₃ × c₁‖ with c₁ = (cos ψ, sin ψ, 0), b₁ = b₂ × b₃, R_d = [b₁ b₂ b₃]."""
     t = tuple(map(float, F)), tuple(map(float, dF)), tuple(map(float, ddF))
     R, dR, ddR = attitude_from_force_t(*t, float(yaw), float(dyaw), float(ddyaw))
     return _la.as_array(R), _la.as_array(dR), _la.as_array(ddR)
@@ -439,6 +441,8 @@ class SO3AttitudeControl(SE3Control):
         return W, dW, self._ddW.copy()
 
     def update(self, t, state, flat_output):
+        """One control step at time t [s] of RotorPy's ``state`` and ``flat_output`` dicts: the
+        control dict of the class docstring (SE3Control's, its moment the law's torque)."""
         if self._t_last is not None and t < self._t_last:
             self.reset()  # a new flight with the same controller object
         R = _R_xyzw(state["q"])  # RotorPy's q is [x, y, z, w]
