@@ -184,9 +184,9 @@ def _rank(module):
 
 
 # An import from a layer below of one above, inside the function that hands off to it (python-control's
-# TimeResponseData.plot): the result's plot and notebook page, a sampled C law's SIL build.
+# TimeResponseData.plot): a sampled C law's SIL build. (A result's plot and notebook page are
+# registered by the package's __init__, loop.results.PRESENTATION.)
 HANDOFFS = {
-    ("so3control.loop.results", "so3control.apps.plotting"), ("so3control.loop.results", "so3control.apps.html"),
     ("so3control.loop.scenario", "so3control.apps.export.sil"),
 }
 
@@ -262,27 +262,22 @@ def _cycles(graph):
     return found
 
 
-# Issue 27: the import graph of src/ is to have no cycle. What is left, to be taken apart (the
-# hand-offs above, and apps' report pages that import the apps they draw, which import them back).
-# Nothing may join it: a new cycle, or a module added to this one, fails.
-KNOWN_CYCLE = {
-    "so3control.apps." + m for m in (
-        "compare", "flight", "flight.parts", "flight.report", "flight.run", "flight.spec", "html", "html.report",
-        "reproduce", "rotorpy", "sweep.report", "sweep.spec", "sweep.storage", "tune.evaluate", "tune.objective",
-        "tune.outputs", "tune.report", "tune.space", "tune.spec", "tune.study")
-} | {"so3control.components.controllers", "so3control.loop.results",
-     "so3control.loop.scenario", "so3control.loop.simulator"}
+# Issue 27: the import graph of src/ is to have no cycle. What is left, all in apps/, to be taken
+# apart (the report pages import the apps they draw, which import them back; a flight's spec and its
+# parts). Nothing may join it: a cycle with any other module fails.
+KNOWN_CYCLE = {"so3control.apps." + m for m in (
+    "compare", "flight", "flight.parts", "flight.report", "flight.run", "flight.spec", "html", "html.report",
+    "reproduce", "sweep.report", "tune.evaluate", "tune.outputs", "tune.report", "tune.spec", "tune.study")}
 
 
 def test_the_import_graph_has_no_cycle_but_the_one_being_taken_apart():
     """No two modules import each other, directly or around a circle (imports inside functions too),
-    except the one strongly connected component issue 27 is taking apart. The ground floor (_jit,
+    except among the apps issue 27 is taking apart. The ground floor (_jit,
     exceptions, validate, _files, _text, _trust, geometry) is free of cycles; a planted
     `from so3control.loop import scenario` in exceptions.py would make it fail."""
     graph = _import_graph()
     assert sum(map(len, graph.values())) > 300
     cycles = _cycles(graph)
     assert all(set(c) <= KNOWN_CYCLE for c in cycles), [c for c in cycles if not set(c) <= KNOWN_CYCLE]
-    assert len(cycles) <= 1
     planted = {**graph, "so3control.exceptions": graph["so3control.exceptions"] | {"so3control.loop.scenario"}}
     assert any("so3control.exceptions" in c for c in _cycles(planted))  # the check sees a planted one

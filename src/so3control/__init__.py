@@ -38,9 +38,25 @@ from so3control.components.plant import RigidBody
 from so3control.components.references import ConstantAttitude, EulerZYXProfile, Reference, SineTerm
 from so3control.components.sensors import Sensors
 from so3control.exceptions import InputError, InputWarning
+from so3control.loop import results as _results
 from so3control.loop.controller_file import controller_from_file
 from so3control.loop.results import SimulationResult
 from so3control.loop.simulator import simulate
+
+
+def _plot(result, quantity, ax):
+    from so3control.apps import plotting
+
+    return plotting.plot_quantity(result, quantity, ax=ax)
+
+
+def _result_html(result):
+    from so3control.apps.html import result_html
+
+    return result_html(result)
+
+
+_results.PRESENTATION.update(plot=_plot, html=_result_html)  # a result's figures, from the top floor
 
 __all__ = [
     "CONTROLLERS", "Actuator", "Constant", "ConstantAttitude", "ContinuousSMC", "Controller", "Disturbance",

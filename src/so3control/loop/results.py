@@ -25,6 +25,12 @@ STATUSES = (SUCCESS, DIVERGED, INVALID)
 LOG_FORMATS = ("csv", "parquet")
 
 
+# How a result draws itself (``plot``, ``_repr_html_``): the applications' figures and report pages,
+# set by the package (``so3control/__init__.py``, the top of the house), so that this layer imports
+# nothing above it. Keys: "plot" (result, quantity, ax) -> axes; "html" (result) -> str.
+PRESENTATION: dict = {}
+
+
 @dataclass
 class SimulationResult:
     """Decimated log ``data`` (n_rows, len(columns)) and what the run measured.
@@ -194,17 +200,13 @@ class SimulationResult:
         "Omega", "Omega_d" [rad/s], "s", "x1" by their x, y, z components, "psi", the quaternion
         "quat_wxyz", and "R", "R_d" by their nine entries (``so3control.apps.plotting.QUANTITIES``).
         Another name is an InputError listing these."""
-        from so3control.apps import plotting
-
-        return plotting.plot_quantity(self, quantity, ax=ax)
+        return PRESENTATION["plot"](self, quantity, ax)
 
     def _repr_html_(self) -> str:
         """In a notebook, the result shows itself: the figures of its ``report.html`` (time series on
         linked axes, the body frame against the desired frame animated); plotly.js comes with the
         first result shown in the session only (``so3control.apps.html.result_html``)."""
-        from so3control.apps.html import result_html
-
-        return result_html(self)
+        return PRESENTATION["html"](self)
 
     # -- metrics -------------------------------------------------------------------------------
 
