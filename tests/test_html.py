@@ -182,3 +182,26 @@ def test_the_error_angle_is_exact_from_1e_12_to_180_degrees():
     assert np.allclose(got, np.degrees(theta), rtol=1e-9, atol=1e-12)
     # arccos(1 − Ψ), the former formula, loses everything below about 1e-6°
     assert math.degrees(math.acos(1 - 2 * math.sin(1e-10 / 2) ** 2)) == 0.0
+
+
+def test_a_scenarios_own_metrics_and_what_ran_appear_in_the_summary_line_and_the_run_page(tmp_path, capsys):
+    """`[[metric]]` results (in metrics.json) in `run`'s summary line and the run page's table, and
+    metrics.json's "components" as a table of what ran in each slot (issue 25, newcomer: reports)."""
+    from so3control.cli import main as cli_main
+    from so3control.loop import scenario as sc
+
+    spec = tmp_path / "own.toml"
+    spec.write_text(sc.load("paper").to_toml() + '\n[[metric]]\ntype = "time_above"\nthreshold_deg = 5.0\n')
+    out = tmp_path / "o"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert cli_main(["run", str(spec), "--out", str(out), "--duration", "2", "--dt", "2e-3"]) == 0
+    summary = [line for line in capsys.readouterr().out.splitlines() if "final error" in line][0]
+    value = json.loads((out / "metrics.json").read_text())["time_above_5_deg"]
+    assert f"time_above_5_deg {value:.3g} s" in summary
+    page = (out / "report.html").read_text()
+    assert "<th class=\"\">time_above_5_deg [s]</th>" in page
+    assert f'data-v="{float(value)!r}"' in page
+    assert "<th class=\"text\">what ran</th>" in page
+    assert "<td class=\"text\">sensors</td><td class=\"text\">Sensors (ideal)</td>" in page
+    assert "continuous_smc (preset paper)" in page

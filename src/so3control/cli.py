@@ -160,8 +160,10 @@ def cmd_run(args) -> int:
         written.append("report.html")
     output.done()
     lm = res.loop_metrics
+    own = "".join(f", {k} {lm[k]:.3g}" + ("" if u == "-" else f" {u}")  # the scenario's own [[metric]] results
+                  for k, u in res.info.get("own_metrics", {}).items())
     print(f"{res.message}; final error {lm['final_error_deg']:.3g}°, settling time {lm['settling_time']:.3g} s, "
-          f"effort {lm['effort']:.3g} N²·m²·s")
+          f"effort {lm['effort']:.3g} N²·m²·s{own}")
     print(f"wrote {out}/: {', '.join(written)}")
     if not res.success:
         print(f"{PROG}: simulation {res.message}; the log up to there is in {out}/", file=sys.stderr)

@@ -382,6 +382,8 @@ def simulate(controller, reference, disturbance=None, *, J, R0=None, Omega0=None
         "disturbance": [_component(x) for x in builtin + compiled] + ([_component(user_d)] if user_d else []),
         "actuator": _component(actuator), "sensors": _component(sensors) + (" (ideal)" if sensors.ideal else ""),
         "integrator": settings.method, "metrics": [_component(x) for x in metrics]}
+    # the run's own in-loop metrics, name → unit: what a report and `run`'s summary line show beside the built-ins
+    info["own_metrics"] = {n: u for x in metrics for n, u in zip(x.names(), x.units())}
     if controller.MONITOR:  # the monitor's tolerances and the rate bound's gain, for the report and the figure
         info["monitor"] = {k_: v for k_, v in ms._asdict().items() if k_ not in ("alpha", "onset")}
     m = acc.tolist()

@@ -83,11 +83,24 @@ def read_run(d: Path, sub: str = ""):
     metrics = folder.read_json(d, at + "metrics.json", required=False) or {}
     p = d / (at + "metrics.json")
     metrics = folder.field(p, metrics, "run", (dict,), metrics)  # a sweep's --trial K: {"trial": row, "run": summary}
+    info = {"own_metrics": _texts(p, folder.field(p, metrics, "own_metrics", (dict,), {}), "own_metrics"),
+            "components": _texts(p, folder.field(p, metrics, "components", (dict,), {}), "components", lists=True)}
     return SimulationResult(tuple(table.column_names), _numbers(table),
                             status=folder.field(p, metrics, "status", (str,), "ok"),
                             message=folder.field(p, metrics, "message", (str,), ""),
-                            loop_metrics=folder.numbers(p, metrics),
+                            loop_metrics=folder.numbers(p, metrics), info=info,
                             disturbance_onset=folder.field(p, metrics, "disturbance_onset", (float, type(None))))
+
+
+def _texts(p: Path, table: dict, key: str, lists: bool = False) -> dict:
+    """``table`` (metrics.json's ``key``) checked: each entry a string (or, with ``lists``, a list of
+    strings), else an InputError naming the file and the entry."""
+    for k, v in table.items():
+        ok = isinstance(v, str) or (lists and isinstance(v, list) and all(isinstance(x, str) for x in v))
+        if not ok:
+            raise InputError(f'{p}: "{k}" of "{key}" must be a string{" or a list of strings" if lists else ""}, '
+                             f"got {type(v).__name__}; rerun the command")
+    return table
 
 
 RUN_METRICS = (("status", ""),) + tuple((m.name, m.unit) for m in select_metrics((  # entries of metrics.REGISTRY
@@ -96,10 +109,12 @@ RUN_METRICS = (("status", ""),) + tuple((m.name, m.unit) for m in select_metrics
 
 
 def run_section(page: Page, res, title: str) -> None:
-    """The metrics of one run, its time series (linked axes) and the animated 3-D attitude."""
+    """The metrics of one run (the built-ins, then the scenario's own in-loop metrics), what ran in
+    each slot, its time series (linked axes) and the animated 3-D attitude."""
     lm = res.loop_metrics
     cols, vals = [], []
-    for key, unit in RUN_METRICS:
+    own = tuple((k, "" if u == "-" else u) for k, u in res.info.get("own_metrics", {}).items())
+    for key, unit in RUN_METRICS + own:
         v = res.status if key == "status" else lm.get(key)
         if v is None:
             continue
@@ -108,6 +123,10 @@ def run_section(page: Page, res, title: str) -> None:
     page.table(cols, [vals], sortable=False)
     if res.message:
         page.text(f"{res.message}.", note=True)
+    ran = res.info.get("components", {})  # metrics.json's "components": slot → what ran (a list in some)
+    if ran:
+        page.table(["slot", "what ran"], [[slot, ", ".join(v) if isinstance(v, list) else v]
+                                          for slot, v in ran.items() if v], sortable=False)
     fig = F.run_timeseries(res, title=f"{title}: time series")
     page.figure(fig, height=fig.layout.height,
                 caption="The buttons above show the whole run, its start, or the transient after the disturbance "
