@@ -205,3 +205,27 @@ def test_a_scenarios_own_metrics_and_what_ran_appear_in_the_summary_line_and_the
     assert "<th class=\"text\">what ran</th>" in page
     assert "<td class=\"text\">sensors</td><td class=\"text\">Sensors (ideal)</td>" in page
     assert "continuous_smc (preset paper)" in page
+
+
+@pytest.fixture(scope="module")
+def reproduce_dir(tmp_path_factory):
+    from tests import _tiny_results
+
+    return _tiny_results.make(tmp_path_factory.mktemp("reproduce"), kinds=("reproduce",))["reproduce"]
+
+
+def test_the_reproduce_page_renders_code_spans_and_lists_every_file(reproduce_dir):
+    """The page's markdown code spans (`paper`) are code, not backticks; its files list holds the
+    files of paper/ and levant/ too, each linked by its relative path (issue 25, newcomer: reports)."""
+    page = (reproduce_dir / "report.html").read_text()
+    assert '<h2 id="s2">Preset <code>paper</code></h2>' in page
+    assert "<th class=\"text\"><code>levant</code> gains</th>" in page
+    body = page.split("<body>", 1)[1]
+    shown = re.sub(r"<script>.*?</script>", "", body, flags=re.S)
+    assert "`" not in shown  # no backtick left in the page's text
+    files = shown.split(">Files</h2>", 1)[1]
+    for name in ("claims.json", "manifest.json", "paper/metrics.json", "paper/timeseries.csv",
+                 "levant/metrics.json", "levant/timeseries.csv"):
+        assert f'<a href="{name}">{name}</a>' in files, name
+    assert "report.html" not in files
+

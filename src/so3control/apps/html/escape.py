@@ -11,7 +11,8 @@ script in the browser.
                        Plotly figure's ``to_json()``)
     href(url)          url when it is an http(s) or a relative link, else None
     link(url, label)   an ``<a href>`` to an http(s) or relative url, plain text for any other
-    file_link(name)    a link to the file ``name`` beside the page (always relative)
+    code_spans(s)      s as HTML text, its markdown code spans (`x`) as ``<code>`` (the text escaped first)
+    file_link(name)    a link to the file ``name`` beside the page or in a folder below it (always relative)
 
 A link's scheme is read as a browser reads it: leading and trailing controls and spaces stripped,
 tabs and newlines removed, case ignored, and entities decoded, so ``" JaVa\\tScRiPt:"``,
@@ -37,6 +38,15 @@ LINK_SCHEMES = ("http", "https")
 def text(s) -> str:
     """``s`` (any value, as ``str``) as HTML text or a quoted attribute value."""
     return html.escape(str(s), quote=True)
+
+
+_CODE_SPAN = re.compile(r"`([^`\n]+)`")
+
+
+def code_spans(s) -> str:
+    """``s`` as HTML text (``text``) with each markdown code span (`x`, on one line) shown as
+    ``<code>x</code>``: the escaping comes first, so a span's content is text too."""
+    return _CODE_SPAN.sub(r"<code>\1</code>", text(s))
 
 
 def plotly_text(s) -> str:
@@ -85,6 +95,7 @@ def link(url, label=None) -> str:
 
 
 def file_link(name: str) -> str:
-    """A link to the file ``name`` beside the page: its name percent-encoded (``:`` too), so the
-    link is always a relative path, whatever the name says."""
-    return link(quote(name, safe=""), name)
+    """A link to the file ``name`` beside the page (or below it: ``paper/metrics.json``): each part
+    of its path percent-encoded (``:`` too), so the link is always a relative path, whatever the
+    name says."""
+    return link("/".join(quote(part, safe="") for part in name.split("/")), name)

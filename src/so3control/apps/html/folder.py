@@ -59,6 +59,32 @@ def exists(d: Path, name: str, kind: str = "file") -> bool:
     return member(d, name, kind) is not None
 
 
+MAX_LISTED = 10_000  # files a page lists (a command writes a few dozen; a sweep's figures a few hundred)
+
+
+def listing(d: Path, depth: int = 3) -> list[str]:
+    """The regular files of ``d`` and of its folders (``depth`` levels), as relative paths
+    (``paper/metrics.json``), sorted: no symbolic link is followed or listed, nor a hidden entry
+    (a temporary file), and at most ``MAX_LISTED`` are returned."""
+    out: list[str] = []
+
+    def walk(p: Path, at: str, level: int) -> None:
+        try:
+            entries = sorted(os.scandir(p), key=lambda e: e.name)
+        except OSError:  # a folder that cannot be read is not listed
+            return
+        for e in entries:
+            if e.name.startswith(".") or e.is_symlink() or len(out) >= MAX_LISTED:
+                continue
+            if e.is_file(follow_symlinks=False):
+                out.append(at + e.name)
+            elif level < depth and e.is_dir(follow_symlinks=False):
+                walk(p / e.name, f"{at}{e.name}/", level + 1)
+
+    walk(Path(d), "", 1)
+    return out
+
+
 def _open(d: Path, name: str, limit: int, required: bool):
     """The binary file ``d/name`` opened without following a link, checked regular and at most
     ``limit`` bytes (before a byte is read); None when absent and not ``required``."""

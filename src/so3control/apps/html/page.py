@@ -15,7 +15,7 @@ import uuid
 import numpy as np
 
 from so3control._text import fmt
-from so3control.apps.html.escape import json_script, link, safe_json, text
+from so3control.apps.html.escape import code_spans, json_script, safe_json, text
 
 CSS = """
 body { font: 15px/1.45 system-ui, -apple-system, "Segoe UI", sans-serif; margin: 0 auto; max-width: 1200px;
@@ -32,6 +32,7 @@ table.data td.text, table.data th.text { text-align: left; }
 table.data td.best { font-weight: 700; background: #dff3e3; }
 table.data td.bad { color: #b3261e; }
 .figure { margin: 0.8em 0 1.4em; }
+code { font-size: 0.92em; background: #f2f4f7; padding: 0 0.25em; border-radius: 3px; }
 pre.cmd { background: #f5f6f8; border: 1px solid #ddd; padding: 0.5em; overflow-x: auto; font-size: 0.85em; }
 select { font-size: 0.9em; margin: 0 0.8em 0 0.3em; }
 """
@@ -130,7 +131,8 @@ class Page:
     the page's data in ``window``), so that several fragments can share one notebook;
     ``notebook``: the builders link no files (a notebook's links do not resolve beside them).
 
-    Every string a part shows is escaped here (``escape.text``); ``raw`` takes markup its caller
+    Every string a part shows is escaped here (``escape.text``; headings, paragraphs and column
+    heads by ``escape.code_spans``, so a `name` in them shows as code); ``raw`` takes markup its caller
     built from the ``escape`` helpers, ``script`` the package's own code only."""
 
     def __init__(self, title: str, prefix: str = "", notebook: bool = False):
@@ -145,13 +147,13 @@ class Page:
         if level == 2:
             anchor = f"{self.prefix}s{len(self.sections) + 1}"
             self.sections.append((anchor, title))
-            self.parts.append(f'<h2 id="{text(anchor)}">{text(title)}</h2>')
+            self.parts.append(f'<h2 id="{text(anchor)}">{code_spans(title)}</h2>')
         else:
-            self.parts.append(f"<h{level}>{text(title)}</h{level}>")
+            self.parts.append(f"<h{level}>{code_spans(title)}</h{level}>")
 
     def text(self, words: str, note: bool = False) -> None:
         cls = ' class="note"' if note else ""
-        self.parts.append(f"<p{cls}>{text(words)}</p>")
+        self.parts.append(f"<p{cls}>{code_spans(words)}</p>")
 
     def raw(self, markup: str) -> None:
         """Markup the caller built (and escaped) itself."""
@@ -171,7 +173,7 @@ class Page:
         out = [f'<table class="{cls}"{tid}><thead><tr>']
         text_cols = {j for j in range(len(columns)) if all(_number(r[j]) is None for r in rows)}
         for j, c in enumerate(columns):
-            out.append(f'<th class="{"text" if j in text_cols else ""}">{text(c)}</th>')
+            out.append(f'<th class="{"text" if j in text_cols else ""}">{code_spans(c)}</th>')
         out.append("</tr></thead><tbody>")
         for i, r in enumerate(rows):
             out.append(f'<tr class="{"bad" if i in bad_rows else ""}">')
@@ -210,14 +212,14 @@ class Page:
 
         nav = ""
         if len(self.sections) > 1:
-            nav = "<nav>" + "".join(link(f"#{a}", t) for a, t in self.sections) + "</nav>"
+            nav = "<nav>" + "".join(f'<a href="#{text(a)}">{code_spans(t)}</a>' for a, t in self.sections) + "</nav>"
         return "\n".join([
             "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
             '<meta name="viewport" content="width=device-width, initial-scale=1">',
             f"<title>{text(self.title)}</title>", f"<style>{CSS}</style>",
             # plotly.js, once, inlined: the page needs nothing from the network
             f"<script>{get_plotlyjs()}</script>",
-            "</head><body>", f"<h1>{text(self.title)}</h1>", nav, *self.parts,
+            "</head><body>", f"<h1>{code_spans(self.title)}</h1>", nav, *self.parts,
             f"<script>{SORT_JS % {'root': 'document'}}</script>", "</body></html>", ""])
 
     def fragment(self, plotlyjs: bool | None = None) -> str:

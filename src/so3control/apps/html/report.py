@@ -658,8 +658,9 @@ def _safe(label: str) -> str:
 
 
 def _files_list(page: Page, d: Path) -> None:
-    names = sorted(p.name for p in d.iterdir()  # links left out: a report shows only the folder's own files
-                   if not p.is_symlink() and p.is_file() and not p.name.startswith(".") and p.name != REPORT)
+    """Every file of the folder and of its folders (a reproduction's paper/ and levant/), linked;
+    links left out: a report shows only the folder's own files."""
+    names = [n for n in folder.listing(d) if n != REPORT]
     page.heading("Files")
     if page.notebook:  # links would resolve beside the notebook, not beside the files
         page.raw(f"<p>In <code>{text(d.resolve())}</code>: " + ", ".join(text(n) for n in names) + "</p>")
