@@ -229,3 +229,18 @@ def test_the_reproduce_page_renders_code_spans_and_lists_every_file(reproduce_di
         assert f'<a href="{name}">{name}</a>' in files, name
     assert "report.html" not in files
 
+
+def test_the_animation_slider_is_numbered_in_round_seconds(run_dir):
+    res = html.read_run(run_dir)
+    from so3control.apps.html import figures
+
+    fig = figures.attitude_animation(res)
+    labels = [float(s.label) for s in fig.layout.sliders[0].steps]
+    assert labels[0] == 0.0 and labels[-1] == pytest.approx(res.t[-1], abs=0.1)
+    step = labels[1] - labels[0]
+    assert step in (0.05, 0.1, 0.2, 0.5, 1.0)  # a round step: 0, 0.1, 0.2, ... seconds
+    np.testing.assert_allclose(np.diff(labels), step, atol=1e-9)
+    assert fig.layout.sliders[0].currentvalue.suffix == " s"
+    t_frames = [float(f.layout.title.text.split("t = ")[1].split(" s")[0]) for f in fig.frames]
+    np.testing.assert_allclose(t_frames, labels, atol=0.01)  # each frame shows the time its label says
+

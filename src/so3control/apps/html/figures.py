@@ -189,8 +189,7 @@ def attitude_animation(res, frames: int = FRAMES, title: str = ""):
     import plotly.graph_objects as go
 
     title = plotly_text(title)
-    n = len(res.t)
-    idx = np.unique(np.linspace(0, n - 1, min(frames, n)).round().astype(int))
+    idx, ticks = frame_times(res.t, frames)
     R, R_d = res.R[idx], res.R_d[idx]
     t, angle = res.t[idx], res.error_angle_deg[idx]
 
@@ -214,7 +213,7 @@ def attitude_animation(res, frames: int = FRAMES, title: str = ""):
     fig = go.Figure(data=traces(0),
                     frames=[go.Frame(data=traces(j), name=str(j), layout=dict(title_text=f"{title} {label(j)}"))
                             for j in range(len(idx))])
-    steps = [dict(method="animate", label=f"{t[j]:.3g}",
+    steps = [dict(method="animate", label=f"{ticks[j]:g}",
                   args=[[str(j)], dict(mode="immediate", frame=dict(duration=0, redraw=True),
                                        transition=dict(duration=0))]) for j in range(len(idx))]
     rng = [-1.1, 1.1]
@@ -232,8 +231,27 @@ def attitude_animation(res, frames: int = FRAMES, title: str = ""):
                                         args=[[None], dict(frame=dict(duration=0, redraw=False), mode="immediate",
                                                            transition=dict(duration=0))])])],
         sliders=[dict(active=0, steps=steps, x=0.2, len=0.8, y=0.0, yanchor="top", pad=dict(t=30),  # clear of ▶ ❚❚
-                      currentvalue=dict(prefix="t [s] = "))])
+                      currentvalue=dict(prefix="t = ", suffix=" s"))])
     return fig
+
+
+def frame_times(t, frames: int = FRAMES) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of the log an animation shows and the time [s] its slider names each by: times on
+    a round step (1, 2 or 5 × 10^k s, the smallest that needs at most ``frames`` frames), each shown
+    by the row nearest it, so the slider reads 0, 0.2, 0.4, ... seconds (not 1.01, 2.02, ...)."""
+    t = np.asarray(t, float)
+    t0, t1 = float(t[0]), float(t[-1])
+    if len(t) < 2 or t1 <= t0:
+        return np.arange(len(t)), t.copy()
+    raw = (t1 - t0) / max(frames - 1, 1)
+    mag = 10.0 ** math.floor(math.log10(raw))
+    step = next(m * mag for m in (1, 2, 5, 10) if m * mag >= raw * (1 - 1e-9))
+    ticks = np.round(np.arange(math.ceil(t0 / step - 1e-9), math.floor(t1 / step + 1e-9) + 1) * step, 12)
+    idx = np.clip(np.searchsorted(t, ticks), 0, len(t) - 1)
+    earlier = np.clip(idx - 1, 0, len(t) - 1)
+    idx = np.where(np.abs(t[earlier] - ticks) <= np.abs(t[idx] - ticks), earlier, idx)
+    idx = np.unique(idx)  # a log sparser than the step: one frame a row, named by its time on the step
+    return idx, np.round(np.round(t[idx] / step) * step, 12)
 
 
 def overlay(curves: dict, title: str = ""):
