@@ -244,3 +244,29 @@ def test_the_animation_slider_is_numbered_in_round_seconds(run_dir):
     t_frames = [float(f.layout.title.text.split("t = ")[1].split(" s")[0]) for f in fig.frames]
     np.testing.assert_allclose(t_frames, labels, atol=0.01)  # each frame shows the time its label says
 
+
+def test_theorem1_png_keeps_its_t_labels_apart_above_the_curves(run_dir):
+    """theorem1.png's t₁, t₂, t₃ (and t₁', t₂', t₃') labels: above the axes (no curve nor line runs
+    through one), no two overlapping, none under the title (issue 25, newcomer: reports)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from so3control.apps.plotting import plot_proof
+
+    ax = plot_proof(html.read_run(run_dir), title="run")
+    fig = ax.figure
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    labels = [a for a in ax.texts if a.get_text().startswith("$t_")]
+    assert len(labels) >= 3  # t₁, t₂, t₃ (a paper-preset run re-converges after the end of this one)
+    boxes = [a.get_window_extent(r) for a in labels]
+    top = ax.get_window_extent(r).y1
+    assert all(b.y0 >= top for b in boxes)  # outside the data area
+    for i in range(len(boxes)):
+        for j in range(i):
+            assert not boxes[i].overlaps(boxes[j]), (labels[i].get_text(), labels[j].get_text())
+    title = ax.title.get_window_extent(r)
+    assert all(not b.overlaps(title) for b in boxes)
+    plt.close(fig)

@@ -210,16 +210,28 @@ def plot_proof(result, ax=None, title: str = ""):
         if key in tol:
             ax.axhline(tol[key], color=color, ls=":", lw=0.8)
     onset = result.disturbance_onset
+    marks = []  # (t [s], label, colour): t1, t2, t3 before the onset, t1', t2', t3' after it
     for suffix, t0, ls in (("", 0.0, "--"), ("_after_onset", onset, "-.")):
         if t0 is None:
             continue
-        for k, (name, color) in enumerate((("t1", COLORS[0]), ("t2", COLORS[1]), ("t3", COLORS[2]))):
+        for name, color in (("t1", COLORS[0]), ("t2", COLORS[1]), ("t3", COLORS[2])):
             v = lm.get(f"proof_{name}{suffix}", np.nan)
             if np.isfinite(v):
                 ax.axvline(t0 + v, color=color, ls=ls, lw=0.8)
-                # staggered down the top edge, so t1, t2, t3 a few ms apart stay readable
-                ax.annotate(f"$t_{name[1]}$", (t0 + v, 0.99 - 0.07 * k), xycoords=("data", "axes fraction"),
-                            color=color, fontsize=8, ha="left", va="top")
+                marks.append((t0 + v, f"$t_{name[1]}$" + ("'" if suffix else ""), color))
+    # the labels in a strip above the axes, clear of the curves and the lines, and staggered up where
+    # marks are close (t1, t2, t3 a few ms apart), as on report.html: a row is taken when an earlier
+    # label in it is within 4 % of the time axis
+    span = float(t[-1] - t[0]) or 1.0
+    last: dict[int, float] = {}
+    rows = 0
+    for x, label, color in sorted(marks):
+        row = next(r for r in range(len(marks) + 1) if x - last.get(r, -np.inf) > 0.04 * span)
+        last[row] = x
+        rows = max(rows, row + 1)
+        ax.annotate(label, (x, 1.0), xycoords=("data", "axes fraction"), xytext=(0, 2 + 10 * row),
+                    textcoords="offset points", color=color, fontsize=8, ha="center", va="bottom",
+                    annotation_clip=False)
     t3 = lm.get("proof_t3", np.nan)
     if np.isfinite(t3) and "k2_gain" in tol:
         m = (t >= t3) & (t <= (onset if onset is not None else t[-1]))
@@ -233,7 +245,8 @@ def plot_proof(result, ax=None, title: str = ""):
                         label=r"bound (34): $\Psi(t_3)\,e^{-\int k_2 dt}$")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("magnitude (log scale)")
-    ax.set_title(f"Theorem 1, step by step{' - ' + title if title else ''}", fontsize=10)
+    ax.set_title(f"Theorem 1, step by step{' - ' + title if title else ''}", fontsize=10,
+                 pad=6 + 10 * rows)  # above the labels' strip
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)  # beside the axes: it covers no curve
     return ax
