@@ -270,3 +270,56 @@ def test_theorem1_png_keeps_its_t_labels_apart_above_the_curves(run_dir):
     title = ax.title.get_window_extent(r)
     assert all(not b.overlaps(title) for b in boxes)
     plt.close(fig)
+
+
+@pytest.fixture(scope="module")
+def tune_dir(tmp_path_factory):
+    from tests import _tiny_results
+
+    return _tiny_results.make(tmp_path_factory.mktemp("tune"), kinds=("tune",))["tune"]
+
+
+def _figures(page: str) -> list[dict]:
+    """The Plotly figures of a page, from their JSON in the drawing scripts."""
+    return [json.loads(m) for m in re.findall(r"var fig = (\{.*?\});\n", page)]
+
+
+def test_the_tune_page_is_titled_by_its_spec_and_numbers_every_candidate(tune_dir):
+    """The tune page's title is the spec's name (not the folder's); its history figure numbers
+    each feasible candidate by its own number, as the text's "(candidate N)" and trials.parquet do
+    (issue 25, newcomer: reports)."""
+    import optuna
+
+    from so3control.apps.html import report
+    from so3control.apps.tune.outputs import candidates
+    from so3control.apps.tune.spec import from_normalized
+
+    tune = from_normalized(json.loads((tune_dir / "tune.json").read_text())["spec"])
+    st = tune.studies[0]
+    study = optuna.load_study(study_name=st.label, storage=report._study_storage(tune_dir))
+    cands = candidates(study, st)
+    ok = [c for c in cands if c["number"] % 3 == 1]  # as if the others broke a constraint
+    feasible = report._feasible_study(tune, st, ok)
+    drawn = [t.number for t in feasible.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    assert drawn == [c["number"] for c in ok] == [1, 4, 7, 10]  # the figures' "Trial N" is candidate N
+    fig = optuna.visualization.plot_optimization_history(feasible, target=lambda t: t.values[0], target_name="rms")
+    assert sorted(x for tr in fig.data if tr.mode == "markers" for x in tr.x) == [1, 4, 7, 10]
+    page = (tune_dir / "report.html").read_text()
+    assert "<title>Tuning tiny_tune</title>" in page and "<h1>Tuning tiny_tune</h1>" in page
+
+
+def test_the_tune_page_draws_validation_on_a_log_axis_when_it_spans_decades(tune_dir, tmp_path):
+    import shutil
+
+    d = tmp_path / "tune"
+    shutil.copytree(tune_dir, d)
+    v = json.loads((d / "validation.json").read_text())
+    per = v["geometric_pd"]["validation"]
+    linear = [f for f in _figures(html.render(d)) if "validation on" in f["layout"]["title"]["text"]][0]
+    assert linear["layout"]["yaxis"].get("type") != "log"
+    per["start"]["per_sample"]["rms_error_deg"] = [30.0, 0.01]  # 3.5 decades
+    (d / "validation.json").write_text(json.dumps(v))
+    fig = [f for f in _figures(html.render(d)) if "validation on" in f["layout"]["title"]["text"]][0]
+    assert fig["layout"]["yaxis"]["type"] == "log"
+    assert html.report.spans_decades([1.0, 150.0]) and not html.report.spans_decades([1.0, 50.0])
+    assert not html.report.spans_decades([0.0, 1e-3, 10.0])  # a zero has no place on a log axis

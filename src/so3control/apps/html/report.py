@@ -428,7 +428,8 @@ def page_tune(d: Path, **page_options) -> Page:
                          "rerun the command") from None
     validation = folder.read_json(d, "validation.json", required=False) or {}
     storage = _study_storage(d)
-    page = Page(f"Tuning {tune.name}", **page_options)
+    # titled by the spec's own name, as tune.json records it (the spec inside leaves its free text out)
+    page = Page(f"Tuning {folder.field(d / 'tune.json', manifest, 'name', (str,), None) or d.name}", **page_options)
     page.text("Objective(s): " + "; ".join(f"{o.direction} {o.label}" for o in tune.objectives)
               + f"; sampler {tune.sampler}.")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -496,12 +497,16 @@ def page_tune(d: Path, **page_options) -> Page:
 
             o = tune.objectives[0]
             fig = go.Figure()
-            for name in ("start", "tuned"):
-                y = np.asarray([np.nan if x is None else x for x in v[name]["per_sample"][o.metric]], float)
+            ys = [np.asarray([np.nan if x is None else x for x in v[name]["per_sample"][o.metric]], float)
+                  for name in ("start", "tuned")]
+            for name, y in zip(("start", "tuned"), ys):
                 fig.add_trace(go.Box(y=y, name=name, boxpoints="all", jitter=0.3))
+            log = spans_decades(np.concatenate(ys))
             fig.update_layout(title=f"{label}: validation on {v['samples']} fresh sample(s) per scenario, "
-                                    f"{plotly_text(o.metric)}", yaxis_title=plotly_text(o.metric),
-                              template="plotly_white")
+                                    f"{plotly_text(o.metric)}" + (" (log)" if log else ""),
+                              yaxis_title=plotly_text(o.metric), template="plotly_white")
+            if log:
+                fig.update_yaxes(type="log", exponentformat="power")
             page.figure(fig, height=420)
             rows = [[ob.label, _num(v["start"]["objective"][i]), _num(v["tuned"]["objective"][i])]
                     for i, ob in enumerate(tune.objectives)]
@@ -512,6 +517,14 @@ def page_tune(d: Path, **page_options) -> Page:
             page.table(["gain", "start", "tuned"], rows, sortable=False)
     _files_list(page, d)
     return page
+
+
+def spans_decades(values, decades: float = 2.0) -> bool:
+    """Whether the finite ``values``, all positive, span more than ``decades`` decades (max/min >
+    10^decades): then a log axis shows them all, where a linear one flattens the small ones onto 0."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    return bool(len(v) >= 2 and v.min() > 0 and v.max() > 10.0 ** decades * v.min())
 
 
 def _num(v):
@@ -577,15 +590,22 @@ def _feasible_study(tune, st, ok):
     study = optuna.create_study(directions=dirs) if len(dirs) > 1 else optuna.create_study(direction=dirs[0])
     dists = st.space.distributions()
     start = st.space.start_gains()
-    for c in ok:
-        params = {g.key: g.encode({**start, **c["gains"]}) for g in st.space.gains}
-        values = [float(x) for x in c["objective"]]
-        if not all(math.isfinite(x) for x in values):
+    feasible = {c["number"]: c for c in ok}
+    drawn = False
+    # every number up to the last feasible one, the others as failed trials (drawn by no figure), so
+    # that a figure's "Trial N" is candidate N, as the page's text and tune's tables number them
+    for n in range(max(feasible) + 1):
+        c = feasible.get(n)
+        values = [float(x) for x in c["objective"]] if c is not None else []
+        if c is None or not all(math.isfinite(x) for x in values):
+            study.add_trial(optuna.trial.create_trial(state=optuna.trial.TrialState.FAIL))
             continue
+        params = {g.key: g.encode({**start, **c["gains"]}) for g in st.space.gains}
         study.add_trial(optuna.trial.create_trial(params=params, distributions=dists,
                                                   values=values if len(dirs) > 1 else None,
                                                   value=values[0] if len(dirs) == 1 else None))
-    return study if study.trials else None
+        drawn = True
+    return study if drawn else None
 
 
 FLIGHT_COLUMNS = ("t", *(f"{v}_{a}" for v in ("x", "x_ref") for a in "xyz"), "position_error_m",
