@@ -272,3 +272,37 @@ def test_a_button_zooms_every_panel_to_the_transient_after_the_onset(results, br
     browser.save_screenshot(str(tmp_path / "after_onset.png"))
     assert x == pytest.approx([9.7, 11.0], abs=1e-6)  # the tiny run: onset at 10 s, 11 s long
     assert y[1] < full[1] - 0.5  # the error angle's axis (log) tops at the transient's peak, not at the 38° start
+
+
+# every annotation's box of each figure (the marks' labels onset, t₁, t₂, t₃, the panels' titles)
+ANNOTATIONS_JS = """
+return Array.from(document.querySelectorAll('.plotly-graph-div')).map(function (gd) {
+  return Array.from(gd.querySelectorAll('.annotation-text')).map(function (e) {
+    var r = e.getBoundingClientRect(); return [e.textContent, r.left, r.top, r.right, r.bottom]; });
+});
+"""
+
+
+@pytest.fixture(scope="module")
+def reproduce_only(tmp_path_factory):
+    return _tiny_results.make(tmp_path_factory.mktemp("reproduce"), kinds=("reproduce",))["reproduce"]
+
+
+@pytest.mark.parametrize("width", [1300, 640])
+def test_the_marks_labels_keep_apart_in_a_wide_and_a_narrow_window(reproduce_only, browser, width, tmp_path):
+    """The onset, t₁, t₂, t₃ (and t₁', t₂', t₃') labels above a run's time series overlap neither
+    each other nor a panel's title, in a wide window and in a narrow one (issue 25, newcomer)."""
+    browser.set_window_size(width, 1100)
+    try:
+        open_page(browser, reproduce_only / "report.html")
+        figures = browser.execute_script(ANNOTATIONS_JS)
+        browser.save_screenshot(str(tmp_path / f"marks-{width}.png"))
+    finally:
+        browser.set_window_size(1300, 1100)
+    labels = [a for fig in figures for a in fig if a[0].startswith(("t₁", "t₂", "t₃", "onset"))]
+    assert len(labels) >= 8  # two presets' runs, each its onset and t₁, t₂, t₃ at least
+    for fig in figures:
+        for i, a in enumerate(fig):
+            for b in fig[:i]:
+                apart = a[3] <= b[1] or b[3] <= a[1] or a[4] <= b[2] or b[4] <= a[2]
+                assert apart, f"{a[0]!r} overlaps {b[0]!r} at {width} px"

@@ -22,6 +22,8 @@ PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e
            "#bcbd22", "#17becf")
 FRAMES = 120  # frames of the 3-D animation
 MARK_ROW = 14  # [px] height of a row of the marks' labels (onset, t₁, t₂, t₃) above the first panel
+MARK_CHAR = 7.0  # [px] the width of a character of those labels (11 px font), at most
+MARK_MIN_WIDTH = 450.0  # [px] the narrowest plot area the labels are kept apart in (a narrow window, a notebook)
 LOG_FLOOR = 1e-12  # a log axis cannot show 0: values at or below this are left out (said on the figure)
 
 
@@ -100,10 +102,11 @@ def run_timeseries(res, title: str = ""):
     # a few ms apart), and the first panel's title lifted above the strip, so no label covers it
     marks = sorted(theorem_marks(res), key=lambda m: m[1])
     span = float(t[-1] - t[0]) or 1.0
-    levels, last = [], {}
+    levels, ends = [], {}  # row → where its last label ends [s]
     for name, x, color, dash in marks:
-        level = next(k for k in range(len(marks) + 1) if x - last.get(k, -math.inf) > 0.025 * span)
-        last[level] = x
+        level = next(k for k in range(len(marks) + 1) if x > ends.get(k, -math.inf))
+        # a label covers [x, x + its width]: MARK_CHAR px a character of a plot MARK_MIN_WIDTH px wide
+        ends[level] = x + (MARK_CHAR * len(name) + 4) / MARK_MIN_WIDTH * span
         levels.append(level)
         fig.add_vline(x=x, line=dict(color=color, width=1, dash=dash), row="all", col=1)
         fig.add_annotation(x=x, y=1.0, yref="paper", text=name, showarrow=False, font=dict(color=color, size=11),
