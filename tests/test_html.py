@@ -182,3 +182,144 @@ def test_the_error_angle_is_exact_from_1e_12_to_180_degrees():
     assert np.allclose(got, np.degrees(theta), rtol=1e-9, atol=1e-12)
     # arccos(1 − Ψ), the former formula, loses everything below about 1e-6°
     assert math.degrees(math.acos(1 - 2 * math.sin(1e-10 / 2) ** 2)) == 0.0
+
+
+def test_a_scenarios_own_metrics_and_what_ran_appear_in_the_summary_line_and_the_run_page(tmp_path, capsys):
+    """`[[metric]]` results (in metrics.json) in `run`'s summary line and the run page's table, and
+    metrics.json's "components" as a table of what ran in each slot (issue 25, newcomer: reports)."""
+    from so3control.cli import main as cli_main
+    from so3control.loop import scenario as sc
+
+    spec = tmp_path / "own.toml"
+    spec.write_text(sc.load("paper").to_toml() + '\n[[metric]]\ntype = "time_above"\nthreshold_deg = 5.0\n')
+    out = tmp_path / "o"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert cli_main(["run", str(spec), "--out", str(out), "--duration", "2", "--dt", "2e-3"]) == 0
+    summary = [line for line in capsys.readouterr().out.splitlines() if "final error" in line][0]
+    value = json.loads((out / "metrics.json").read_text())["time_above_5_deg"]
+    assert f"time_above_5_deg {value:.3g} s" in summary
+    page = (out / "report.html").read_text()
+    assert "<th class=\"\">time_above_5_deg [s]</th>" in page
+    assert f'data-v="{float(value)!r}"' in page
+    assert "<th class=\"text\">what ran</th>" in page
+    assert "<td class=\"text\">sensors</td><td class=\"text\">Sensors (ideal)</td>" in page
+    assert "continuous_smc (preset paper)" in page
+
+
+@pytest.fixture(scope="module")
+def reproduce_dir(tmp_path_factory):
+    from tests import _tiny_results
+
+    return _tiny_results.make(tmp_path_factory.mktemp("reproduce"), kinds=("reproduce",))["reproduce"]
+
+
+def test_the_reproduce_page_renders_code_spans_and_lists_every_file(reproduce_dir):
+    """The page's markdown code spans (`paper`) are code, not backticks; its files list holds the
+    files of paper/ and levant/ too, each linked by its relative path (issue 25, newcomer: reports)."""
+    page = (reproduce_dir / "report.html").read_text()
+    assert '<h2 id="s2">Preset <code>paper</code></h2>' in page
+    assert "<th class=\"text\"><code>levant</code> gains</th>" in page
+    body = page.split("<body>", 1)[1]
+    shown = re.sub(r"<script>.*?</script>", "", body, flags=re.S)
+    assert "`" not in shown  # no backtick left in the page's text
+    files = shown.split(">Files</h2>", 1)[1]
+    for name in ("claims.json", "manifest.json", "paper/metrics.json", "paper/timeseries.csv",
+                 "levant/metrics.json", "levant/timeseries.csv"):
+        assert f'<a href="{name}">{name}</a>' in files, name
+    assert "report.html" not in files
+
+
+def test_the_animation_slider_is_numbered_in_round_seconds(run_dir):
+    res = html.read_run(run_dir)
+    from so3control.apps.html import figures
+
+    fig = figures.attitude_animation(res)
+    labels = [float(s.label) for s in fig.layout.sliders[0].steps]
+    assert labels[0] == 0.0 and labels[-1] == pytest.approx(res.t[-1], abs=0.1)
+    step = labels[1] - labels[0]
+    assert step in (0.05, 0.1, 0.2, 0.5, 1.0)  # a round step: 0, 0.1, 0.2, ... seconds
+    np.testing.assert_allclose(np.diff(labels), step, atol=1e-9)
+    assert fig.layout.sliders[0].currentvalue.suffix == " s"
+    t_frames = [float(f.layout.title.text.split("t = ")[1].split(" s")[0]) for f in fig.frames]
+    np.testing.assert_allclose(t_frames, labels, atol=0.01)  # each frame shows the time its label says
+
+
+def test_theorem1_png_keeps_its_t_labels_apart_above_the_curves(run_dir):
+    """theorem1.png's t₁, t₂, t₃ (and t₁', t₂', t₃') labels: above the axes (no curve nor line runs
+    through one), no two overlapping, none under the title (issue 25, newcomer: reports)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from so3control.apps.plotting import plot_proof
+
+    ax = plot_proof(html.read_run(run_dir), title="run")
+    fig = ax.figure
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    labels = [a for a in ax.texts if a.get_text().startswith("$t_")]
+    assert len(labels) >= 3  # t₁, t₂, t₃ (a paper-preset run re-converges after the end of this one)
+    boxes = [a.get_window_extent(r) for a in labels]
+    top = ax.get_window_extent(r).y1
+    assert all(b.y0 >= top for b in boxes)  # outside the data area
+    for i in range(len(boxes)):
+        for j in range(i):
+            assert not boxes[i].overlaps(boxes[j]), (labels[i].get_text(), labels[j].get_text())
+    title = ax.title.get_window_extent(r)
+    assert all(not b.overlaps(title) for b in boxes)
+    plt.close(fig)
+
+
+@pytest.fixture(scope="module")
+def tune_dir(tmp_path_factory):
+    from tests import _tiny_results
+
+    return _tiny_results.make(tmp_path_factory.mktemp("tune"), kinds=("tune",))["tune"]
+
+
+def _figures(page: str) -> list[dict]:
+    """The Plotly figures of a page, from their JSON in the drawing scripts."""
+    return [json.loads(m) for m in re.findall(r"var fig = (\{.*?\});\n", page)]
+
+
+def test_the_tune_page_is_titled_by_its_spec_and_numbers_every_candidate(tune_dir):
+    """The tune page's title is the spec's name (not the folder's); its history figure numbers
+    each feasible candidate by its own number, as the text's "(candidate N)" and trials.parquet do
+    (issue 25, newcomer: reports)."""
+    import optuna
+
+    from so3control.apps.html import report
+    from so3control.apps.tune.outputs import candidates
+    from so3control.apps.tune.spec import from_normalized
+
+    tune = from_normalized(json.loads((tune_dir / "tune.json").read_text())["spec"])
+    st = tune.studies[0]
+    study = optuna.load_study(study_name=st.label, storage=report._study_storage(tune_dir))
+    cands = candidates(study, st)
+    ok = [c for c in cands if c["number"] % 3 == 1]  # as if the others broke a constraint
+    feasible = report._feasible_study(tune, st, ok)
+    drawn = [t.number for t in feasible.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    assert drawn == [c["number"] for c in ok] == [1, 4, 7, 10]  # the figures' "Trial N" is candidate N
+    fig = optuna.visualization.plot_optimization_history(feasible, target=lambda t: t.values[0], target_name="rms")
+    assert sorted(x for tr in fig.data if tr.mode == "markers" for x in tr.x) == [1, 4, 7, 10]
+    page = (tune_dir / "report.html").read_text()
+    assert "<title>Tuning tiny_tune</title>" in page and "<h1>Tuning tiny_tune</h1>" in page
+
+
+def test_the_tune_page_draws_validation_on_a_log_axis_when_it_spans_decades(tune_dir, tmp_path):
+    import shutil
+
+    d = tmp_path / "tune"
+    shutil.copytree(tune_dir, d)
+    v = json.loads((d / "validation.json").read_text())
+    per = v["geometric_pd"]["validation"]
+    linear = [f for f in _figures(html.render(d)) if "validation on" in f["layout"]["title"]["text"]][0]
+    assert linear["layout"]["yaxis"].get("type") != "log"
+    per["start"]["per_sample"]["rms_error_deg"] = [30.0, 0.01]  # 3.5 decades
+    (d / "validation.json").write_text(json.dumps(v))
+    fig = [f for f in _figures(html.render(d)) if "validation on" in f["layout"]["title"]["text"]][0]
+    assert fig["layout"]["yaxis"]["type"] == "log"
+    assert html.report.spans_decades([1.0, 150.0]) and not html.report.spans_decades([1.0, 50.0])
+    assert not html.report.spans_decades([0.0, 1e-3, 10.0])  # a zero has no place on a log axis

@@ -22,6 +22,8 @@ PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e
            "#bcbd22", "#17becf")
 FRAMES = 120  # frames of the 3-D animation
 MARK_ROW = 14  # [px] height of a row of the marks' labels (onset, t₁, t₂, t₃) above the first panel
+MARK_CHAR = 7.0  # [px] the width of a character of those labels (11 px font), at most
+MARK_MIN_WIDTH = 450.0  # [px] the narrowest plot area the labels are kept apart in (a narrow window, a notebook)
 LOG_FLOOR = 1e-12  # a log axis cannot show 0: values at or below this are left out (said on the figure)
 
 
@@ -100,10 +102,11 @@ def run_timeseries(res, title: str = ""):
     # a few ms apart), and the first panel's title lifted above the strip, so no label covers it
     marks = sorted(theorem_marks(res), key=lambda m: m[1])
     span = float(t[-1] - t[0]) or 1.0
-    levels, last = [], {}
+    levels, ends = [], {}  # row → where its last label ends [s]
     for name, x, color, dash in marks:
-        level = next(k for k in range(len(marks) + 1) if x - last.get(k, -math.inf) > 0.025 * span)
-        last[level] = x
+        level = next(k for k in range(len(marks) + 1) if x > ends.get(k, -math.inf))
+        # a label covers [x, x + its width]: MARK_CHAR px a character of a plot MARK_MIN_WIDTH px wide
+        ends[level] = x + (MARK_CHAR * len(name) + 4) / MARK_MIN_WIDTH * span
         levels.append(level)
         fig.add_vline(x=x, line=dict(color=color, width=1, dash=dash), row="all", col=1)
         fig.add_annotation(x=x, y=1.0, yref="paper", text=name, showarrow=False, font=dict(color=color, size=11),
@@ -189,8 +192,7 @@ def attitude_animation(res, frames: int = FRAMES, title: str = ""):
     import plotly.graph_objects as go
 
     title = plotly_text(title)
-    n = len(res.t)
-    idx = np.unique(np.linspace(0, n - 1, min(frames, n)).round().astype(int))
+    idx, ticks = frame_times(res.t, frames)
     R, R_d = res.R[idx], res.R_d[idx]
     t, angle = res.t[idx], res.error_angle_deg[idx]
 
@@ -214,7 +216,7 @@ def attitude_animation(res, frames: int = FRAMES, title: str = ""):
     fig = go.Figure(data=traces(0),
                     frames=[go.Frame(data=traces(j), name=str(j), layout=dict(title_text=f"{title} {label(j)}"))
                             for j in range(len(idx))])
-    steps = [dict(method="animate", label=f"{t[j]:.3g}",
+    steps = [dict(method="animate", label=f"{ticks[j]:g}",
                   args=[[str(j)], dict(mode="immediate", frame=dict(duration=0, redraw=True),
                                        transition=dict(duration=0))]) for j in range(len(idx))]
     rng = [-1.1, 1.1]
@@ -232,8 +234,27 @@ def attitude_animation(res, frames: int = FRAMES, title: str = ""):
                                         args=[[None], dict(frame=dict(duration=0, redraw=False), mode="immediate",
                                                            transition=dict(duration=0))])])],
         sliders=[dict(active=0, steps=steps, x=0.2, len=0.8, y=0.0, yanchor="top", pad=dict(t=30),  # clear of ▶ ❚❚
-                      currentvalue=dict(prefix="t [s] = "))])
+                      currentvalue=dict(prefix="t = ", suffix=" s"))])
     return fig
+
+
+def frame_times(t, frames: int = FRAMES) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of the log an animation shows and the time [s] its slider names each by: times on
+    a round step (1, 2 or 5 × 10^k s, the smallest that needs at most ``frames`` frames), each shown
+    by the row nearest it, so the slider reads 0, 0.2, 0.4, ... seconds (not 1.01, 2.02, ...)."""
+    t = np.asarray(t, float)
+    t0, t1 = float(t[0]), float(t[-1])
+    if len(t) < 2 or t1 <= t0:
+        return np.arange(len(t)), t.copy()
+    raw = (t1 - t0) / max(frames - 1, 1)
+    mag = 10.0 ** math.floor(math.log10(raw))
+    step = next(m * mag for m in (1, 2, 5, 10) if m * mag >= raw * (1 - 1e-9))
+    ticks = np.round(np.arange(math.ceil(t0 / step - 1e-9), math.floor(t1 / step + 1e-9) + 1) * step, 12)
+    idx = np.clip(np.searchsorted(t, ticks), 0, len(t) - 1)
+    earlier = np.clip(idx - 1, 0, len(t) - 1)
+    idx = np.where(np.abs(t[earlier] - ticks) <= np.abs(t[idx] - ticks), earlier, idx)
+    idx = np.unique(idx)  # a log sparser than the step: one frame a row, named by its time on the step
+    return idx, np.round(np.round(t[idx] / step) * step, 12)
 
 
 def overlay(curves: dict, title: str = ""):
