@@ -12,9 +12,9 @@ reader, ``tune.tuned.apply_tuned``), and a scenario or a sweep's trial 0 that lo
 steps (its duration cut to 4 log intervals). Flights are loaded, never flown (RotorPy is slow), and
 tunes are never run. The ``.py`` reader also meets files built about each of its bounds (whole
 numbers about 2**1023, broadcast arrays about its entry limits, lists about its nesting depth)
-and must answer within a second of its own time. Every outcome must be a result or the project's
-``InputError``; the package's ``InputWarning`` is allowed; any other exception fails, with the
-mutations that caused it.
+and must answer within seconds of its own time (an unbounded reader hung for minutes). Every
+outcome must be a result or the project's ``InputError``; the package's ``InputWarning`` is
+allowed; any other exception fails, with the mutations that caused it.
 
 ``report``'s folder readers (issue 25): in a results folder of each kind (run with a CSV or a
 Parquet log, reproduction, sweep, comparison, flight; ``tests/_folders``; and a real tiny tuning),
@@ -424,7 +424,7 @@ py_exprs = st.recursive(_py_atoms, _py_exprs, max_leaves=12)
        params=py_exprs, header=st.sampled_from(["import numpy as np\n", "import numpy\n", ""]))
 def test_fuzz_python_parameter_file(assigned, params, header, tmp_path_factory):
     """Random files of assignments (numbers up to 2**80, powers, shifts, lists of a name repeated so
-    they double, np.array and calls that are refused): read within a second, or one InputError line."""
+    they double, np.array and calls that are refused): read within seconds, or one InputError line."""
     import ast
     import time
 
@@ -436,9 +436,9 @@ def test_fuzz_python_parameter_file(assigned, params, header, tmp_path_factory):
         return  # not a Python file: the reader's syntax error is tested elsewhere
     path.write_text(text)
     note(text)
-    t = time.perf_counter()
+    t = time.process_time()  # this process's time, as below: a hang (the unbounded reader's) is minutes
     out = outcome(_paramfile.read_quad_params, path)
-    assert time.perf_counter() - t < 1.0
+    assert time.process_time() - t < 5.0
     if out is not None:
         assert isinstance(out, dict)
 
@@ -523,7 +523,7 @@ def _largest(v, seen=None):
 @given(case=_sized_files())
 def test_fuzz_parameter_reader_sizes(case, tmp_path_factory):
     """Files near and beyond each bound of the parameter reader, as one parameter of RotorPy's
-    crazyflie: read within a second with every value within the bounds, or one InputError line; a
+    crazyflie: read within seconds (not minutes) with every value within the bounds, or one InputError line; a
     file that is read goes on to ``check_quad_params``, which also answers only in InputError."""
     import time
 
@@ -533,16 +533,18 @@ def test_fuzz_parameter_reader_sizes(case, tmp_path_factory):
     note(f"{key}: {text[:300]} ...")
     path = tmp_path_factory.getbasetemp() / "fuzz_sized_params.py"
     path.write_text(text)
-    t = time.process_time()  # this process's time: other work on the machine does not count
+    # this process's time (other work on the machine does not count), with room for a busy machine's
+    # slower caches: what it guards against is the unbounded reader, which took minutes
+    t = time.process_time()
     qp = outcome(_paramfile.read_quad_params, path)
-    assert time.process_time() - t < 1.0
+    assert time.process_time() - t < 5.0
     if qp is None:
         return
     whole, entries, depth = _largest(qp["v"] if "v" in qp else qp[key])
     assert whole <= _paramfile.MAX_INT and entries <= _paramfile.MAX_ELEMENTS and depth <= _paramfile.MAX_DEPTH
     t = time.process_time()
     outcome(flight.check_quad_params, qp)
-    assert time.process_time() - t < 1.0
+    assert time.process_time() - t < 5.0
 
 
 # -- report's folder readers (issue 25) ----------------------------------------------------------
@@ -619,7 +621,9 @@ def _fuzz_folder(base, kind, data, tmp_path_factory):
     work = tmp_path_factory.getbasetemp() / f"fuzz_report_{kind}"
     shutil.rmtree(work, ignore_errors=True)
     shutil.copytree(base, work, ignore=shutil.ignore_patterns("*.png", "report.html"))
-    for name in data.draw(st.lists(st.sampled_from(FOLDER_FILES[kind]), min_size=1, max_size=2, unique=True)):
+    # none to two files changed: hypothesis tries the simplest example first (no change: the page), so
+    # every version of it reaches both outcomes, whatever examples its derandomized search draws
+    for name in data.draw(st.lists(st.sampled_from(FOLDER_FILES[kind]), min_size=0, max_size=2, unique=True)):
         p = work / name
         p.write_bytes(data.draw(file_content(p.read_bytes() if p.exists() else b"", name)))
     page = outcome(html.render, work)

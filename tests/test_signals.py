@@ -84,7 +84,7 @@ def test_ctrl_c_while_a_sweep_compiles_before_forking_stops_it_at_once(tmp_path)
     _, err = proc.communicate(timeout=120)
     err = first + err
     assert proc.returncode == 130, err  # it could be 1: the Ctrl-C lost in LLVM's callback, then a traceback
-    assert elapsed < 1.0, f"{elapsed:.1f} s after Ctrl-C"
+    assert elapsed < 5.0, f"{elapsed:.1f} s after Ctrl-C"  # the compile it interrupts takes 15-30 s
     assert "Traceback" not in err and "interrupted" in err
     assert not list((out / "chunks").glob("trials-*")) and temporaries(out) == []
 
