@@ -187,7 +187,7 @@ def _rank(module):
 # TimeResponseData.plot): a sampled C law's SIL build. (A result's plot and notebook page are
 # registered by the package's __init__, loop.results.PRESENTATION.)
 HANDOFFS = {
-    ("so3control.loop.scenario", "so3control.apps.export.sil"),
+    ("so3control.loop.scenario_build", "so3control.apps.export.sil"),
 }
 
 
