@@ -14,11 +14,12 @@
                                           the scenario's controller as a C99 library (README, Makefile)
                                           or a Crazyflie out-of-tree controller app
 
-Exit codes: 0 done; 1 a simulation diverged (what it computed is written); 2 bad input (one line,
-before any work); 3 a file could not be read or written (out of space, permissions: one line, no
-partial file left, the results folder not marked complete); 130 interrupted (Ctrl-C), 143 terminated
-(SIGTERM), 129 hung up (SIGHUP): each handled as Ctrl-C is, no temporary file left, the folder not
-marked complete. Anything else keeps its traceback.
+Exit codes: 0 done; 1 a simulation diverged (what it computed is written), or a tune found no
+feasible candidate (no gains written); 2 bad input (one line, before any work); 3 a file could not
+be read or written (out of space, permissions: one line, no partial file left, the results folder
+not marked complete); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM), 129 hung up (SIGHUP):
+each handled as Ctrl-C is, no temporary file left, the folder not marked complete. Anything else
+keeps its traceback.
 """
 
 from __future__ import annotations
