@@ -35,8 +35,8 @@ import warnings
 from pathlib import Path
 
 from so3control._files import Output
+from so3control._text import suggest
 from so3control.exceptions import InputError
-from so3control.validate import suggest
 
 PROG = "so3control"
 EXIT_DIVERGED, EXIT_INPUT, EXIT_IO = 1, 2, 3

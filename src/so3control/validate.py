@@ -9,7 +9,6 @@ import reprlib
 
 import numpy as np
 
-from so3control._text import suggest  # noqa: F401 (the validators' callers import it from here too)
 from so3control.exceptions import InputError
 from so3control.geometry.so3 import nearest_rotation, rotation_residuals
 

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from so3control._text import suggest
 from so3control.exceptions import InputError
-from so3control.validate import suggest
 
 AXIS_LABELS = ("x", "y", "z")
 COLORS = ("tab:blue", "tab:orange", "tab:green")

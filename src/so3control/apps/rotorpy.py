@@ -103,10 +103,11 @@ from rotorpy.controllers.quadrotor_control import SE3Control
 from rotorpy.vehicles.multirotor import Multirotor
 
 from so3control._jit import jit
+from so3control._text import suggest
 from so3control.components.controllers import make_controller
 from so3control.exceptions import InputError
 from so3control.geometry import _la, so3
-from so3control.validate import positive, suggest
+from so3control.validate import positive
 
 RATES = ("flatness", "difference", "zero")
 _E3 = np.array([0.0, 0.0, 1.0])  # private: a module-level ndarray would print numpy's whole docstring in help()

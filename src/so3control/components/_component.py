@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import inspect
 
+from so3control._text import suggest
 from so3control.exceptions import InputError
-from so3control.validate import suggest
 
 
 def builtin_types(base: type) -> dict[str, type]:

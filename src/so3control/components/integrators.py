@@ -122,8 +122,8 @@ def builtin_names() -> tuple[str, ...]:
 def resolve(name, where: str = "simulation.integrator") -> Integrator:
     """The integrator ``name`` names: a built-in ``type`` (``builtin_names()``), a user's
     ``"module:Class"`` / ``"path/to/file.py:Class"`` (a subclass of ``Integrator``), or an instance."""
+    from so3control._text import suggest
     from so3control.components._component import builtin_types, is_user_type
-    from so3control.validate import suggest
 
     if isinstance(name, Integrator):
         return name

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from so3control._text import suggest
 from so3control.components import disturbances as dist
 from so3control.components._component import build as build_component
 from so3control.components._component import builtin as builtin_component
@@ -30,7 +31,7 @@ from so3control.loop.scenario_spec import (
 )
 from so3control.loop.settings import Settings
 from so3control.loop.simulator import run_budget
-from so3control.validate import check_keys, finite_array, spd_matrix, suggest
+from so3control.validate import check_keys, finite_array, spd_matrix
 
 
 @dataclass(frozen=True)

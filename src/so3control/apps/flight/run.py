@@ -109,8 +109,8 @@ class FlightResult:
             names = [c for c in self.columns if c.startswith(quantity + "_") and "_" not in c[len(quantity) + 1:]]
             if not names:
                 signals = sorted({c.rsplit("_", 1)[0] for c in self.columns if c != "t"})
+                from so3control._text import suggest
                 from so3control.exceptions import InputError
-                from so3control.validate import suggest
 
                 raise InputError(f"no quantity {quantity!r} in a flight's log" + suggest(quantity, signals))
             for c in names:

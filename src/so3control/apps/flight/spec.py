@@ -15,23 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from so3control import _files
+from so3control._text import suggest
 from so3control.apps import _paramfile
 from so3control.apps.flight.parts import dryden_classes, trajectory_class
 from so3control.components.controllers import CONTROLLERS
 from so3control.components.controllers.base import J_REF
 from so3control.exceptions import InputError
-from so3control.validate import (
-    check_keys,
-    finite_array,
-    positive,
-    shown,
-    spd_matrix,
-    string,
-    suggest,
-    table,
-    tables,
-    whole,
-)
+from so3control.validate import check_keys, finite_array, positive, shown, spd_matrix, string, table, tables, whole
 
 PACKAGE = "so3control.flights"
 LOST_DEG = 90.0  # [deg] an attitude error above this is a lost vehicle, whatever RotorPy's exit status

@@ -20,13 +20,14 @@ from pathlib import Path
 import numpy as np
 
 from so3control import _files
+from so3control._text import suggest
 from so3control.apps.sweep import sampling
 from so3control.apps.sweep.sampling import AXES, GRID_ANGLE_KEY
 from so3control.components._component import is_user_type
 from so3control.exceptions import InputError
 from so3control.loop import scenario as sc
 from so3control.loop.simulator import METRIC_NAMES
-from so3control.validate import check_keys, suggest
+from so3control.validate import check_keys
 
 # Version of the normalized spec and of the results directory. 2: the scenario's whole-valued
 # floats are written as integers (duration = 2.0 is duration = 2), which changed most digests.

@@ -20,10 +20,11 @@ import re
 
 import numpy as np
 
+from so3control._text import suggest
 from so3control.exceptions import InputError
 from so3control.loop import metrics as M
 from so3control.loop.simulator import METRIC_NAMES
-from so3control.validate import check_keys, suggest, tables
+from so3control.validate import check_keys, tables
 
 LOG_METRICS = M.names(M.LOG)
 ALL_METRICS = tuple(METRIC_NAMES) + LOG_METRICS

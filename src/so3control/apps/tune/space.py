@@ -31,9 +31,10 @@ import math
 import warnings
 from fractions import Fraction
 
+from so3control._text import suggest
 from so3control.components.controllers import controller_class
 from so3control.exceptions import InputError, InputWarning
-from so3control.validate import check_keys, string, suggest
+from so3control.validate import check_keys, string
 
 GAIN_KEYS = ("name", "low", "high", "log", "integer", "max")
 PAIR_GAINS = {("a", "b")}  # pairs the theory constrains together

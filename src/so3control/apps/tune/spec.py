@@ -50,6 +50,7 @@ import warnings
 from pathlib import Path
 
 from so3control import _files
+from so3control._text import suggest
 from so3control.apps.sweep import spec as sweep_spec
 from so3control.apps.tune.objective import (
     LOG_METRICS,
@@ -61,7 +62,7 @@ from so3control.apps.tune.objective import (
 from so3control.apps.tune.space import Space, parse_space
 from so3control.exceptions import InputError
 from so3control.loop import scenario as sc
-from so3control.validate import check_keys, string, suggest, table
+from so3control.validate import check_keys, string, table
 
 FORMAT = 1
 SPEC_KEYS = ("name", "description", "seed", "samples", "scenario", "scenarios", "suite", "scenario_overrides",

@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
+from so3control._text import suggest
 from so3control.components.controller_file import controller_table
 from so3control.components.controllers.ablation_estimator_pd import EstimatorPD
 from so3control.components.controllers.ablation_sliding_only import SlidingOnly
@@ -24,7 +25,6 @@ from so3control.components.controllers.px4_cascade import PX4Cascade
 from so3control.components.controllers.sliding_mode import SlidingMode
 from so3control.components.controllers.super_twisting import SuperTwisting
 from so3control.exceptions import InputError
-from so3control.validate import suggest
 
 
 def _discover() -> dict[str, type[Controller]]:

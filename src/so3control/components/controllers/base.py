@@ -55,10 +55,11 @@ from typing import ClassVar
 import numpy as np
 
 from so3control._jit import jit
+from so3control._text import suggest
 from so3control.components import monitor as _monitor
 from so3control.exceptions import InputError
 from so3control.geometry import _la
-from so3control.validate import finite_array, spd_matrix, suggest
+from so3control.validate import finite_array, spd_matrix
 
 
 @dataclasses.dataclass(frozen=True)
